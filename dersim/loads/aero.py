@@ -1,0 +1,136 @@
+"""The sectional drag/lift law (paper Eqs. 11-21, 36-37; ``physics.md`` section 4).
+
+Per unit length, using only the local frame ``(e_x, e_y, e_z)`` and the flow ``U e_X``::
+
+    drag = C_Y C_D(psi) (1 - c31^2) e_n,    e_n = (e_X - c31 e_z) / sqrt(1 - c31^2)
+    lift = C_Y C_L(psi) (1 - c31^2) e_l,    e_l = (e_Y - c32 e_z) / sqrt(1 - c32^2)
+    psi  = atan2(-c21, c11)
+
+with ``c_iJ = e_i . e_J``. The drag is written as ``C_Y C_D sqrt(1 - c31^2) (e_X - c31 e_z)``,
+which has no division; the lift's division is guarded: when ``1 - c32^2`` vanishes the lift
+is set to zero (``physics.md`` section 4). The paper's Eqs. (29)-(30) drop a square root in the
+lift factor; this follows the vector form (``physics.md`` section 6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from dersim.params import Section, check_finite
+
+# Below this ``1 - c32^2`` the lift direction is undefined and the lift is set to zero.
+LIFT_GUARD = 1.0e-12
+# Samples over [0, 2 pi) when a user's own C_D, C_L functions are tabulated for the kernels.
+TABLE_SIZE = 4096
+
+
+@dataclass(frozen=True)
+class AeroLaw:
+    """``C_D(psi) = cd_cos |cos psi| + cd_const`` and ``C_L(psi) = cl_sin2 sin(2 psi)``, or user functions.
+
+    The paper's ribbon law is ``AeroLaw.ribbon()`` (1.37, 0.05, 0.80); the circular one
+    ``AeroLaw.circular()`` (0, 0.95, 0). ``AeroLaw.custom(cd, cl)`` takes vectorised callables of
+    ``psi`` [rad]; the kernels then read them from a table of ``TABLE_SIZE`` samples with linear
+    interpolation (an error of about ``(2 pi / TABLE_SIZE)^2 max|C''| / 8``).
+    """
+
+    cd_cos: float = 1.37
+    cd_const: float = 0.05
+    cl_sin2: float = 0.80
+    cd: Callable | None = None
+    cl: Callable | None = None
+
+    @classmethod
+    def ribbon(cls) -> "AeroLaw":
+        return cls(1.37, 0.05, 0.80)
+
+    @classmethod
+    def circular(cls) -> "AeroLaw":
+        return cls(0.0, 0.95, 0.0)
+
+    @classmethod
+    def for_section(cls, section: Section) -> "AeroLaw":
+        return cls.ribbon() if Section.parse(section) is Section.RIBBON else cls.circular()
+
+    @classmethod
+    def custom(cls, cd: Callable, cl: Callable) -> "AeroLaw":
+        law = cls(0.0, 0.0, 0.0, cd, cl)
+        law.table()  # fails here, with the reason, if the functions are unusable
+        return law
+
+    @property
+    def is_table(self) -> bool:
+        return self.cd is not None or self.cl is not None
+
+    def coefficients(self, psi) -> tuple[np.ndarray, np.ndarray]:
+        """``(C_D, C_L)`` at incidence ``psi`` [rad] (numpy reference)."""
+        psi = np.asarray(psi, dtype=float)
+        if self.is_table:
+            cd = np.broadcast_to(np.asarray(self.cd(psi), float), psi.shape) if self.cd else 0 * psi
+            cl = np.broadcast_to(np.asarray(self.cl(psi), float), psi.shape) if self.cl else 0 * psi
+            return cd, cl
+        return self.cd_cos * np.abs(np.cos(psi)) + self.cd_const, self.cl_sin2 * np.sin(2.0 * psi)
+
+    def max_cd(self) -> float:
+        if self.is_table:
+            return float(np.max(np.abs(self.table()[0])))
+        return abs(self.cd_cos) + abs(self.cd_const)
+
+    def table(self) -> tuple[np.ndarray, np.ndarray]:
+        """``C_D`` and ``C_L`` sampled at ``psi_k = 2 pi k / TABLE_SIZE``."""
+        psi = 2.0 * np.pi * np.arange(TABLE_SIZE) / TABLE_SIZE
+        cd, cl = self.coefficients(psi)
+        cd, cl = np.array(cd, dtype=float), np.array(cl, dtype=float)
+        if cd.shape != psi.shape or cl.shape != psi.shape:
+            raise ValueError("C_D and C_L functions must return one value per psi (vectorised)")
+        if not (np.all(np.isfinite(cd)) and np.all(np.isfinite(cl))):
+            raise ValueError("C_D and C_L functions must be finite for every psi in [0, 2 pi)")
+        return cd, cl
+
+
+@dataclass(frozen=True)
+class LoadAero:
+    """Sectional drag and lift at Cauchy number ``C_Y`` (``rho U^2 L^3 d / (2 (EI)_y)``), flow along ``+X``."""
+
+    cauchy: float
+    law: AeroLaw = AeroLaw.ribbon()
+
+    def __post_init__(self):
+        c = check_finite("cauchy", self.cauchy)
+        if c < 0:
+            raise ValueError(f"cauchy must be >= 0, got {self.cauchy!r}")
+        object.__setattr__(self, "cauchy", c)
+        if not isinstance(self.law, AeroLaw):
+            raise ValueError(f"law must be an AeroLaw, got {type(self.law).__name__}")
+
+    def magnitude(self) -> float:
+        return self.cauchy * self.law.max_cd()
+
+    def per_length(self, t, d1, d2) -> np.ndarray:
+        """Aerodynamic force per unit length for tangents ``t`` and directors ``d1 = e_x``, ``d2 = e_y``.
+
+        Parameters
+        ----------
+        t, d1, d2 : array_like, shape (..., 3)
+
+        Returns
+        -------
+        ndarray, shape (..., 3), in the fixed frame.
+        """
+        t, d1, d2 = (np.asarray(a, dtype=float) for a in (t, d1, d2))
+        c11, c21, c31 = d1[..., 0], d2[..., 0], t[..., 0]
+        c32 = t[..., 1]
+        psi = np.arctan2(-c21, c11)
+        cd, cl = self.law.coefficients(psi)
+        s31 = np.clip(1.0 - c31**2, 0.0, None)
+        s32 = np.clip(1.0 - c32**2, 0.0, None)
+        ex = np.array([1.0, 0.0, 0.0])
+        ey = np.array([0.0, 1.0, 0.0])
+        drag = (self.cauchy * cd * np.sqrt(s31))[..., None] * (ex - c31[..., None] * t)
+        ok = s32 > LIFT_GUARD
+        lift_factor = np.where(ok, self.cauchy * cl * s31 / np.sqrt(np.where(ok, s32, 1.0)), 0.0)
+        lift = lift_factor[..., None] * (ey - c32[..., None] * t)
+        return drag + lift
