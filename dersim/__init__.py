@@ -1,5 +1,14 @@
 """dersim: discrete elastic rods for chiral plants under wind, water and gravity."""
 
+import os as _os
+
+import warp as _wp
+
+# Warp's banner and module-load lines go to stdout, where they would mix with results (and
+# break ``--json``); DERSIM_WARP_VERBOSE=1 brings them back.
+if _os.environ.get("DERSIM_WARP_VERBOSE", "") not in ("1", "true", "yes"):
+    _wp.config.log_level = _wp.LOG_WARNING
+
 from dersim.params import CASES, SPECIMENS, Case, RodParams, Scene, Section, dimensionless, get_case
 from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment
 from dersim.results import Result

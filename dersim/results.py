@@ -17,8 +17,9 @@ NODE_PROMINENCE = 0.05
 def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE_PROMINENCE) -> np.ndarray:
     """Arclengths of the curvature nodes: local maxima of ``k_t(s)`` (``physics.md`` section 5).
 
-    The root end counts when ``k_t`` falls away from it. A maximum counts only if its prominence
-    exceeds ``prominence * max(k_t)``, so a uniform arc has no nodes.
+    An end counts when ``k_t`` falls away from it (the root often; the tip only when a terminal
+    moment holds curvature there). A maximum counts only if its prominence exceeds
+    ``prominence * max(k_t)``, so a uniform arc has no nodes.
     """
     s = np.asarray(s, dtype=float)
     k = np.asarray(kappa_t, dtype=float)
@@ -27,13 +28,16 @@ def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE
     kmax = float(np.max(k))
     if kmax <= 0.0:
         return np.zeros(0)
-    # A sentinel below the root lets the root itself be a peak when k_t decreases from it.
-    padded = np.concatenate([[-np.inf], k, [-np.inf]])
-    peaks, _ = find_peaks(padded, prominence=prominence * kmax)
-    peaks = peaks - 1
-    # The free end is not a node (k_t vanishes there unless a terminal moment holds it).
-    peaks = peaks[peaks < k.size - 1]
-    return s[peaks]
+    threshold = prominence * kmax
+    peaks = list(find_peaks(k, prominence=threshold)[0])
+    # An end is a node when k_t falls away from it by more than the threshold before rising
+    # above it again (a one-sided prominence; scipy's peaks never include the ends).
+    for end, inward in ((0, k), (k.size - 1, k[::-1])):
+        higher = np.nonzero(inward > inward[0])[0]
+        stretch = inward[: higher[0]] if higher.size else inward
+        if inward[1] < inward[0] and inward[0] - stretch.min() > threshold:
+            peaks.append(end)
+    return s[np.sort(np.array(peaks, dtype=int))]
 
 
 def bending_moment(root_moment: np.ndarray, clamp_frame: np.ndarray) -> float:

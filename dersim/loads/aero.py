@@ -134,3 +134,45 @@ class LoadAero:
         lift_factor = np.where(ok, self.cauchy * cl * s31 / np.sqrt(np.where(ok, s32, 1.0)), 0.0)
         lift = lift_factor[..., None] * (ey - c32[..., None] * t)
         return drag + lift
+
+
+# --- kernel side -------------------------------------------------------------------------------
+import warp as wp  # noqa: E402
+
+
+@wp.func
+def aero_coefficient_table(table: wp.array(dtype=wp.float64), psi: wp.float64):
+    """Linear interpolation in a periodic table over ``[0, 2 pi)``."""
+    k = table.shape[0]
+    u = psi / wp.float64(6.283185307179586) * wp.float64(k)
+    u = u - wp.float64(k) * wp.floor(u / wp.float64(k))
+    i0 = int(wp.floor(u))
+    w = u - wp.float64(i0)
+    i0 = i0 % k
+    i1 = (i0 + 1) % k
+    return table[i0] * (wp.float64(1.0) - w) + table[i1] * w
+
+
+@wp.func
+def aero_force(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.float64,
+               cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, use_table: int,
+               table_cd: wp.array(dtype=wp.float64), table_cl: wp.array(dtype=wp.float64)):
+    """Drag plus lift per unit length on an edge with tangent ``t`` and directors ``d1, d2``."""
+    c11 = d1[0]
+    c21 = d2[0]
+    c31 = t[0]
+    c32 = t[1]
+    psi = wp.atan2(-c21, c11)
+    cd = cd_cos * wp.abs(wp.cos(psi)) + cd_const
+    cl = cl_sin2 * wp.sin(wp.float64(2.0) * psi)
+    if use_table != 0:
+        cd = aero_coefficient_table(table_cd, psi)
+        cl = aero_coefficient_table(table_cl, psi)
+    s31 = wp.max(wp.float64(1.0) - c31 * c31, wp.float64(0.0))
+    s32 = wp.max(wp.float64(1.0) - c32 * c32, wp.float64(0.0))
+    ex = wp.vec3d(wp.float64(1.0), wp.float64(0.0), wp.float64(0.0))
+    ey = wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
+    f = (ex - t * c31) * (cauchy * cd * wp.sqrt(s31))
+    if s32 > wp.float64(LIFT_GUARD):
+        f = f + (ey - t * c32) * (cauchy * cl * s31 / wp.sqrt(s32))
+    return f

@@ -32,3 +32,13 @@ class LoadBody:
     def per_length(self, shape) -> np.ndarray:
         """The force per unit length at points of ``shape`` (numpy reference), shape ``shape + (3,)``."""
         return np.broadcast_to(np.asarray(self.force, dtype=float), tuple(shape) + (3,))
+
+
+# --- kernel side -------------------------------------------------------------------------------
+import warp as wp  # noqa: E402
+
+
+@wp.func
+def body_nodal_force(body: wp.vec3d, weight_length: wp.float64):
+    """A node's share of a uniform load: its Voronoi length times the load per unit length."""
+    return body * weight_length

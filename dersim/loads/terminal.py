@@ -33,3 +33,19 @@ class LoadTipForce:
 
     def magnitude(self) -> float:
         return float(np.linalg.norm(self.force))
+
+
+# --- kernel side -------------------------------------------------------------------------------
+import warp as wp  # noqa: E402
+
+
+@wp.func
+def tip_moment_edge_force(moment: wp.vec3d, e: wp.vec3d):
+    """Force couple ``+-F`` on the last edge's nodes equivalent to the moment's bending part.
+
+    A moment ``M`` turns the edge ``e = |e| t``; the virtual work of the rotation ``t x dt`` is
+    ``M.(t x dt) = dt.(M x t)``, so ``F = (M x t)/|e|`` at the tip node and ``-F`` at the other;
+    the twisting part ``M.t`` acts on the edge angle.
+    """
+    le = wp.length(e)
+    return wp.cross(moment, e / le) / le

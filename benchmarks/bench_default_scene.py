@@ -1,0 +1,67 @@
+"""Wall time and iterations of the default scene (upright chiral ribbon in wind) at N = 50, 100, 200.
+
+Run: ``.venv/bin/python benchmarks/bench_default_scene.py``. Prints a markdown table and writes it
+to ``docs/benchmarks-default.md`` (with the machine it ran on). Each solve is capped at
+``MAX_ITER`` steps, and an unconverged solve is reported as such, with its residual.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+import warp as wp
+
+from dersim.cli import DEFAULTS
+from dersim.loads import AeroLaw, LoadAero, LoadBody
+from dersim.params import RodParams, Scene
+from dersim.relax import RelaxOptions, relax
+
+MAX_ITER = 2_000_000
+TOL = 1e-6
+
+
+def default_scene() -> Scene:
+    d = DEFAULTS
+    rod = RodParams(lam=d["lam"], eta=d["eta"], twist_deg=d["twist_deg"], section=d["section"])
+    return Scene(rod, d["psi0_deg"], (LoadBody.weight(d["W"]), LoadAero(d["cauchy"], AeroLaw.ribbon())))
+
+
+def main(ns=(50, 100, 200)) -> str:
+    wp.init()
+    scene = default_scene()
+    relax(scene, 4, options=RelaxOptions(tol=1e-3))  # compile the kernels outside the timings
+    rows = []
+    for n in ns:
+        t0 = time.perf_counter()
+        r = relax(scene, n, options=RelaxOptions(tol=TOL, max_iter=MAX_ITER))
+        wall = time.perf_counter() - t0
+        rows.append(f"| {n} | {wall:.2f} | {r.iterations} | {'yes' if r.converged else 'no'} | {r.residual:.1e} | "
+                    f"{r.root_bending_moment:.5f} | {r.drag:.5f} | {1e9 * wall / max(r.iterations, 1) / n:.0f} |")
+        print(rows[-1], flush=True)
+    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, warp {wp.__version__}"
+    text = "\n".join([
+        "# Default scene: relaxation cost against N",
+        "",
+        "Upright chiral ribbon in wind: lambda = 0.0022, eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30.",
+        f"Explicit dynamic relaxation (FIRE), tol = {TOL:g}, cap {MAX_ITER} steps. Machine: {machine}.",
+        "Written by `benchmarks/bench_default_scene.py`.",
+        "",
+        "| N | wall [s] | iterations | converged | residual | Mbar | D | ns per node-step |",
+        "|---|---|---|---|---|---|---|---|",
+        *rows,
+        "",
+    ])
+    out = Path(__file__).resolve().parents[1] / "docs" / "benchmarks-default.md"
+    out.parent.mkdir(exist_ok=True)
+    tmp = out.with_suffix(".tmp")
+    tmp.write_text(text)
+    os.replace(tmp, out)
+    return text
+
+
+if __name__ == "__main__":
+    print(main())

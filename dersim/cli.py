@@ -1,0 +1,165 @@
+"""The ``dersim`` command line.
+
+``dersim solve`` relaxes one scene and prints its root moment, drag, tip and curvature nodes
+(or one JSON object with ``--json``). Bad input gets one line naming the parameter and its
+valid range, and exit code 2.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+# The paper's upright chiral ribbon in wind (Table 2 "flexible ribbon", tau0 = 360 deg, Fig. 4d).
+DEFAULTS = dict(section="ribbon", lam=0.0022, eta=0.675, twist_deg=360.0, psi0_deg=0.0, W=-1.93,
+                cauchy=30.0)
+
+
+class UsageError(Exception):
+    """Bad command-line input: printed as one line, exit code 2."""
+
+
+def _finite(name):
+    def parse(text):
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{name} must be a finite number, got {text!r}")
+        return value
+    return parse
+
+
+def _int_at_least(name, low):
+    def parse(text):
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {low}, got {text!r}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{name} must be an integer >= {low}, got {text!r}")
+        return value
+    return parse
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # one line and exit code 2, as argparse does, without the usage dump
+        self.exit(2, f"dersim: error: {message}\n")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="dersim", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    solve = sub.add_parser("solve", help="relax one scene to its static equilibrium")
+    add_scene_arguments(solve)
+    solve.add_argument("--n", type=_int_at_least("--n", 2), default=50, help="edges of the discrete rod (default 50)")
+    solve.add_argument("--tol", type=_finite("--tol"), default=1e-6,
+                       help="residual tolerance of the relaxation, in (0, 1) (default 1e-6)")
+    solve.add_argument("--max-iter", type=_int_at_least("--max-iter", 1), default=2_000_000,
+                       help="cap on pseudo-time steps (default 2e6)")
+    solve.add_argument("--continuation", type=_int_at_least("--continuation", 1), default=1,
+                       help="load stages of the continuation (default 1: full load at once)")
+    solve.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's)")
+    solve.add_argument("--json", action="store_true", help="print one JSON object")
+    solve.add_argument("--render", metavar="PNG", default=None, help="also draw the deformed rod off screen to PNG")
+    solve.add_argument("--vtk", metavar="FILE", default=None, help="also write the centreline with its fields (.vtu/.vtp)")
+    return parser
+
+
+def add_scene_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--case", default=None,
+                   help="start from a named case or specimen (flexible-ribbon, eelgrass, cattail, "
+                        "weightless-rod, daffodil, C1..C6, S1..S5); explicit options override it")
+    p.add_argument("--section", choices=["ribbon", "circular"], default=None,
+                   help="cross-section: picks the drag/lift law (default ribbon)")
+    p.add_argument("--lam", type=_finite("--lam"), default=None, help="lambda = (EI)_y/(EI)_x > 0 (default 0.0022)")
+    p.add_argument("--eta", type=_finite("--eta"), default=None, help="eta = (EI)_y/GJ > 0 (default 0.675)")
+    p.add_argument("--twist-deg", type=_finite("--twist-deg"), default=None,
+                   help="intrinsic twist tau0, total angle in degrees (default 360)")
+    p.add_argument("--psi0-deg", type=_finite("--psi0-deg"), default=None, help="root incidence psi0, degrees (default 0)")
+    p.add_argument("--W", type=_finite("--W"), default=None,
+                   help="weight W: adds W e_Z to the body force; W < 0 upright, W > 0 buoyant or hanging (default -1.93)")
+    p.add_argument("--body-force", type=_finite("--body-force"), nargs=3, metavar=("FX", "FY", "FZ"), default=None,
+                   help="body force per unit length in the fixed frame (default 0 0 0)")
+    p.add_argument("--cauchy", type=_finite("--cauchy"), default=None, help="Cauchy number C_Y >= 0; 0 means no flow (default 30)")
+    p.add_argument("--moment", type=_finite("--moment"), nargs=3, metavar=("MX", "MY", "MZ"), default=None,
+                   help="terminal moment at the free end, fixed frame")
+    p.add_argument("--tip-force", type=_finite("--tip-force"), nargs=3, metavar=("PX", "PY", "PZ"), default=None,
+                   help="force at the free end, fixed frame")
+
+
+def scene_from_args(args):
+    """The Scene that the options describe (a case's values, overridden by explicit options)."""
+    from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment
+    from dersim.params import RodParams, Scene, get_case
+
+    values = dict(DEFAULTS)
+    if args.case is not None:
+        case = get_case(args.case)
+        values.update(section=case.section.value, lam=case.lam, eta=case.eta, twist_deg=case.twist_deg,
+                      W=case.W, cauchy=case.cauchy)
+    for key in ("section", "lam", "eta", "twist_deg", "psi0_deg", "W", "cauchy"):
+        if getattr(args, key) is not None:
+            values[key] = getattr(args, key)
+    rod = RodParams(lam=values["lam"], eta=values["eta"], twist_deg=values["twist_deg"], section=values["section"])
+    body = list(args.body_force) if args.body_force is not None else [0.0, 0.0, 0.0]
+    body[2] += values["W"]
+    loads = []
+    if any(v != 0.0 for v in body):
+        loads.append(LoadBody(tuple(body)))
+    if values["cauchy"] < 0:
+        raise ValueError(f"cauchy must be >= 0, got {values['cauchy']}")
+    if values["cauchy"] > 0:
+        loads.append(LoadAero(values["cauchy"], AeroLaw.for_section(rod.section)))
+    if args.moment is not None:
+        loads.append(LoadTipMoment(tuple(args.moment)))
+    if args.tip_force is not None:
+        loads.append(LoadTipForce(tuple(args.tip_force)))
+    return Scene(rod, values["psi0_deg"], tuple(loads))
+
+
+def _print_result(result, as_json: bool) -> None:
+    if as_json:
+        out = result.to_dict()
+        out.pop("extra", None)
+        print(json.dumps(out))
+    else:
+        print(result.summary())
+
+
+def cmd_solve(args) -> int:
+    from dersim.relax import RelaxOptions, relax
+
+    scene = scene_from_args(args)
+    options = RelaxOptions(tol=args.tol, max_iter=args.max_iter, continuation=args.continuation)
+    result = relax(scene, args.n, options=options, device=args.device)
+    _print_result(result, args.json)
+    if args.render:
+        from dersim.render import render_result
+
+        title = f"tau0 = {scene.rod.twist_deg:g} deg, psi0 = {scene.psi0_deg:g} deg, N = {args.n}"
+        path = render_result(result, args.render, section=scene.rod.section, title=title)
+        print(f"render: {path}", file=sys.stderr if args.json else sys.stdout)
+    if args.vtk:
+        from dersim.export import write_vtk
+
+        path = write_vtk(result, args.vtk)
+        print(f"vtk: {path}", file=sys.stderr if args.json else sys.stdout)
+    return 0 if result.converged else 1
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return {"solve": cmd_solve}[args.command](args)
+    except ValueError as exc:
+        print(f"dersim: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

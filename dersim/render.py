@@ -1,0 +1,276 @@
+"""Off-screen pictures of an equilibrium (PyVista).
+
+A thin layer over a :class:`~dersim.results.Result`: the centreline and frames become a ribbon
+strip or a tube coloured by the total curvature ``k_t``, with the curvature nodes, the clamp and
+the flow direction marked. The core package never imports this module; pyvista is imported inside
+:func:`render_result` so that importing :mod:`dersim.render` costs nothing.
+
+Conventions (``physics.md`` section 2): flow along ``+X``, clamp at the origin, rod upright along
+``+Z`` at rest, ``e_y`` along the ribbon's width.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from dersim.export import _positions, node_fields
+from dersim.params import Section
+
+__all__ = ["render_result", "default_camera", "ribbon_surface"]
+
+# Viewing direction of the default camera (from the focal point towards the eye): from the -Y
+# side, so the downstream (+X) deflection lies across the picture, turned and raised enough that
+# the ribbon's face and its twist are seen rather than its edge.
+VIEW_DIRECTION = np.array([0.55, -1.0, 0.45])
+VIEW_ANGLE_DEG = 30.0  # VTK's default; the camera distance below is derived from it
+CMAP = "viridis"
+BACKGROUND = "white"
+NODE_COLOR = "red"
+
+
+def ribbon_surface(positions: np.ndarray, frames: np.ndarray, width: float, thickness: float):
+    """A closed strip of rectangular section following the material frames.
+
+    Station ``i`` has the corners ``r_i +- (w/2) e_y +- (t/2) e_x``, so the strip's face turns
+    with ``e_x`` and the twist shows.
+
+    Parameters
+    ----------
+    positions : (P, 3) array
+        Centreline points.
+    frames : (P, 3, 3) array
+        Frames at those points, rows ``e_x, e_y, e_z``.
+    width, thickness : float
+        Section size along ``e_y`` and ``e_x``.
+
+    Returns
+    -------
+    pyvista.PolyData
+        Four sides of quads between consecutive stations plus the two end caps; the points are
+        ordered station by station, four per station, so point data can be given per station with
+        ``numpy.repeat(values, 4)``.
+    """
+    import pyvista as pv
+
+    positions = np.asarray(positions, dtype=float)
+    frames = np.asarray(frames, dtype=float)
+    p = positions.shape[0]
+    ex, ey = frames[:, 0], frames[:, 1]
+    hw, ht = 0.5 * width, 0.5 * thickness
+    # Corners in order around e_z (e_x, e_y, e_z right-handed), so the quads below face outward.
+    corners = np.stack(
+        [
+            positions + ht * ex - hw * ey,
+            positions + ht * ex + hw * ey,
+            positions - ht * ex + hw * ey,
+            positions - ht * ex - hw * ey,
+        ],
+        axis=1,
+    )
+    points = corners.reshape(-1, 3)
+    i = np.arange(p - 1)[:, None]
+    j = np.arange(4)[None, :]
+    a = 4 * i + j
+    b = 4 * i + (j + 1) % 4
+    sides = np.stack([a, b, b + 4, a + 4], axis=-1).reshape(-1, 4)
+    first = np.array([[3, 2, 1, 0]])
+    last = 4 * (p - 1) + np.array([[0, 1, 2, 3]])
+    quads = np.concatenate([sides, first, last])
+    faces = np.column_stack([np.full(len(quads), 4), quads]).ravel()
+    return pv.PolyData(points, faces=faces)
+
+
+def default_camera(bounds) -> list[tuple[float, float, float]]:
+    """The default camera for a scene with these bounds, as a pyvista ``camera_position``.
+
+    The focal point is the centre of the bounding box, the view up is ``+Z`` and the eye lies
+    along :data:`VIEW_DIRECTION` far enough for the box's bounding sphere to fit inside the view
+    cone, so perspective never cuts anything off.
+    The same bounds always give the same camera; pass one camera to every call to compare
+    pictures of different results.
+
+    Parameters
+    ----------
+    bounds : sequence of 6 floats
+        ``(xmin, xmax, ymin, ymax, zmin, zmax)``.
+
+    Returns
+    -------
+    list
+        ``[position, focal_point, view_up]``.
+    """
+    b = np.asarray(bounds, dtype=float).reshape(3, 2)
+    focal = b.mean(axis=1)
+    radius = 0.5 * float(np.linalg.norm(b[:, 1] - b[:, 0]))
+    distance = 1.02 * max(radius, 1e-6) / np.sin(np.radians(0.5 * VIEW_ANGLE_DEG))
+    direction = VIEW_DIRECTION / np.linalg.norm(VIEW_DIRECTION)
+    eye = focal + distance * direction
+    return [tuple(eye), tuple(focal), (0.0, 0.0, 1.0)]
+
+
+def _clim(values: np.ndarray, clim) -> tuple[float, float]:
+    if clim is not None:
+        lo, hi = (float(v) for v in clim)
+        if not (np.isfinite(lo) and np.isfinite(hi) and hi > lo):
+            raise ValueError(f"clim must be two finite numbers, low < high, got {clim!r}")
+        return lo, hi
+    finite = values[np.isfinite(values)]
+    if finite.size == 0:
+        return 0.0, 1.0
+    lo, hi = float(finite.min()), float(finite.max())
+    if hi - lo <= 1e-12 * max(1.0, abs(hi)):
+        # A uniform k_t (a straight rod, a circular arc) still needs a colour range to map into.
+        lo, hi = (max(0.0, lo - 0.5) if lo >= 0.0 else lo - 0.5), hi + 0.5
+    return lo, hi
+
+
+def render_result(
+    result,
+    path,
+    *,
+    section="ribbon",
+    width: float = 0.0635,
+    thickness: float = 0.003,
+    radius: float = 0.03,
+    window_size=(1024, 768),
+    camera=None,
+    title: str | None = None,
+    show_flow: bool = True,
+    show_nodes: bool = True,
+    clim=None,
+) -> Path:
+    """Render an equilibrium off-screen and save it as a PNG.
+
+    Parameters
+    ----------
+    result : Result
+    path : str or os.PathLike
+        The PNG to write; parent folders are created.
+    section : {"ribbon", "circular"} or Section
+        ``"ribbon"`` draws a strip of ``width`` x ``thickness`` following the material frames
+        (``e_y`` along the width); ``"circular"`` draws a tube of ``radius``.
+    width, thickness : float
+        Ribbon section in units of the rod length; the default width is the paper's ribbon,
+        25.4 mm / 400 mm.
+    radius : float
+        Tube radius (circular section), in units of the rod length.
+    window_size : (int, int)
+        Picture size in pixels, width by height.
+    camera : optional
+        Anything pyvista's ``Plotter.camera_position`` accepts (``[eye, focal, up]`` or a name
+        such as ``"xz"``); by default :func:`default_camera` of the scene's bounds.
+    title : str, optional
+        Text in the upper left corner.
+    show_flow : bool
+        Draw an arrow along ``+X`` labelled ``U`` beside the clamp.
+    show_nodes : bool
+        Mark ``result.curvature_nodes`` with red spheres on the centreline.
+    clim : (float, float), optional
+        Colour range of ``k_t``; fix it to compare pictures. By default the data range.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    ValueError
+        On a bad argument, or a result whose positions or frames are not finite.
+    """
+    import pyvista as pv
+
+    section = Section.parse(section)
+    for name, value in (("width", width), ("thickness", thickness), ("radius", radius)):
+        if not (np.isfinite(value) and value > 0.0):
+            raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
+    window_size = tuple(int(v) for v in window_size)
+    if len(window_size) != 2 or min(window_size) < 1:
+        raise ValueError(f"window_size must be two positive integers, got {window_size!r}")
+    path = Path(path)
+
+    pos = _positions(result)
+    if pos.shape[0] < 2:
+        raise ValueError("a result needs at least two centreline points to be drawn")
+    fields = node_fields(result)
+    k_t = fields["k_t"]
+    lo, hi = _clim(k_t, clim)
+    s_nodes = fields["s"]
+
+    if section is Section.RIBBON:
+        frames = np.stack([fields["e_x"], fields["e_y"], fields["e_z"]], axis=1)
+        body = ribbon_surface(pos, frames, width, thickness)
+        body.point_data["k_t"] = np.repeat(k_t, 4)
+        size = width
+    else:
+        line = pv.PolyData(pos, lines=np.concatenate([[len(pos)], np.arange(len(pos))]))
+        line.point_data["k_t"] = k_t
+        body = line.tube(radius=radius, n_sides=32, capping=True)
+        size = 2.0 * radius
+
+    plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
+    try:
+        plotter.set_background(BACKGROUND)
+        plotter.add_mesh(
+            body,
+            scalars="k_t",
+            cmap=CMAP,
+            clim=(lo, hi),
+            smooth_shading=True,
+            # Split at the ribbon's 90-degree edges so its faces stay flat-lit.
+            split_sharp_edges=section is Section.RIBBON,
+            scalar_bar_args={
+                "title": "k_t",
+                "color": "black",
+                "vertical": True,
+                "position_x": 0.88,
+                "position_y": 0.15,
+                "height": 0.7,
+                "width": 0.06,
+                "fmt": "%.3g",
+            },
+        )
+        # VTK puts a vertical bar's title right on its top label; lift it clear.
+        plotter.scalar_bar.SetVerticalTitleSeparation(12)
+
+        # The clamp: a plate under the root, a little wider than the section.
+        c = max(2.0 * size, 0.06)
+        plotter.add_mesh(
+            pv.Box(bounds=(-c, c, -c, c, -0.25 * c, 0.0)), color="dimgray", smooth_shading=False
+        )
+
+        nodes = np.asarray(result.curvature_nodes, dtype=float).reshape(-1)
+        nodes = nodes[np.isfinite(nodes)]
+        if show_nodes and nodes.size:
+            at = np.column_stack([np.interp(nodes, s_nodes, pos[:, k]) for k in range(3)])
+            r_node = max(0.7 * size, 0.015)
+            ball = pv.Sphere(radius=r_node)
+            spheres = pv.PolyData(at).glyph(geom=ball, scale=False, orient=False)
+            plotter.add_mesh(spheres, color=NODE_COLOR, smooth_shading=True)
+
+        if show_flow:
+            # Upstream of the clamp and low, pointing downstream, so it never hides the rod.
+            start = np.array([-0.45, 0.0, 0.08])
+            arrow = pv.Arrow(start=start, direction=(1.0, 0.0, 0.0), scale=0.3)
+            plotter.add_mesh(arrow, color="steelblue")
+            plotter.add_point_labels(
+                [start + np.array([0.12, 0.0, 0.06])], ["U"], font_size=20, text_color="black",
+                show_points=False, shape=None, always_visible=True,
+            )
+
+        if title:
+            plotter.add_text(str(title), position="upper_left", font_size=12, color="black")
+
+        if camera is None:
+            plotter.camera_position = default_camera(plotter.bounds)
+            # default_camera's distance assumes this view angle; pin it rather than trust a default.
+            plotter.camera.view_angle = VIEW_ANGLE_DEG
+        else:
+            plotter.camera_position = camera
+        path.parent.mkdir(parents=True, exist_ok=True)
+        plotter.screenshot(str(path))
+    finally:
+        plotter.close()
+    return path

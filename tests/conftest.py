@@ -1,0 +1,3 @@
+import os
+
+os.environ.setdefault("DERSIM_WARP_VERBOSE", "0")
