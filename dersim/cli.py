@@ -55,11 +55,14 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     solve = sub.add_parser("solve", help="relax one scene to its static equilibrium")
     add_scene_arguments(solve)
+    solve.add_argument("--method", choices=["dr", "newton", "bvp"], default="dr",
+                       help="dr: dynamic relaxation (FIRE) of the discrete rod; newton: the same rod solved "
+                            "coarse to fine by Newton (much faster); bvp: the continuum reference (default dr)")
     solve.add_argument("--n", type=_int_at_least("--n", 2), default=50, help="edges of the discrete rod (default 50)")
     solve.add_argument("--tol", type=_finite("--tol"), default=1e-6,
                        help="residual tolerance of the relaxation, in (0, 1) (default 1e-6)")
-    solve.add_argument("--max-iter", type=_int_at_least("--max-iter", 1), default=2_000_000,
-                       help="cap on pseudo-time steps (default 2e6)")
+    solve.add_argument("--max-iter", type=_int_at_least("--max-iter", 1), default=None,
+                       help="cap on pseudo-time steps (dr, default 2e6) or Newton steps (newton, default 400)")
     solve.add_argument("--continuation", type=_int_at_least("--continuation", 1), default=1,
                        help="load stages of the continuation (default 1: full load at once)")
     solve.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's)")
@@ -131,11 +134,11 @@ def _print_result(result, as_json: bool) -> None:
 
 
 def cmd_solve(args) -> int:
-    from dersim.relax import RelaxOptions, relax
+    from dersim.solve import solve
 
     scene = scene_from_args(args)
-    options = RelaxOptions(tol=args.tol, max_iter=args.max_iter, continuation=args.continuation)
-    result = relax(scene, args.n, options=options, device=args.device)
+    result = solve(scene, args.n, method=args.method, tol=args.tol, max_iter=args.max_iter,
+                   continuation=args.continuation, device=args.device)
     _print_result(result, args.json)
     if args.render:
         from dersim.render import render_result

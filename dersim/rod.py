@@ -256,24 +256,9 @@ class RodBatch:
         dev = self.device
         self.coeffs = wp.array([rod_coeffs(sc, n, stretch_factor=stretch_factor) for sc in self.scenes],
                                dtype=RodCoeffs, device=dev)
-        nn, ne = self.count * (n + 1), self.count * n
-        s = RodArrays()
-        s.x = wp.array(np.concatenate([st.x for st in hosts]), dtype=wp.vec3d, device=dev)
-        s.v = wp.zeros(nn, dtype=wp.vec3d, device=dev)
-        s.f = wp.zeros(nn, dtype=wp.vec3d, device=dev)
-        s.theta = wp.array(np.concatenate([st.theta for st in hosts]), dtype=wp.float64, device=dev)
-        s.omega = wp.zeros(ne, dtype=wp.float64, device=dev)
-        s.q = wp.zeros(ne, dtype=wp.float64, device=dev)
-        s.ref1 = wp.array(np.concatenate([st.ref1 for st in hosts]), dtype=wp.vec3d, device=dev)
-        s.tang = wp.array(np.concatenate([st.tang for st in hosts]), dtype=wp.vec3d, device=dev)
-        s.d1 = wp.zeros(ne, dtype=wp.vec3d, device=dev)
-        s.d2 = wp.zeros(ne, dtype=wp.vec3d, device=dev)
-        s.mref = wp.array(np.concatenate([st.mref for st in hosts]), dtype=wp.float64, device=dev)
-        s.rest = wp.full(ne, 1.0 / n, dtype=wp.float64, device=dev)
-        s.mass = wp.zeros(nn, dtype=wp.mat33d, device=dev)
-        s.minv = wp.zeros(nn, dtype=wp.mat33d, device=dev)
-        s.inertia = wp.zeros(ne, dtype=wp.float64, device=dev)
-        self.state = s
+        self.state = state_arrays(np.stack([st.x for st in hosts]), np.stack([st.theta for st in hosts]),
+                                  np.stack([st.ref1 for st in hosts]), np.stack([st.tang for st in hosts]),
+                                  np.stack([st.mref for st in hosts]), dev)
         # User drag/lift tables (one law per batch; a batch mixing custom laws is split by the caller).
         table_cd = np.zeros(1)
         table_cl = np.zeros(1)
@@ -284,22 +269,6 @@ class RodBatch:
                 break
         self.table_cd = wp.array(table_cd, dtype=wp.float64, device=dev)
         self.table_cl = wp.array(table_cl, dtype=wp.float64, device=dev)
-
-    def set_arrays(self, x, theta, ref1, tang, mref) -> None:
-        """Overwrite the state with stacked numpy arrays of shape (B, N+1, 3), (B, N), ..."""
-        s = self.state
-        s.x.assign(np.ascontiguousarray(x).reshape(-1, 3))
-        s.theta.assign(np.ascontiguousarray(theta).reshape(-1))
-        s.ref1.assign(np.ascontiguousarray(ref1).reshape(-1, 3))
-        s.tang.assign(np.ascontiguousarray(tang).reshape(-1, 3))
-        s.mref.assign(np.ascontiguousarray(mref).reshape(-1))
-
-    def arrays(self):
-        """The state as stacked numpy arrays ``x, theta, ref1, tang, mref`` (copies)."""
-        n, b = self.n, self.count
-        s = self.state
-        return (s.x.numpy().reshape(b, n + 1, 3), s.theta.numpy().reshape(b, n),
-                s.ref1.numpy().reshape(b, n, 3), s.tang.numpy().reshape(b, n, 3), s.mref.numpy().reshape(b, n))
 
     def host_states(self) -> list[RodStateHost]:
         """Copy each rod's state back to numpy."""
@@ -312,6 +281,34 @@ class RodBatch:
         mr = s.mref.numpy().reshape(self.count, n)
         return [RodStateHost(x[b].copy(), th[b].copy(), r1[b].copy(), tg[b].copy(), mr[b].copy())
                 for b in range(self.count)]
+
+
+def state_arrays(x, theta, ref1, tang, mref, device) -> RodArrays:
+    """Device arrays of a batch's state from stacked numpy arrays (B, N+1, 3), (B, N), ...
+
+    Velocities, forces and masses start at zero; ``rest`` lengths at ``1/N``.
+    """
+    x = np.ascontiguousarray(x, dtype=float).reshape(-1, 3)
+    theta = np.ascontiguousarray(theta, dtype=float).reshape(-1)
+    nn, ne = x.shape[0], theta.shape[0]
+    n = ne // (nn - ne)
+    s = RodArrays()
+    s.x = wp.array(x, dtype=wp.vec3d, device=device)
+    s.v = wp.zeros(nn, dtype=wp.vec3d, device=device)
+    s.f = wp.zeros(nn, dtype=wp.vec3d, device=device)
+    s.theta = wp.array(theta, dtype=wp.float64, device=device)
+    s.omega = wp.zeros(ne, dtype=wp.float64, device=device)
+    s.q = wp.zeros(ne, dtype=wp.float64, device=device)
+    s.ref1 = wp.array(np.ascontiguousarray(ref1, dtype=float).reshape(-1, 3), dtype=wp.vec3d, device=device)
+    s.tang = wp.array(np.ascontiguousarray(tang, dtype=float).reshape(-1, 3), dtype=wp.vec3d, device=device)
+    s.d1 = wp.zeros(ne, dtype=wp.vec3d, device=device)
+    s.d2 = wp.zeros(ne, dtype=wp.vec3d, device=device)
+    s.mref = wp.array(np.ascontiguousarray(mref, dtype=float).reshape(-1), dtype=wp.float64, device=device)
+    s.rest = wp.full(ne, 1.0 / n, dtype=wp.float64, device=device)
+    s.mass = wp.zeros(nn, dtype=wp.mat33d, device=device)
+    s.minv = wp.zeros(nn, dtype=wp.mat33d, device=device)
+    s.inertia = wp.zeros(ne, dtype=wp.float64, device=device)
+    return s
 
 
 def voronoi_weights(n: int) -> np.ndarray:
@@ -335,7 +332,7 @@ def edge_arclength(n: int) -> np.ndarray:
 
 __all__ = [
     "RodBatch", "RodCoeffs", "RodArrays", "RodStateHost", "rod_coeffs", "straight_state",
-    "resample_state", "voronoi_weights", "vertex_arclength", "edge_arclength",
+    "resample_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
     "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "STRETCH_FACTOR",
 ]
 _ = math

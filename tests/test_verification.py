@@ -11,6 +11,7 @@ from scipy.integrate import solve_bvp
 
 from dersim import LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene
 from dersim.relax import RelaxOptions, relax
+from dersim.solve import solve
 
 TOL = 1e-7
 
@@ -36,12 +37,13 @@ def planar_cantilever(load, n_mesh=400):
     return x, z
 
 
-def test_terminal_moment_gives_a_circular_arc():
+@pytest.mark.parametrize("method", ["dr", "newton"])
+def test_terminal_moment_gives_a_circular_arc(method):
     # m = M_Y e_Y on an untwisted rod with e_y(0) = e_Y: ky = M_Y everywhere and kx = 0, so the
     # rod is a circle of radius 1/1.2 in the X-Z plane; e_z' = ky e_x bends it toward +X and the
     # tip is at ((1 - cos 1.2)/1.2, 0, sin(1.2)/1.2).
     scene = Scene(RodParams(lam=1.0, eta=0.675), loads=(LoadTipMoment((0.0, 1.2, 0.0)),))
-    r = relax(scene, 100, options=RelaxOptions(tol=TOL))
+    r = solve(scene, 100, method=method, tol=TOL)
     assert r.converged and r.residual < TOL
     assert np.max(np.abs(r.kappa_t - 1.2)) < 1e-3
     exact = np.array([(1 - np.cos(1.2)) / 1.2, 0.0, np.sin(1.2) / 1.2])
@@ -51,11 +53,12 @@ def test_terminal_moment_gives_a_circular_arc():
     assert len(r.curvature_nodes) == 0  # a uniform arc has no concentrated curvature
 
 
-def test_tip_force_cantilever_matches_planar_elastica():
+@pytest.mark.parametrize("method", ["dr", "newton"])
+def test_tip_force_cantilever_matches_planar_elastica(method):
     # P = e_X at the tip, P L^2/EI = 1: n = P, theta'' = -cos(theta). Bisshopp & Drucker (1945):
     # tip deflection ~0.302 across and ~0.056 along.
     scene = Scene(RodParams(lam=1.0, eta=1.0), loads=(LoadTipForce((1.0, 0.0, 0.0)),))
-    r = relax(scene, 50, options=RelaxOptions(tol=TOL))
+    r = solve(scene, 50, method=method, tol=TOL)
     assert r.converged and r.residual < TOL
     x, z = planar_cantilever(lambda s, th: -np.cos(th))
     assert x == pytest.approx(0.3017, abs=5e-4)
@@ -64,12 +67,13 @@ def test_tip_force_cantilever_matches_planar_elastica():
     assert abs(r.tip[1]) < 1e-9
 
 
-def test_horizontal_cantilever_under_its_own_weight():
+@pytest.mark.parametrize("method", ["dr", "newton"])
+def test_horizontal_cantilever_under_its_own_weight(method):
     # Body force W (-e_X), W = 3, perpendicular to the rest tangent. n(s) = -W (1 - s) e_X, so
     # theta'' = -(t x n).e_Y = W (1 - s) cos(theta), bending toward -X.
     W = 3.0
     scene = Scene(RodParams(lam=0.5, eta=1.25, section="circular"), loads=(LoadBody((-W, 0.0, 0.0)),))
-    r = relax(scene, 50, options=RelaxOptions(tol=TOL))
+    r = solve(scene, 50, method=method, tol=TOL)
     assert r.converged and r.residual < TOL
     x, z = planar_cantilever(lambda s, th: W * (1 - s) * np.cos(th))
     assert r.tip[0] == pytest.approx(x, rel=5e-3)
@@ -89,3 +93,18 @@ def test_result_reports_failure_honestly():
     assert r.iterations == 10
     assert r.residual > TOL
     assert "iteration cap" in r.reason
+
+
+def test_newton_and_relaxation_reach_the_same_discrete_equilibrium():
+    # Both solve the same discrete equations (the fused force kernel): at a residual of 1e-8
+    # their root moment, drag and shape agree far below the discretisation error.
+    from dersim import AeroLaw, LoadAero
+
+    scene = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0),
+                  loads=(LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon())))
+    a = solve(scene, 24, method="dr", tol=1e-8)
+    b = solve(scene, 24, method="newton", tol=1e-8)
+    assert a.converged and b.converged
+    assert b.root_bending_moment == pytest.approx(a.root_bending_moment, rel=1e-6)
+    assert b.drag == pytest.approx(a.drag, rel=1e-6)
+    assert np.max(np.abs(a.positions - b.positions)) < 1e-6

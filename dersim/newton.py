@@ -1,0 +1,303 @@
+"""A static Newton solve of the same discrete rod: the yardstick for the relaxation.
+
+The unknowns are ``q = (x_1, theta_0, x_2, theta_1, ..., x_N, theta_{N-1})``, the forces ``F(q)``
+those of the relaxation's Warp kernels (``elastic/forces.py``), and each step solves::
+
+    (K + mu D) dq = F(q),      K = -dF/dq,      D = diag(sum_l |K_kl|)
+
+with ``mu = 0`` (Newton) unless a step fails, when a Levenberg-Marquardt shift ``mu D`` (``D``
+the same Gershgorin masses the relaxation uses) damps it. A backtracking line search on the
+root-mean-square of the normalised residual accepts the step; the loads are ramped (full load
+first, halving the increment on failure) so that every stage starts near its solution.
+
+``K`` is the finite-difference Jacobian of the force kernels, built by colouring: the forces on a
+node depend on DOFs at most two nodes away, so DOFs five nodes apart are perturbed together and
+40 force evaluations (central differences) give the whole band (half-width 11). The perturbed copies of every rod in a
+batch go through one launch. Each update keeps edge lengths to first order (a retraction): a
+linear step turns an edge by stretching it at second order, which the stiff stretching penalty
+would punish far more than the step gains.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import warp as wp
+from scipy.linalg import solve_banded
+
+from dersim.elastic.forces import eval_forces_kernel
+from dersim.params import check_finite
+from dersim.postprocess import make_result
+from dersim.results import Result
+from dersim.rod import STRETCH_FACTOR, RodBatch, RodCoeffs, RodStateHost, rod_coeffs, state_arrays, straight_state
+
+UNIT_REACH = 2  # the forces on a unit (node u+1, edge u) depend on units at most this far away
+COLOURS = 2 * UNIT_REACH + 1  # units this far apart share a colour
+DOF = 4  # x, y, z of node u+1 and the angle of edge u
+BAND = DOF * UNIT_REACH + DOF - 1  # half-bandwidth of K
+MAX_EDGE_TURN = 0.5  # largest change of an edge vector per step, in edge lengths
+LINE_SEARCH = (1.0, 0.5, 0.25, 0.125, 0.0625)
+STAGE_ITER = 30  # Newton steps allowed per load stage before its increment is halved
+STAGE_TOL = 1e-3  # residual that ends an intermediate load stage
+MIN_INCREMENT = 1.0 / 1024
+# A Newton correction below this fraction of an edge length (and of a radian) means the state is
+# exact to round-off; the residual then sits at the float64 floor of the force sums, which grows
+# like eps (EI)_x N^4 (about 4e-6 of the load per node for a lambda = 0.0022 ribbon at N = 100).
+STEP_TOL = 1e-11
+
+
+class _Forces:
+    """Forces of any subset of a batch's rods, ``copies`` states per rod, in one launch."""
+
+    def __init__(self, scenes, n, device, stretch_factor):
+        self.n = n
+        self.device = wp.get_device(device)
+        self.coeffs = np.array([rod_coeffs(sc, n, stretch_factor=stretch_factor) for sc in scenes], dtype=object)
+        law_batch = RodBatch(scenes[:1], n, None, device=device, stretch_factor=stretch_factor)
+        self.table_cd, self.table_cl = law_batch.table_cd, law_batch.table_cl
+
+    def __call__(self, idx, X, T, ref1, tang, mref, factor):
+        """Forces ``(len(idx), copies, N, 4)`` at states ``X (len(idx), copies, N+1, 3)``, ``T``...
+
+        Every copy of rod ``b`` carries ``ref1[b], tang[b], mref[b]`` to its own centreline.
+        Returns the forces and the frames of copy 0 (carried to its centreline).
+        """
+        n = self.n
+        m, c = X.shape[0], X.shape[1]
+        rep = lambda a: np.repeat(a[:, None], c, axis=1)  # noqa: E731
+        state = state_arrays(X, T, rep(ref1), rep(tang), rep(mref), self.device)
+        coeffs = wp.array([self.coeffs[b] for b in idx for _ in range(c)], dtype=RodCoeffs, device=self.device)
+        lf = wp.array(np.repeat(factor, c), dtype=wp.float64, device=self.device)
+        energy = wp.zeros(m * c, dtype=wp.float64, device=self.device)
+        wp.launch(eval_forces_kernel, dim=m * c, device=self.device,
+                  inputs=[n, coeffs, state, lf, self.table_cd, self.table_cl, 1, 1, energy])
+        f = state.f.numpy().reshape(m, c, n + 1, 3)
+        q = state.q.numpy().reshape(m, c, n)
+        F = np.concatenate([f[:, :, 1:, :], q[:, :, :, None]], axis=3)
+        frames = (state.ref1.numpy().reshape(m, c, n, 3)[:, 0], state.tang.numpy().reshape(m, c, n, 3)[:, 0],
+                  state.mref.numpy().reshape(m, c, n)[:, 0])
+        return F, frames
+
+
+def _colour_perturb(x, theta, eps_x, eps_t):
+    """Copies ``(B, 1 + 2 * 20, ...)``: the state, then each colour's + and - perturbation."""
+    b, n = theta.shape
+    X = np.repeat(x[:, None], 1 + 2 * COLOURS * DOF, axis=1)
+    T = np.repeat(theta[:, None], 1 + 2 * COLOURS * DOF, axis=1)
+    units = np.arange(n)
+    for colour in range(COLOURS):
+        sel = units[units % COLOURS == colour]
+        for k in range(DOF):
+            for side, sign in ((0, 1.0), (1, -1.0)):
+                idx = 1 + 2 * (colour * DOF + k) + side
+                if k < 3:
+                    X[:, idx, sel + 1, k] += sign * eps_x
+                else:
+                    T[:, idx, sel] += sign * eps_t
+    return X, T
+
+
+def _band(dF, eps_x, eps_t, n):
+    """``K = -dF/dq`` of one rod in ``scipy.linalg.solve_banded`` storage."""
+    ab = np.zeros((2 * BAND + 1, DOF * n))
+    units = np.arange(n)
+    for colour in range(COLOURS):
+        cols = units[units % COLOURS == colour]
+        for k in range(DOF):
+            # Central differences: the stiff stretching and stiff-axis entries are ~1e7 times the
+            # softest eigenvalue of K, so a forward difference's O(eps) error would rival it.
+            d = (dF[2 * (colour * DOF + k)] - dF[2 * (colour * DOF + k) + 1]) / (2.0 * (eps_x if k < 3 else eps_t))
+            for off in range(-UNIT_REACH, UNIT_REACH + 1):
+                rows = cols + off
+                ok = (rows >= 0) & (rows < n)
+                for r in range(DOF):
+                    ab[BAND + DOF * off + r - k, DOF * cols[ok] + k] = -d[rows[ok], r]
+    return ab
+
+
+def _residual(F, norm):
+    """Largest normalised imbalance (the stopping residual) and its RMS (the line-search merit)."""
+    n = F.shape[0]
+    w = np.ones(n)
+    w[-1] = 0.5
+    fx = np.linalg.norm(F[:, :3], axis=1) / (w * norm)
+    ft = np.abs(F[:, 3]) / norm
+    return float(max(fx.max(), ft.max())), float(np.sqrt(np.mean(fx**2) + np.mean(ft**2)))
+
+
+def _apply(x, theta, dq, alpha, h):
+    """The state moved by ``alpha dq``, edge lengths kept to first order."""
+    dx = np.vstack([np.zeros(3), dq[:, :3]])
+    e_old = np.diff(x, axis=0)
+    de = alpha * np.diff(dx, axis=0)
+    length_old = np.linalg.norm(e_old, axis=1)
+    t_old = e_old / length_old[:, None]
+    e_new = e_old + de
+    e_new *= ((length_old + np.einsum("ij,ij->i", t_old, de)) / np.linalg.norm(e_new, axis=1))[:, None]
+    x_new = np.vstack([x[:1], x[:1] + np.cumsum(e_new, axis=0)])
+    return x_new, theta + alpha * dq[:, 3]
+
+
+def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None,
+                 stretch_factor=STRETCH_FACTOR, progress=None) -> list[Result]:
+    """Static equilibria of the discrete rods of ``scenes`` by damped Newton with load ramping.
+
+    Parameters
+    ----------
+    scenes : sequence of Scene
+    n : int
+        Edges per rod.
+    tol : float
+        Stop when the largest normalised force or moment imbalance (the relaxation's residual)
+        falls below this.
+    max_iter : int
+        Cap on Newton steps per rod, over all load stages.
+    initial : sequence of (RodStateHost or Result or None), optional
+        Starting states (a neighbour's equilibrium in a sweep).
+
+    Returns
+    -------
+    list of Result (``method = "newton"``).
+    """
+    tol = check_finite("tol", tol)
+    if not 0.0 < tol < 1.0:
+        raise ValueError(f"tol must be in (0, 1), got {tol!r}")
+    if int(n) < 2:
+        raise ValueError(f"n must be >= 2 edges, got {n}")
+    scenes = list(scenes)
+    B = len(scenes)
+    t0 = time.perf_counter()
+    h = 1.0 / n
+    eps_x, eps_t = 1e-5 * h, 1e-5
+    forces = _Forces(scenes, n, device, stretch_factor)
+    hosts = [None] * B
+    if initial is not None:
+        hosts = [st.extra["dr_state"] if isinstance(st, Result) else st for st in initial]
+    hosts = [st.copy() if st is not None else straight_state(sc, n) for sc, st in zip(scenes, hosts)]
+    x = np.stack([st.x for st in hosts])
+    theta = np.stack([st.theta for st in hosts])
+    ref1 = np.stack([st.ref1 for st in hosts])
+    tang = np.stack([st.tang for st in hosts])
+    mref = np.stack([st.mref for st in hosts])
+    norm = np.array([sc.load_scale() * h for sc in scenes])
+
+    factor = np.ones(B)  # load factor being solved for
+    done_factor = np.zeros(B)  # last load factor reached
+    increment = np.ones(B)
+    stage_start = [None] * B
+    stage_iter = np.zeros(B, dtype=int)
+    iters = np.zeros(B, dtype=int)
+    mu = np.zeros(B)
+    res = np.full(B, np.inf)
+    merit = np.full(B, np.inf)
+    status = np.zeros(B, dtype=int)  # 0 running, 1 converged, 2 failed
+    reason = [""] * B
+    for b in range(B):
+        stage_start[b] = tuple(a[b].copy() for a in (x, theta, ref1, tang, mref))
+
+    def evaluate(idx, X, T):
+        F, (r1, tg, mr) = forces(idx, X, T, ref1[idx], tang[idx], mref[idx], factor[idx])
+        return F, r1, tg, mr
+
+    while True:
+        active = np.nonzero(status == 0)[0]
+        if progress is not None:
+            progress(B - len(active), B)
+        if len(active) == 0:
+            break
+        X, T = _colour_perturb(x[active], theta[active], eps_x, eps_t)
+        F, r1, tg, mr = evaluate(active, X, T)
+        ref1[active], tang[active], mref[active] = r1, tg, mr
+        F0 = F[:, 0]
+        dF = F[:, 1:] - F[:, :1]
+        steps = {}
+        for k, b in enumerate(active):
+            res[b], merit[b] = _residual(F0[k], norm[b])
+            if not np.isfinite(merit[b]):
+                status[b], reason[b] = 2, "non-finite state (diverged)"
+                continue
+            stage_tol = tol if factor[b] >= 1.0 else max(tol, STAGE_TOL)
+            if res[b] < stage_tol:
+                if factor[b] >= 1.0:
+                    status[b], reason[b] = 1, "residual below tolerance"
+                    continue
+                # Stage done: ramp further, faster.
+                done_factor[b] = factor[b]
+                increment[b] = min(2.0 * increment[b], 1.0)
+                factor[b] = min(1.0, done_factor[b] + increment[b])
+                stage_start[b] = tuple(a[b].copy() for a in (x, theta, ref1, tang, mref))
+                stage_iter[b] = 0
+                mu[b] = 0.0
+                continue  # its Jacobian is re-evaluated at the new load next round
+            if iters[b] >= max_iter:
+                status[b], reason[b] = 2, f"iteration cap reached before the residual fell below tolerance (max_iter = {max_iter})"
+                continue
+            if stage_iter[b] >= STAGE_ITER:
+                # This load increment is too large for Newton: go back and take half of it.
+                increment[b] *= 0.5
+                if increment[b] < MIN_INCREMENT:
+                    status[b], reason[b] = 2, (f"load continuation stalled at {done_factor[b]:.4f} of the load "
+                                               f"(increment below {MIN_INCREMENT:g})")
+                    continue
+                x[b], theta[b], ref1[b], tang[b], mref[b] = (a.copy() for a in stage_start[b])
+                factor[b] = min(1.0, done_factor[b] + increment[b])
+                stage_iter[b] = 0
+                mu[b] = 0.0
+                continue
+            ab = _band(dF[k], eps_x, eps_t, n)
+            if mu[b] > 0.0:
+                ab[BAND] += mu[b] * np.abs(ab).sum(axis=0)
+            try:
+                dq = solve_banded((BAND, BAND), ab, F0[k].reshape(-1), check_finite=False).reshape(n, DOF)
+            except (np.linalg.LinAlgError, ValueError):
+                dq = None
+            if dq is None or not np.all(np.isfinite(dq)):
+                mu[b] = max(10.0 * mu[b], 1e-4)
+                stage_iter[b] += 1
+                iters[b] += 1
+                continue
+            if factor[b] >= 1.0 and mu[b] == 0.0 and (np.max(np.abs(dq[:, :3])) < STEP_TOL * h
+                                                      and np.max(np.abs(dq[:, 3])) < STEP_TOL):
+                status[b] = 1
+                reason[b] = (f"Newton correction below {STEP_TOL:g} of an edge length: exact to round-off "
+                             f"(the residual {res[b]:.1e} is the float64 floor of the force sums)")
+                continue
+            turn = np.max(np.linalg.norm(np.diff(np.vstack([np.zeros(3), dq[:, :3]]), axis=0), axis=1)) / h
+            steps[b] = (dq, min(1.0, MAX_EDGE_TURN / turn) if turn > 0 else 1.0)
+        # Backtracking line search, all rods' trial states in one launch per step length.
+        pending = list(steps)
+        for alpha in LINE_SEARCH:
+            if not pending:
+                break
+            trial = {b: _apply(x[b], theta[b], steps[b][0], alpha * steps[b][1], h) for b in pending}
+            idx = np.array(pending)
+            F, r1, tg, mr = evaluate(idx, np.stack([trial[b][0] for b in pending])[:, None],
+                                     np.stack([trial[b][1] for b in pending])[:, None])
+            still = []
+            for k, b in enumerate(pending):
+                _, m_new = _residual(F[k, 0], norm[b])
+                if np.isfinite(m_new) and m_new < (1.0 - 1e-4 * alpha) * merit[b]:
+                    x[b], theta[b] = trial[b]
+                    ref1[b], tang[b], mref[b] = r1[k], tg[k], mr[k]
+                    mu[b] = 0.0 if alpha == 1.0 else mu[b]
+                else:
+                    still.append(b)
+            pending = still
+        for b in steps:
+            iters[b] += 1
+            stage_iter[b] += 1
+        for b in pending:
+            # No step length helped: damp the next step toward the gradient-like direction.
+            mu[b] = max(10.0 * mu[b], 1e-4)
+    wall = time.perf_counter() - t0
+    out = []
+    for b, scene in enumerate(scenes):
+        st = RodStateHost(x[b].copy(), theta[b].copy(), ref1[b].copy(), tang[b].copy(), mref[b].copy())
+        out.append(make_result(scene, st, method="newton", converged=status[b] == 1, reason=reason[b],
+                               iterations=int(iters[b]), residual=float(res[b]), wall_time_s=wall / B,
+                               extra={"dr_state": st, "tol": tol}))
+    return out
+
+
+__all__ = ["solve_newton"]

@@ -1,0 +1,136 @@
+"""One entry point for every solver: ``solve(scene, n, method=...)``.
+
+Methods
+-------
+``"dr"``
+    Dynamic relaxation of the discrete rod (``relax.py``): explicit FIRE pseudo-time steps.
+``"newton"``
+    The same discrete rod solved coarse to fine: FIRE relaxes a 16-edge rod to a loose residual
+    (damped motion settles on a stable state), Newton polishes it (``newton.py``), and each
+    doubling of N starts Newton from the interpolated coarser equilibrium. Same answer as
+    ``"dr"`` (the same equations), in a fraction of the time.
+``"bvp"``
+    The continuum Kirchhoff rod with ``scipy.integrate.solve_bvp`` (``bvp.py``), the reference.
+"""
+
+from __future__ import annotations
+
+import time
+
+from dersim.params import Scene, check_finite
+from dersim.relax import RelaxOptions, relax_batch
+from dersim.results import Result
+
+METHODS = ("dr", "newton", "bvp")
+COARSE_N = 16  # edges of the rod that FIRE relaxes first in the "newton" method
+COARSE_TOL = 1e-3  # residual FIRE stops at before Newton takes over
+
+
+def _check(n, tol, method):
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {list(METHODS)}, got {method!r}")
+    if int(n) != n or n < 2:
+        raise ValueError(f"n must be an integer >= 2, got {n!r}")
+    tol = check_finite("tol", tol)
+    if not 0.0 < tol < 1.0:
+        raise ValueError(f"tol must be in (0, 1), got {tol!r}")
+
+
+def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
+                continuation: int = 1, initial=None, device=None, progress=None) -> list[Result]:
+    """Equilibria of several scenes; see ``solve``."""
+    _check(n, tol, method)
+    scenes = list(scenes)
+    for sc in scenes:
+        if not isinstance(sc, Scene):
+            raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
+    if method == "dr":
+        opts = RelaxOptions(tol=tol, continuation=continuation,
+                            **({} if max_iter is None else {"max_iter": max_iter}))
+        return relax_batch(scenes, n, options=opts, initial=initial, device=device, progress=progress)
+    if method == "newton":
+        return _coarse_to_fine(scenes, int(n), tol=tol, max_iter=max_iter or 400, initial=initial,
+                               device=device, progress=progress)
+    from dersim.bvp import solve_bvp
+
+    out = []
+    for k, sc in enumerate(scenes):
+        init = None if initial is None else initial[k]
+        out.append(solve_bvp(sc, tol=min(tol, 1e-6), initial=init if isinstance(init, Result) and init.method == "bvp" else None))
+        if progress is not None:
+            progress(k + 1, len(scenes))
+    return out
+
+
+def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
+    from dersim.newton import solve_newton
+    from dersim.rod import resample_state
+
+    t0 = time.perf_counter()
+    if initial is not None:
+        # A warm start (a sweep neighbour) is already close: Newton directly at N.
+        states = [resample_state(st.extra["dr_state"] if isinstance(st, Result) else st, sc, n)
+                  for st, sc in zip(initial, scenes)]
+        results = solve_newton(scenes, n, tol=tol, max_iter=max_iter, initial=states, device=device,
+                               progress=progress)
+        return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
+    n0 = min(n, COARSE_N)
+    coarse = relax_batch(scenes, n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device)
+    results = solve_newton(scenes, n0, tol=tol, max_iter=max_iter, initial=coarse, device=device)
+    level = n0
+    while level < n:
+        level = min(2 * level, n)
+        states = [resample_state(r.extra["dr_state"], sc, level) for r, sc in zip(results, scenes)]
+        results = solve_newton(scenes, level, tol=tol, max_iter=max_iter, initial=states, device=device,
+                               progress=progress if level == n else None)
+    return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
+
+
+def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
+    """Rods Newton could not finish are relaxed by FIRE from where Newton left them, then polished."""
+    from dersim.newton import solve_newton
+
+    failed = [k for k, r in enumerate(results) if not r.converged]
+    if failed:
+        sub = [scenes[k] for k in failed]
+        relaxed = relax_batch(sub, n, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device,
+                              initial=[results[k] for k in failed])
+        polished = solve_newton(sub, n, tol=tol, max_iter=max_iter, initial=relaxed, device=device)
+        for k, r, rr in zip(failed, polished, relaxed):
+            r.iterations += rr.iterations
+            r.extra["fallback"] = "fire"
+            results[k] = r
+    wall = time.perf_counter() - t0
+    for r in results:
+        r.wall_time_s = wall / len(results)
+    return results
+
+
+def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
+          continuation: int = 1, initial=None, device=None) -> Result:
+    """The static equilibrium of ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+    n : int
+        Edges of the discrete rod (``"dr"``, ``"newton"``); ignored by ``"bvp"``.
+    method : {"dr", "newton", "bvp"}
+        See the module docstring.
+    tol : float
+        Residual tolerance: the largest nodal force or moment imbalance over the load a node
+        carries (``"dr"``, ``"newton"``); the collocation tolerance for ``"bvp"``.
+    max_iter : int, optional
+        Cap on pseudo-time steps (``"dr"``) or Newton steps (``"newton"``).
+    continuation : int
+        Load stages of the relaxation (``"dr"``).
+    initial : Result, optional
+        A warm start.
+    device : str, optional
+        Warp device.
+    """
+    return solve_batch([scene], n, method=method, tol=tol, max_iter=max_iter, continuation=continuation,
+                       initial=None if initial is None else [initial], device=device)[0]
+
+
+__all__ = ["solve", "solve_batch", "METHODS"]
