@@ -69,6 +69,20 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.add_argument("--render", metavar="PNG", default=None, help="also draw the deformed rod off screen to PNG")
     solve.add_argument("--vtk", metavar="FILE", default=None, help="also write the centreline with its fields (.vtu/.vtp)")
+    sweep = sub.add_parser("sweep", help="equilibria over twist x incidence (x flow speed) of a case, to CSV")
+    sweep.add_argument("--case", required=True, help="a Table 2 case or Table 1 specimen")
+    sweep.add_argument("--twist-deg", default="0:720:30", help="tau0 values, A:B:STEP or A,B,C (default 0:720:30)")
+    sweep.add_argument("--psi0-deg", default="0:180:15", help="psi0 values, A:B:STEP or A,B,C (default 0:180:15)")
+    sweep.add_argument("--cauchy", default=None, help="C_Y values, A:B:STEP or A,B,C (default: the case's)")
+    sweep.add_argument("--n", type=_int_at_least("--n", 2), default=24, help="edges of the discrete rod (default 24)")
+    sweep.add_argument("--method", choices=["dr", "newton", "bvp"], default="newton", help="solver (default newton)")
+    sweep.add_argument("--tol", type=_finite("--tol"), default=1e-6, help="residual tolerance (default 1e-6)")
+    sweep.add_argument("--out", required=True, help="CSV file; an existing one is resumed")
+    sweep.add_argument("--workers", type=_int_at_least("--workers", 1), default=1,
+                       help="processes solving chunks in parallel (default 1)")
+    sweep.add_argument("--chunk-twists", type=_int_at_least("--chunk-twists", 1), default=5,
+                       help="twists per chunk (a chunk is one batch per incidence; default 5)")
+    sweep.add_argument("--device", default=None, help="Warp device (default: Warp's)")
     return parser
 
 
@@ -154,11 +168,41 @@ def cmd_solve(args) -> int:
     return 0 if result.converged else 1
 
 
+def cmd_sweep(args) -> int:
+    from tqdm import tqdm
+
+    from dersim.params import get_case
+    from dersim.sweep import parse_range, run_sweep
+
+    case = get_case(args.case)
+    twists = parse_range(args.twist_deg, "--twist-deg")
+    psi0s = parse_range(args.psi0_deg, "--psi0-deg")
+    cauchys = parse_range(args.cauchy, "--cauchy") if args.cauchy is not None else [case.cauchy]
+    if any(c < 0 for c in cauchys):
+        raise ValueError(f"--cauchy must be >= 0, got {args.cauchy}")
+    if not 0.0 < args.tol < 1.0:
+        raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
+    total = len(twists) * len(psi0s) * len(cauchys)
+    executor = None
+    if args.workers > 1:
+        from concurrent.futures import ProcessPoolExecutor
+
+        executor = ProcessPoolExecutor(args.workers)
+    with tqdm(total=total, desc=f"sweep {case.name}", unit="eq", disable=None) as bar:
+        counts = run_sweep(case, twists, psi0s, cauchys, n=args.n, method=args.method, tol=args.tol, out=args.out,
+                           chunk_twists=args.chunk_twists, executor=executor, device=args.device,
+                           progress=bar.update)
+    if executor is not None:
+        executor.shutdown()
+    print(f"{counts['written']} rows written, {counts['skipped']} already in {args.out}, of {counts['points']}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"solve": cmd_solve}[args.command](args)
+        return {"solve": cmd_solve, "sweep": cmd_sweep}[args.command](args)
     except ValueError as exc:
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 2

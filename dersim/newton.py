@@ -56,6 +56,7 @@ class _Forces:
         self.coeffs = np.array([rod_coeffs(sc, n, stretch_factor=stretch_factor) for sc in scenes], dtype=object)
         law_batch = RodBatch(scenes[:1], n, None, device=device, stretch_factor=stretch_factor)
         self.table_cd, self.table_cl = law_batch.table_cd, law_batch.table_cl
+        self._cache = {}
 
     def __call__(self, idx, X, T, ref1, tang, mref, factor):
         """Forces ``(len(idx), copies, N, 4)`` at states ``X (len(idx), copies, N+1, 3)``, ``T``...
@@ -66,10 +67,24 @@ class _Forces:
         n = self.n
         m, c = X.shape[0], X.shape[1]
         rep = lambda a: np.repeat(a[:, None], c, axis=1)  # noqa: E731
-        state = state_arrays(X, T, rep(ref1), rep(tang), rep(mref), self.device)
-        coeffs = wp.array([self.coeffs[b] for b in idx for _ in range(c)], dtype=RodCoeffs, device=self.device)
-        lf = wp.array(np.repeat(factor, c), dtype=wp.float64, device=self.device)
-        energy = wp.zeros(m * c, dtype=wp.float64, device=self.device)
+        key = (tuple(idx), c)
+        if key not in self._cache:
+            # Device arrays for this subset and copy count, reused while the subset repeats (every
+            # Newton step of a batch whose rods are all still running).
+            if len(self._cache) > 8:
+                self._cache.clear()
+            state = state_arrays(X, T, rep(ref1), rep(tang), rep(mref), self.device)
+            coeffs = wp.array([self.coeffs[b] for b in idx for _ in range(c)], dtype=RodCoeffs, device=self.device)
+            lf = wp.zeros(m * c, dtype=wp.float64, device=self.device)
+            energy = wp.zeros(m * c, dtype=wp.float64, device=self.device)
+            self._cache[key] = (state, coeffs, lf, energy)
+        state, coeffs, lf, energy = self._cache[key]
+        state.x.assign(np.ascontiguousarray(X).reshape(-1, 3))
+        state.theta.assign(np.ascontiguousarray(T).reshape(-1))
+        state.ref1.assign(np.ascontiguousarray(rep(ref1)).reshape(-1, 3))
+        state.tang.assign(np.ascontiguousarray(rep(tang)).reshape(-1, 3))
+        state.mref.assign(np.ascontiguousarray(rep(mref)).reshape(-1))
+        lf.assign(np.repeat(np.asarray(factor, dtype=float), c))
         wp.launch(eval_forces_kernel, dim=m * c, device=self.device,
                   inputs=[n, coeffs, state, lf, self.table_cd, self.table_cl, 1, 1, energy])
         f = state.f.numpy().reshape(m, c, n + 1, 3)
@@ -98,22 +113,44 @@ def _colour_perturb(x, theta, eps_x, eps_t):
     return X, T
 
 
+_BAND_INDEX: dict[int, tuple[np.ndarray, ...]] = {}
+
+
+def _band_index(n):
+    """Where each coloured difference lands in the band: (target flat index, copy, unit, row)."""
+    if n not in _BAND_INDEX:
+        targets, copies, units_src, rows_src = [], [], [], []
+        units = np.arange(n)
+        width = DOF * n
+        for colour in range(COLOURS):
+            cols = units[units % COLOURS == colour]
+            for k in range(DOF):
+                for off in range(-UNIT_REACH, UNIT_REACH + 1):
+                    rows = cols + off
+                    ok = (rows >= 0) & (rows < n)
+                    for r in range(DOF):
+                        band_row = BAND + DOF * off + r - k
+                        targets.append(band_row * width + DOF * cols[ok] + k)
+                        copies.append(np.full(ok.sum(), colour * DOF + k))
+                        units_src.append(rows[ok])
+                        rows_src.append(np.full(ok.sum(), r))
+        _BAND_INDEX[n] = tuple(np.concatenate(a) for a in (targets, copies, units_src, rows_src))
+    return _BAND_INDEX[n]
+
+
 def _band(dF, eps_x, eps_t, n):
-    """``K = -dF/dq`` of one rod in ``scipy.linalg.solve_banded`` storage."""
-    ab = np.zeros((2 * BAND + 1, DOF * n))
-    units = np.arange(n)
-    for colour in range(COLOURS):
-        cols = units[units % COLOURS == colour]
-        for k in range(DOF):
-            # Central differences: the stiff stretching and stiff-axis entries are ~1e7 times the
-            # softest eigenvalue of K, so a forward difference's O(eps) error would rival it.
-            d = (dF[2 * (colour * DOF + k)] - dF[2 * (colour * DOF + k) + 1]) / (2.0 * (eps_x if k < 3 else eps_t))
-            for off in range(-UNIT_REACH, UNIT_REACH + 1):
-                rows = cols + off
-                ok = (rows >= 0) & (rows < n)
-                for r in range(DOF):
-                    ab[BAND + DOF * off + r - k, DOF * cols[ok] + k] = -d[rows[ok], r]
-    return ab
+    """``K = -dF/dq`` of one rod in ``scipy.linalg.solve_banded`` storage.
+
+    ``dF`` holds the + and - perturbations of each colour, shape (40, N, 4).
+    """
+    # Central differences: the stiff stretching and stiff-axis entries are ~1e7 times the
+    # softest eigenvalue of K, so a forward difference's O(eps) error would rival it.
+    eps = np.where(np.arange(COLOURS * DOF) % DOF < 3, eps_x, eps_t)
+    d = (dF[0::2] - dF[1::2]) / (2.0 * eps)[:, None, None]
+    target, copy, unit, row = _band_index(n)
+    ab = np.zeros((2 * BAND + 1) * DOF * n)
+    ab[target] = -d[copy, unit, row]
+    return ab.reshape(2 * BAND + 1, DOF * n)
 
 
 def _residual(F, norm):

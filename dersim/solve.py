@@ -24,6 +24,7 @@ from dersim.results import Result
 METHODS = ("dr", "newton", "bvp")
 COARSE_N = 16  # edges of the rod that FIRE relaxes first in the "newton" method
 COARSE_TOL = 1e-3  # residual FIRE stops at before Newton takes over
+WARM_ITER = 15  # Newton steps a warm start gets before the point starts again cold
 
 
 def _check(n, tol, method):
@@ -67,22 +68,33 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
     from dersim.rod import resample_state
 
     t0 = time.perf_counter()
+    results = [None] * len(scenes)
+    cold = list(range(len(scenes)))
     if initial is not None:
-        # A warm start (a sweep neighbour) is already close: Newton directly at N.
-        states = [resample_state(st.extra["dr_state"] if isinstance(st, Result) else st, sc, n)
-                  for st, sc in zip(initial, scenes)]
-        results = solve_newton(scenes, n, tol=tol, max_iter=max_iter, initial=states, device=device,
-                               progress=progress)
-        return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
-    n0 = min(n, COARSE_N)
-    coarse = relax_batch(scenes, n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device)
-    results = solve_newton(scenes, n0, tol=tol, max_iter=max_iter, initial=coarse, device=device)
-    level = n0
-    while level < n:
-        level = min(2 * level, n)
-        states = [resample_state(r.extra["dr_state"], sc, level) for r, sc in zip(results, scenes)]
-        results = solve_newton(scenes, level, tol=tol, max_iter=max_iter, initial=states, device=device,
-                               progress=progress if level == n else None)
+        # A warm start (a sweep neighbour) is usually close: Newton directly at N. Those it
+        # does not bring home start again cold.
+        warm = [k for k in cold if initial[k] is not None]
+        if warm:
+            states = [resample_state(initial[k].extra["dr_state"] if isinstance(initial[k], Result) else initial[k],
+                                     scenes[k], n) for k in warm]
+            for k, r in zip(warm, solve_newton([scenes[k] for k in warm], n, tol=tol,
+                                               max_iter=min(max_iter, WARM_ITER), initial=states, device=device)):
+                results[k] = r
+            cold = [k for k in cold if results[k] is None or not results[k].converged]
+    if cold:
+        sub = [scenes[k] for k in cold]
+        n0 = min(n, COARSE_N)
+        coarse = relax_batch(sub, n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device)
+        level_results = solve_newton(sub, n0, tol=tol, max_iter=max_iter, initial=coarse, device=device)
+        level = n0
+        while level < n:
+            level = min(2 * level, n)
+            states = [resample_state(r.extra["dr_state"], sc, level) for r, sc in zip(level_results, sub)]
+            level_results = solve_newton(sub, level, tol=tol, max_iter=max_iter, initial=states, device=device)
+        for k, r in zip(cold, level_results):
+            results[k] = r
+    if progress is not None:
+        progress(len(scenes), len(scenes))
     return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
 
 

@@ -1,0 +1,85 @@
+"""Sweeps: rows for every point, durable appends, and resuming after a kill."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from dersim.sweep import parse_range
+
+ARGS = ["sweep", "--case", "weightless-rod", "--twist-deg", "0:270:90", "--psi0-deg", "0,45,90", "--n", "12",
+        "--chunk-twists", "1", "--tol", "1e-7"]
+
+
+def _sweep(out, *extra, wait=True):
+    cmd = [sys.executable, "-m", "dersim.cli", *ARGS, "--out", str(out), *extra]
+    if wait:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=600)
+    return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def _rows(path):
+    with open(path) as fh:
+        return list(csv.DictReader(fh))
+
+
+def test_parse_range():
+    assert parse_range("0:720:30", "x") == [30.0 * k for k in range(25)]
+    assert parse_range("0,45,90", "x") == [0.0, 45.0, 90.0]
+    for bad in ["0:10:0", "5:1:1", "a:b:c", "1:2", "nan"]:
+        with pytest.raises(ValueError, match="x must be"):
+            parse_range(bad, "x")
+
+
+def test_sweep_kill_and_resume_equals_uninterrupted(tmp_path):
+    full = tmp_path / "full.csv"
+    out = _sweep(full)
+    assert out.returncode == 0, out.stderr
+    rows = _rows(full)
+    assert len(rows) == 12  # 4 twists x 3 incidences
+    assert all(r["converged"] == "True" for r in rows)
+    # A warm-started sweep point is the same equilibrium as a cold, direct solve of that point.
+    from dersim.params import get_case
+    from dersim.solve import solve
+    from dersim.sweep import SweepPoint, scene_for
+
+    direct = solve(scene_for(get_case("weightless-rod"), SweepPoint("weightless-rod", 90.0, 45.0, 30.0)), 12,
+                   method="newton", tol=1e-7)
+    row = next(r for r in rows if r["twist_deg"] == "90" and r["psi0_deg"] == "45")
+    assert float(row["Mbar"]) == pytest.approx(direct.root_bending_moment, rel=1e-6)
+
+    # Kill a second run part way (after its first chunk is on disk), then resume it.
+    part = tmp_path / "part.csv"
+    proc = _sweep(part, wait=False)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if part.exists() and len(part.read_text().splitlines()) >= 4:
+            break
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    kept = len(_rows(part))
+    assert 3 <= kept < 12  # interrupted with finished rows kept
+    out = _sweep(part)
+    assert out.returncode == 0, out.stderr
+    assert f"{kept} already in" in out.stdout
+    key = lambda r: (float(r["twist_deg"]), float(r["psi0_deg"]))  # noqa: E731
+    resumed = sorted(_rows(part), key=key)
+    assert len(resumed) == 12
+    assert resumed == sorted(rows, key=key)  # every field identical, residuals and iterations too
+
+
+def test_torn_last_line_is_dropped_on_resume(tmp_path):
+    out_path = tmp_path / "torn.csv"
+    assert _sweep(out_path).returncode == 0
+    data = out_path.read_bytes()
+    lines = data.splitlines(keepends=True)
+    out_path.write_bytes(b"".join(lines[:-1]) + lines[-1][: len(lines[-1]) // 2])  # a half-written row
+    out = _sweep(out_path)
+    assert out.returncode == 0, out.stderr
+    assert out_path.read_bytes().count(b"\n") == 13
+    assert "1 rows written" in out.stdout
