@@ -175,9 +175,13 @@ def resample_state(state: RodStateHost, scene: Scene, n: int) -> RodStateHost:
     # space-parallel frame of the new centreline.
     d1_old, _, _ = edge_frames(state)
     out = straight_state(scene, n)
-    out.x = x
     t = x[1:] - x[:-1]
     t /= np.linalg.norm(t, axis=1)[:, None]
+    # New edges that span an old vertex are chords, shorter than 1/n: rebuild the centreline from
+    # the edge directions at the exact rest length, or the stiff stretching penalty would start
+    # the solver far from equilibrium.
+    x = np.vstack([state.x[:1], state.x[:1] + np.cumsum(t / n, axis=0)])
+    out.x = x
     ref = np.empty((n, 3))
     prev_t = np.array([0.0, 0.0, 1.0])
     prev_a = scene.clamp_frame()[0]
@@ -215,6 +219,23 @@ def resample_state(state: RodStateHost, scene: Scene, n: int) -> RodStateHost:
     out.ref1 = ref
     out.tang = t
     out.mref = np.zeros(n)  # space-parallel frames: no reference twist
+    return out
+
+
+def rotate_state(state: RodStateHost, angle_deg: float) -> RodStateHost:
+    """The state turned rigidly by ``angle_deg`` about ``e_Z`` (the clamp axis).
+
+    A neighbour in incidence ``psi0`` turned by the change of ``psi0`` satisfies the new clamp
+    exactly and carries the same elastic state; only the loads that depend on direction (the
+    flow) differ, so it is the right warm start along a ``psi0`` sweep.
+    """
+    a = np.radians(angle_deg)
+    c, s = np.cos(a), np.sin(a)
+    R = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    out = state.copy()
+    out.x = state.x @ R.T
+    out.ref1 = state.ref1 @ R.T
+    out.tang = state.tang @ R.T
     return out
 
 
@@ -332,7 +353,7 @@ def edge_arclength(n: int) -> np.ndarray:
 
 __all__ = [
     "RodBatch", "RodCoeffs", "RodArrays", "RodStateHost", "rod_coeffs", "straight_state",
-    "resample_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
+    "resample_state", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
     "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "STRETCH_FACTOR",
 ]
 _ = math

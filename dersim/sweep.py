@@ -24,6 +24,7 @@ import numpy as np
 
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import Case, RodParams, Scene, check_finite
+from dersim.rod import rotate_state
 
 COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "n", "method", "Mbar", "D", "tip_x", "tip_y",
            "tip_z", "converged", "residual", "iterations", "reason"]
@@ -92,18 +93,19 @@ def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: 
     for k in range(depth):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
         scenes = [scene_for(case, p) for _, p in batch]
-        initial = [previous.get(key) for key, _ in batch]
+        # The neighbour in incidence, turned about e_Z onto the new clamp (rod.rotate_state).
+        initial = [None if key not in previous else
+                   rotate_state(previous[key][0].extra["dr_state"], p.psi0_deg - previous[key][1])
+                   for key, p in batch]
         if all(i is None for i in initial):
             initial = None
         elif any(i is None for i in initial):
             # Mixed warm and cold starts: cold ones start from a straight rod.
-            from dersim.rod import straight_state
-
-            initial = [i if i is not None else straight_state(sc, n) for i, sc in zip(initial, scenes)]
+            pass  # solve_batch starts the None entries cold
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device)
         for (key, p), r in zip(batch, results):
             if r.converged:
-                previous[key] = r  # warm-start the next incidence from a converged neighbour only
+                previous[key] = (r, p.psi0_deg)  # warm-start the next incidence from a converged neighbour only
             rows[p] = {
                 "case": case.name, "twist_deg": f"{p.twist_deg:g}", "psi0_deg": f"{p.psi0_deg:g}",
                 "cauchy": f"{p.cauchy:g}", "W": f"{case.W:g}", "n": str(n), "method": method,
