@@ -41,8 +41,11 @@ def vertex_strains(scene: Scene, state: RodStateHost):
     l[0] = 0.5 * h
     theta_p = np.concatenate([[0.0], state.theta[:-1]])
     m = state.theta - theta_p + state.mref
-    # The vertex frame halfway in angle between its edges' (elastic/bend.py).
-    c, s_ = np.cos(0.5 * m)[:, None], np.sin(0.5 * m)[:, None]
+    # The vertex frame: halfway in angle between its edges', the clamp frame at the clamp
+    # vertex (elastic/forces.py).
+    w = np.full(n, 0.5)
+    w[0] = 1.0
+    c, s_ = np.cos(w * m)[:, None], np.sin(w * m)[:, None]
     D1 = c * d1 - s_ * d2
     D2 = s_ * d1 + c * d2
     kx = np.einsum("ij,ij->i", kb, D1) / l

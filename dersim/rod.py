@@ -340,11 +340,13 @@ def voronoi_weights(n: int) -> np.ndarray:
 
 
 def vertex_arclength(n: int) -> np.ndarray:
-    """Where vertex ``i``'s curvature lives: ``s = h/4`` for the clamp vertex (midway between
-    the clamp and edge 0's midpoint), ``s_i = i h`` for the others."""
-    s = np.arange(n) / n
-    s[0] = 0.25 / n
-    return s
+    """Where vertex ``i``'s curvature lives: ``s_i = i h``, the clamp vertex at ``s = 0``.
+
+    The clamp vertex carries the root's reaction moment, so its curvature is ``m(0)/EI`` to
+    second order (measured against the BVP: at ``s = h/4``, where its turning angle is centred,
+    it would be a first-order sample; docs/convergence.md).
+    """
+    return np.arange(n) / n
 
 
 def edge_arclength(n: int) -> np.ndarray:

@@ -13,7 +13,9 @@ edge's directors. For a naturally twisted ribbon with ``lambda << 1`` that locks
 frames differ by the twist ``m`` per edge mix ``EIx sin^2(m/2)`` into the easy bending, so at
 ``tau0 = 360 deg``, ``lambda = 0.0022`` and N = 100 the easy stiffness comes out 45 % too high
 (measured: the tip of the terminal-moment ribbon moved by a factor 8 from N = 12 to N = 50).
-Here the vertex has its own directors, halfway in angle between the two edges'::
+Here the vertex has its own directors, halfway in angle between the two edges' (and at the
+clamp vertex, which lives at ``s = 0``, the clamp's own: ``m/2`` becomes ``m`` there, so that
+its stiffness is the root section's; measured, this makes the root curvature second order)::
 
     D1 = cos(m/2) d1_i - sin(m/2) d2_i,   D2 = sin(m/2) d1_i + cos(m/2) d2_i
     kappa_x = kb.D1,   kappa_y = kb.D2,   E_b = 1/(2 l) [EIx (kappa_x - l kx0)^2 + EIy (kappa_y - l ky0)^2]

@@ -102,25 +102,31 @@ def rod_elastic_forces(n: int, nb: int, eb: int, c: RodCoeffs, s: RodArrays):
             theta_p = s.theta[eb + i - 1]
         kb = curvature_binormal(a, b)
         m = s.theta[eb + i] - theta_p + s.mref[eb + i]
-        D1 = vertex_d1(s.d1[eb + i], s.d2[eb + i], m)
-        D2 = vertex_d2(s.d1[eb + i], s.d2[eb + i], m)
+        # The vertex frame is edge i's turned back by w m: halfway (w = 1/2) at an interior
+        # vertex, the clamp frame itself (w = 1) at the clamp vertex, which lives at s = 0.
+        w = wp.float64(0.5)
+        if i == 0:
+            w = wp.float64(1.0)
+        D1 = vertex_d1(s.d1[eb + i], s.d2[eb + i], wp.float64(2.0) * w * m)
+        D2 = vertex_d2(s.d1[eb + i], s.d2[eb + i], wp.float64(2.0) * w * m)
         energy = energy + bend_energy(kb, D1, D2, l, c.ei_x, c.ei_y, c.kx0, c.ky0)
         energy = energy + twist_energy(m, l, c.gj, c.tau0)
         u = bend_moment(kb, D1, D2, l, c.ei_x, c.ei_y, c.kx0, c.ky0)
-        db_dth = bend_dtheta(kb, D1, D2, l, c.ei_x, c.ei_y, c.kx0, c.ky0)
+        # gt = dE_b/d(angle of D): D turns with theta_i by (1 - w) and with theta_{i-1} by w.
+        gt = wp.float64(2.0) * bend_dtheta(kb, D1, D2, l, c.ei_x, c.ei_y, c.kx0, c.ky0)
         tq = twist_moment(m, l, c.gj, c.tau0)
-        # dE/dm at fixed edge angles: the twisting moment and the bending's -db_dth; it moves
-        # the nodes through the reference twist, d m_ref/da = kb/(2|a|), d m_ref/db = kb/(2|b|).
-        dm = tq - db_dth
+        # dE/dm at fixed edge angles: the twisting moment and the bending's -w gt; it moves the
+        # nodes through the reference twist, d m_ref/da = kb/(2|a|), d m_ref/db = kb/(2|b|).
+        dm = tq - w * gt
         ga = kb_dot_grad_a(a, b, kb, u) + kb * (dm / (wp.float64(2.0) * wp.length(a)))
         gb = kb_dot_grad_b(a, b, kb, u) + kb * (dm / (wp.float64(2.0) * wp.length(b)))
         # dE/dx_{i-1} = -ga, dE/dx_i = ga - gb, dE/dx_{i+1} = gb; forces are minus these.
         if i > 0:
             s.f[nb + i - 1] = s.f[nb + i - 1] + ga
-            s.q[eb + i - 1] = s.q[eb + i - 1] - (db_dth - tq)
+            s.q[eb + i - 1] = s.q[eb + i - 1] - (w * gt - tq)
         s.f[nb + i] = s.f[nb + i] + gb - ga
         s.f[nb + i + 1] = s.f[nb + i + 1] - gb
-        s.q[eb + i] = s.q[eb + i] - (db_dth + tq)
+        s.q[eb + i] = s.q[eb + i] - ((wp.float64(1.0) - w) * gt + tq)
     return energy
 
 
