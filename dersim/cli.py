@@ -69,6 +69,13 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.add_argument("--render", metavar="PNG", default=None, help="also draw the deformed rod off screen to PNG")
     solve.add_argument("--vtk", metavar="FILE", default=None, help="also write the centreline with its fields (.vtu/.vtp)")
+    compare = sub.add_parser("compare", help="solve a scene by the discrete rod and by the BVP; print the differences")
+    add_scene_arguments(compare)
+    compare.add_argument("--method", choices=["dr", "newton"], default="newton",
+                         help="the discrete rod's solver (default newton; dr gives the same equilibrium, slower)")
+    compare.add_argument("--n", type=_int_at_least("--n", 2), default=100, help="edges of the discrete rod (default 100)")
+    compare.add_argument("--tol", type=_finite("--tol"), default=1e-8, help="tolerance of both solves (default 1e-8)")
+    compare.add_argument("--json", action="store_true", help="print one JSON object")
     sweep = sub.add_parser("sweep", help="equilibria over twist x incidence (x flow speed) of a case, to CSV")
     sweep.add_argument("--case", required=True, help="a Table 2 case or Table 1 specimen")
     sweep.add_argument("--twist-deg", default="0:720:30", help="tau0 values, A:B:STEP or A,B,C (default 0:720:30)")
@@ -168,6 +175,48 @@ def cmd_solve(args) -> int:
     return 0 if result.converged else 1
 
 
+def cmd_compare(args) -> int:
+    import numpy as np
+
+    from dersim.bvp import solution_spline
+    from dersim.solve import solve
+
+    scene = scene_from_args(args)
+    if not 0.0 < args.tol < 1.0:
+        raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
+    rod = solve(scene, args.n, method=args.method, tol=args.tol)
+    ref = solve(scene, args.n, method="bvp", tol=args.tol)
+    out = {"rod": {"method": rod.method, "n": rod.n, "converged": rod.converged, "reason": rod.reason,
+                   "wall_time_s": rod.wall_time_s},
+           "bvp": {"converged": ref.converged, "reason": ref.reason, "mesh_nodes": ref.n, "wall_time_s": ref.wall_time_s}}
+    if ref.converged:
+        y = solution_spline(ref)(rod.s)
+        kt_ref = np.hypot(scene.rod.lam * np.einsum("ij,ij->j", y[15:18], y[3:6]),
+                          np.einsum("ij,ij->j", y[15:18], y[6:9]))
+        out["differences"] = {
+            "root_bending_moment": [rod.root_bending_moment, ref.root_bending_moment,
+                                    rod.root_bending_moment - ref.root_bending_moment],
+            "drag": [rod.drag, ref.drag, rod.drag - ref.drag],
+            "tip": [rod.tip.tolist(), ref.tip.tolist(), float(np.linalg.norm(rod.tip - ref.tip))],
+            "kappa_t_max_abs": float(np.max(np.abs(rod.kappa_t - kt_ref))),
+        }
+    if args.json:
+        print(json.dumps(out))
+    else:
+        print(f"rod ({rod.method}, N = {rod.n}): {'converged' if rod.converged else 'NOT converged'}, {rod.wall_time_s:.3f} s")
+        print(f"bvp ({ref.n} mesh nodes): {'converged' if ref.converged else 'NOT converged: ' + ref.reason}, "
+              f"{ref.wall_time_s:.3f} s")
+        if "differences" in out:
+            d = out["differences"]
+            print(f"{'':22s}{'rod':>16s}{'bvp':>16s}{'difference':>14s}")
+            for key in ("root_bending_moment", "drag"):
+                a, b, c = d[key]
+                print(f"{key:22s}{a:16.8f}{b:16.8f}{c:14.2e}")
+            print(f"{'tip':22s} |r - r_bvp| = {d['tip'][2]:.2e}")
+            print(f"{'k_t(s)':22s} max |k_t - k_t,bvp| = {d['kappa_t_max_abs']:.2e}")
+    return 0 if rod.converged and ref.converged else 1
+
+
 def cmd_sweep(args) -> int:
     from tqdm import tqdm
 
@@ -202,7 +251,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"solve": cmd_solve, "sweep": cmd_sweep}[args.command](args)
+        return {"solve": cmd_solve, "compare": cmd_compare, "sweep": cmd_sweep}[args.command](args)
     except ValueError as exc:
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 2

@@ -29,15 +29,32 @@ def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE
     if kmax <= 0.0:
         return np.zeros(0)
     threshold = prominence * kmax
-    peaks = list(find_peaks(k, prominence=threshold)[0])
-    # An end is a node when k_t falls away from it by more than the threshold before rising
-    # above it again (a one-sided prominence; scipy's peaks never include the ends).
-    for end, inward in ((0, k), (k.size - 1, k[::-1])):
-        higher = np.nonzero(inward > inward[0])[0]
-        stretch = inward[: higher[0]] if higher.size else inward
-        if inward[1] < inward[0] and inward[0] - stretch.min() > threshold:
-            peaks.append(end)
-    return s[np.sort(np.array(peaks, dtype=int))]
+    # Candidates: interior local maxima, and an end that k_t falls away from.
+    candidates = [i for i in range(1, k.size - 1) if k[i] > k[i - 1] and k[i] >= k[i + 1]]
+    if k[0] > k[1]:
+        candidates.insert(0, 0)
+    if k[-1] > k[-2]:
+        candidates.append(k.size - 1)
+    peaks = [i for i in candidates if _prominence(k, i) > threshold]
+    return s[np.array(peaks, dtype=int)]
+
+
+def _prominence(k: np.ndarray, i: int) -> float:
+    """How far ``k_t`` must fall from ``k[i]`` before rising above it again.
+
+    Each side is followed to the first higher value; a side that reaches the end of the rod
+    first does not bound the peak (the end is no lower ground to measure against), so a peak
+    beside the free end counts by its inward side. A global maximum counts by its larger drop.
+    """
+    drops, bounded = [], []
+    for side in (k[:i][::-1], k[i + 1:]):
+        higher = np.nonzero(side > k[i])[0]
+        seg = side[: higher[0]] if higher.size else side
+        drops.append(k[i] - seg.min() if seg.size else 0.0)
+        bounded.append(bool(higher.size))
+    if any(bounded):
+        return min(d for d, b in zip(drops, bounded) if b)
+    return max(drops)
 
 
 def bending_moment(root_moment: np.ndarray, clamp_frame: np.ndarray) -> float:
@@ -118,9 +135,11 @@ class Result:
     extra: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
-        """JSON-ready: arrays become lists."""
+        """JSON-ready: arrays become lists (``extra``, the solvers' internal state, is left out)."""
         out = {}
         for name in self.__dataclass_fields__:
+            if name == "extra":
+                continue
             value = getattr(self, name)
             if isinstance(value, np.ndarray):
                 value = value.tolist()
