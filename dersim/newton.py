@@ -338,3 +338,59 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
 
 
 __all__ = ["solve_newton"]
+
+
+def stiffness_band(scenes, states, n, *, device=None, stretch_factor=STRETCH_FACTOR, load_factor=None):
+    """``K = -dF/dq`` of each rod at its state, in ``solve_banded`` storage, shape (B, 23, 4N).
+
+    ``states`` are ``RodStateHost``; their frames are first carried to their centrelines.
+    """
+    scenes = list(scenes)
+    forces = _Forces(scenes, n, device, stretch_factor)
+    h = 1.0 / n
+    eps_x, eps_t = 1e-5 * h, 1e-5
+    x = np.stack([st.x for st in states])
+    theta = np.stack([st.theta for st in states])
+    ref1 = np.stack([st.ref1 for st in states])
+    tang = np.stack([st.tang for st in states])
+    mref = np.stack([st.mref for st in states])
+    idx = np.arange(len(scenes))
+    factor = np.ones(len(scenes)) if load_factor is None else np.asarray(load_factor, dtype=float)
+    _, (ref1, tang, mref) = forces(idx, x[:, None], theta[:, None], ref1, tang, mref, factor)
+    X, T = _colour_perturb(x, theta, eps_x, eps_t)
+    F, _ = forces(idx, X, T, ref1, tang, mref, factor)
+    dF = F[:, 1:] - F[:, :1]
+    return np.stack([_band(dF[b], eps_x, eps_t, n) for b in range(len(scenes))])
+
+
+def band_to_sparse(ab, n):
+    """The banded ``K`` as a scipy CSC matrix."""
+    from scipy.sparse import diags
+
+    size = DOF * n
+    offsets = np.arange(BAND, -BAND - 1, -1)
+    data = []
+    for row, off in zip(ab, offsets):
+        # Storage row r holds K[i, j] at column j with i = j + (BAND - r).
+        data.append(row[max(0, off):size + min(0, off)] if off >= 0 else row[: size + off])
+    return diags(data, offsets, shape=(size, size), format="csc")
+
+
+def lowest_stiffness(result: Result, scene, *, device=None, k=3):
+    """The eigenvalues of ``K`` nearest zero and the real eigenvector of the lowest one.
+
+    The equilibrium is statically stable (to divergence) when every real eigenvalue of ``K`` is
+    positive; a negative one is a direction in which the loads outgrow the stiffness, such as
+    the bent shape of an upright rod past its buckling weight (physics.md section 8).
+    """
+    from scipy.sparse.linalg import eigs
+
+    st = result.extra["dr_state"]
+    n = st.n
+    ab = stiffness_band([scene], [st], n, device=device)[0]
+    K = band_to_sparse(ab, n)
+    # Scale so that eigenvalues are comparable across N: K's entries grow like N^3.
+    vals, vecs = eigs(K, k=min(k, DOF * n - 2), sigma=0.0)
+    order = np.argsort(vals.real)
+    vals, vecs = vals[order], vecs[:, order]
+    return vals, np.real(vecs[:, 0]).reshape(n, DOF)

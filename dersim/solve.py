@@ -17,6 +17,8 @@ from __future__ import annotations
 
 import time
 
+import numpy as np
+
 from dersim.params import Scene, check_finite
 from dersim.relax import RelaxOptions, relax_batch
 from dersim.results import Result
@@ -25,6 +27,7 @@ METHODS = ("dr", "newton", "bvp")
 COARSE_N = 16  # edges of the rod that FIRE relaxes first in the "newton" method
 COARSE_TOL = 1e-3  # residual FIRE stops at before Newton takes over
 WARM_ITER = 15  # Newton steps a warm start gets before the point starts again cold
+STABILITY_KICK = 0.02  # largest nodal displacement of the step along an unstable mode (L = 1)
 
 
 def _check(n, tol, method):
@@ -38,8 +41,62 @@ def _check(n, tol, method):
 
 
 def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
-                continuation: int = 1, initial=None, device=None, progress=None) -> list[Result]:
+                continuation: int = 1, initial=None, device=None, progress=None,
+                check_stability: bool = True) -> list[Result]:
     """Equilibria of several scenes; see ``solve``."""
+    results = _solve_batch(scenes, n, method=method, tol=tol, max_iter=max_iter, continuation=continuation,
+                           initial=initial, device=device, progress=progress)
+    if check_stability and method != "bvp":
+        results = [_stabilise(sc, r, n, method=method, tol=tol, max_iter=max_iter, device=device)
+                   for sc, r in zip(scenes, results)]
+    return results
+
+
+def _stabilise(scene, result, n, *, method, tol, max_iter, device):
+    """Report whether ``result`` is stable; if it is not, relax from it along its unstable mode.
+
+    An equilibrium reached from a symmetric start can be unstable (the straight upright rod past
+    its buckling weight: physics.md section 8). Damped motion from a small step along the mode
+    of the negative stiffness eigenvalue settles on a stable state, which replaces it; the
+    result says so in ``reason`` and keeps the unstable one's eigenvalue in ``extra``.
+    """
+    from dersim.newton import lowest_stiffness
+
+    if not result.converged:
+        return result
+    vals, mode = lowest_stiffness(result, scene, device=device)
+    lowest = float(vals[0].real)
+    result.extra["lowest_stiffness_eigenvalue"] = lowest
+    result.extra["stable"] = lowest > 0.0
+    if lowest > 0.0:
+        return result
+    st = result.extra["dr_state"].copy()
+    dx = mode[:, :3]
+    scale = STABILITY_KICK / max(np.max(np.abs(dx)), 1e-300)
+    st.x[1:] += scale * dx
+    st.theta += scale * mode[:, 3]
+    from dersim.rod import resample_state
+
+    st = resample_state(st, scene, n)  # restores exact edge lengths after the kick
+    # Damped motion all the way: Newton from a loose state could fall back onto the saddle.
+    again = relax_batch([scene], n, options=RelaxOptions(tol=tol), initial=[st], device=device)[0]
+    if not again.converged:
+        result.reason += (f"; UNSTABLE (lowest stiffness eigenvalue {lowest:.3g}) and the relaxation from its "
+                          f"unstable mode did not converge: {again.reason}")
+        return result
+    vals2, _ = lowest_stiffness(again, scene, device=device)
+    again.extra["lowest_stiffness_eigenvalue"] = float(vals2[0].real)
+    again.extra["stable"] = bool(vals2[0].real > 0.0)
+    again.extra["unstable_equilibrium"] = {"lowest_stiffness_eigenvalue": lowest, "tip": result.tip.tolist(),
+                                           "root_bending_moment": result.root_bending_moment}
+    again.reason += (f"; the first equilibrium found was unstable (lowest stiffness eigenvalue {lowest:.3g}), "
+                     f"this one was relaxed from it along its unstable mode")
+    again.iterations += result.iterations
+    again.wall_time_s += result.wall_time_s
+    return again
+
+
+def _solve_batch(scenes, n, *, method, tol, max_iter, continuation, initial, device, progress):
     _check(n, tol, method)
     scenes = list(scenes)
     for sc in scenes:
@@ -119,7 +176,7 @@ def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
 
 
 def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
-          continuation: int = 1, initial=None, device=None) -> Result:
+          continuation: int = 1, initial=None, device=None, check_stability: bool = True) -> Result:
     """The static equilibrium of ``scene``.
 
     Parameters
@@ -140,9 +197,14 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         A warm start.
     device : str, optional
         Warp device.
+    check_stability : bool
+        Compute the eigenvalues of the discrete stiffness nearest zero (``extra["stable"]``,
+        ``extra["lowest_stiffness_eigenvalue"]``); an unstable equilibrium is replaced by the
+        stable one that damped motion reaches from it along its unstable mode.
     """
     return solve_batch([scene], n, method=method, tol=tol, max_iter=max_iter, continuation=continuation,
-                       initial=None if initial is None else [initial], device=device)[0]
+                       initial=None if initial is None else [initial], device=device,
+                       check_stability=check_stability)[0]
 
 
 __all__ = ["solve", "solve_batch", "METHODS"]
