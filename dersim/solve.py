@@ -27,6 +27,7 @@ METHODS = ("dr", "newton", "bvp")
 COARSE_N = 16  # edges of the rod that FIRE relaxes first in the "newton" method
 COARSE_TOL = 1e-3  # residual FIRE stops at before Newton takes over
 WARM_ITER = 15  # Newton steps a warm start gets before the point starts again cold
+NEUTRAL = 1e-6  # relative size below which a stiffness eigenvalue counts as zero
 STABILITY_KICK = 0.02  # largest nodal displacement of the step along an unstable mode (L = 1)
 
 
@@ -67,8 +68,8 @@ def _stabilise(scene, result, n, *, method, tol, max_iter, device):
     vals, mode = lowest_stiffness(result, scene, device=device)
     lowest = float(vals[0].real)
     result.extra["lowest_stiffness_eigenvalue"] = lowest
-    result.extra["stable"] = lowest > 0.0
-    if lowest > 0.0:
+    result.extra["stable"] = _is_stable(vals)
+    if result.extra["stable"]:
         return result
     st = result.extra["dr_state"].copy()
     dx = mode[:, :3]
@@ -86,7 +87,7 @@ def _stabilise(scene, result, n, *, method, tol, max_iter, device):
         return result
     vals2, _ = lowest_stiffness(again, scene, device=device)
     again.extra["lowest_stiffness_eigenvalue"] = float(vals2[0].real)
-    again.extra["stable"] = bool(vals2[0].real > 0.0)
+    again.extra["stable"] = _is_stable(vals2)
     again.extra["unstable_equilibrium"] = {"lowest_stiffness_eigenvalue": lowest, "tip": result.tip.tolist(),
                                            "root_bending_moment": result.root_bending_moment}
     again.reason += (f"; the first equilibrium found was unstable (lowest stiffness eigenvalue {lowest:.3g}), "
@@ -94,6 +95,13 @@ def _stabilise(scene, result, n, *, method, tol, max_iter, device):
     again.iterations += result.iterations
     again.wall_time_s += result.wall_time_s
     return again
+
+
+def _is_stable(vals) -> bool:
+    """No eigenvalue of K clearly negative. A neutral mode (an isotropic rod's buckled shape
+    can turn about e_Z freely) sits at zero within the Jacobian's finite-difference error, so
+    "clearly" is below -1e-6 of the largest of the eigenvalues nearest zero."""
+    return bool(vals[0].real > -NEUTRAL * np.max(np.abs(vals)))
 
 
 def _solve_batch(scenes, n, *, method, tol, max_iter, continuation, initial, device, progress):
