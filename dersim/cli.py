@@ -59,6 +59,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="dr: dynamic relaxation (FIRE) of the discrete rod; newton: the same rod solved "
                             "coarse to fine by Newton (much faster); bvp: the continuum reference (default dr)")
     solve.add_argument("--n", type=_int_at_least("--n", 2), default=50, help="edges of the discrete rod (default 50)")
+    solve.add_argument("--accuracy", type=_finite("--accuracy"), default=None,
+                       help="relative error wanted in Mbar and D, in [1e-7, 1): picks N (Richardson estimate "
+                            "from two resolutions) and the tolerance; overrides --n and --tol")
     solve.add_argument("--tol", type=_finite("--tol"), default=1e-6,
                        help="residual tolerance of the relaxation, in (0, 1) (default 1e-6)")
     solve.add_argument("--max-iter", type=_int_at_least("--max-iter", 1), default=None,
@@ -158,8 +161,15 @@ def cmd_solve(args) -> int:
     from dersim.solve import solve
 
     scene = scene_from_args(args)
-    result = solve(scene, args.n, method=args.method, tol=args.tol, max_iter=args.max_iter,
-                   continuation=args.continuation, device=args.device)
+    if args.accuracy is not None:
+        from dersim.solve import solve_to_accuracy
+
+        if args.method == "bvp":
+            raise ValueError("--accuracy applies to the discrete rod (--method dr or newton), not to --method bvp")
+        result = solve_to_accuracy(scene, args.accuracy, method=args.method, device=args.device)
+    else:
+        result = solve(scene, args.n, method=args.method, tol=args.tol, max_iter=args.max_iter,
+                       continuation=args.continuation, device=args.device)
     _print_result(result, args.json)
     if args.render:
         from dersim.render import render_result

@@ -215,4 +215,70 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
                        check_stability=check_stability)[0]
 
 
-__all__ = ["solve", "solve_batch", "METHODS"]
+ACCURACY_N0 = 24  # the first pair of resolutions is (N0, 2 N0)
+ACCURACY_MARGIN = 2.0  # the estimate must be below accuracy / MARGIN: it is itself only ~30 % accurate
+ACCURACY_SAFETY = 1.2  # the next resolution aims 1.2^2 below that
+
+
+def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "newton", n_max: int = 800,
+                      device=None) -> Result:
+    """The discrete rod at the least N whose root moment and drag meet ``accuracy`` (relative).
+
+    The error is estimated by Richardson's comparison of two resolutions: the rod converges at
+    second order (docs/convergence.md), so ``e(N) ~ |q(N) - q(N')| / ((N/N')^2 - 1)`` for
+    ``q = Mbar, D``. Starting from ``(24, 48)``, N is raised to ``1.2 N sqrt(2 e / accuracy)`` until the
+    estimate for the last pair is below ``accuracy / 2`` (the estimate is itself rough on coarse
+    rods). The tolerance of each solve is ``accuracy / 100``, far
+    below the error it has to resolve. The result reports ``extra["error_estimate"]`` (the larger
+    of the two relative estimates) and the resolutions tried.
+    """
+    accuracy = check_finite("accuracy", accuracy)
+    if not 1e-7 <= accuracy < 1.0:
+        raise ValueError(f"accuracy must be in [1e-7, 1), got {accuracy!r}")
+    tol = min(1e-6, accuracy / 100.0)
+    n_prev = ACCURACY_N0
+    prev = solve(scene, n_prev, method=method, tol=tol, device=device, check_stability=False)
+    n = 2 * n_prev
+    tried = [n_prev]
+    while True:
+        cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False)
+        if not cur.converged and prev.converged:
+            # Start again from the coarser equilibrium, interpolated.
+            cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False, initial=prev)
+        tried.append(n)
+        if not (cur.converged and prev.converged):
+            cur.extra["error_estimate"] = float("nan")
+            cur.extra["resolutions"] = tried
+            cur.reason += "; accuracy not established (a solve on the way did not converge)"
+            cur.converged = False
+            return cur
+        ratio = (n / n_prev) ** 2
+        est = max(_rel(cur.root_bending_moment, prev.root_bending_moment), _rel(cur.drag, prev.drag)) / (ratio - 1)
+        if est <= accuracy / ACCURACY_MARGIN or n >= n_max:
+            break
+        n_next = int(np.ceil(n * np.sqrt(est * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY))
+        n_prev, prev = n, cur
+        n = min(max(n_next, n + 2), n_max)
+    cur.extra["error_estimate"] = float(est)
+    cur.extra["resolutions"] = tried
+    if est > accuracy / ACCURACY_MARGIN:
+        cur.converged = False
+        cur.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
+    return _restabilise(scene, cur, n, method, tol, device)
+
+
+def _restabilise(scene, result, n, method, tol, device):
+    """The stability report for the final resolution of ``solve_to_accuracy``."""
+    out = _stabilise(scene, result, n, method=method, tol=tol, max_iter=None, device=device)
+    for key in ("error_estimate", "resolutions"):
+        if key in result.extra:
+            out.extra[key] = result.extra[key]
+    return out
+
+
+def _rel(a, b):
+    scale = max(abs(a), abs(b))
+    return abs(a - b) / scale if scale > 0 else 0.0
+
+
+__all__ = ["solve", "solve_batch", "solve_to_accuracy", "METHODS"]
