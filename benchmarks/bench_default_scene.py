@@ -1,4 +1,5 @@
-"""Wall time and iterations of the default scene (upright chiral ribbon in wind) at N = 50, 100, 200.
+"""Wall time and iterations of the default scene (upright chiral ribbon in wind) at N = 50, 100, 200,
+relaxed by FIRE (``dr``) and solved coarse to fine by Newton (``newton``).
 
 Run: ``.venv/bin/python benchmarks/bench_default_scene.py``. Prints a markdown table and writes it
 to ``docs/benchmarks-default.md`` (with the machine it ran on). Each solve is capped at
@@ -19,6 +20,7 @@ from dersim.cli import DEFAULTS
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import RodParams, Scene
 from dersim.relax import RelaxOptions, relax
+from dersim.solve import solve
 
 MAX_ITER = 2_000_000
 TOL = 1e-6
@@ -34,23 +36,27 @@ def main(ns=(50, 100, 200)) -> str:
     wp.init()
     scene = default_scene()
     relax(scene, 4, options=RelaxOptions(tol=1e-3))  # compile the kernels outside the timings
+    solve(scene, 16, method="newton", tol=1e-3)
     rows = []
     for n in ns:
-        t0 = time.perf_counter()
-        r = relax(scene, n, options=RelaxOptions(tol=TOL, max_iter=MAX_ITER))
-        wall = time.perf_counter() - t0
-        rows.append(f"| {n} | {wall:.2f} | {r.iterations} | {'yes' if r.converged else 'no'} | {r.residual:.1e} | "
-                    f"{r.root_bending_moment:.5f} | {r.drag:.5f} | {1e9 * wall / max(r.iterations, 1) / n:.0f} |")
-        print(rows[-1], flush=True)
+        for method in ("dr", "newton"):
+            t0 = time.perf_counter()
+            r = solve(scene, n, method=method, tol=TOL, max_iter=MAX_ITER if method == "dr" else None)
+            wall = time.perf_counter() - t0
+            rows.append(f"| {n} | {method} | {wall:.2f} | {r.iterations} | {'yes' if r.converged else 'no'} | "
+                        f"{r.residual:.1e} | {r.root_bending_moment:.6f} | {r.drag:.6f} |")
+            print(rows[-1], flush=True)
     machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, warp {wp.__version__}"
     text = "\n".join([
         "# Default scene: relaxation cost against N",
         "",
         "Upright chiral ribbon in wind: lambda = 0.0022, eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30.",
-        f"Explicit dynamic relaxation (FIRE), tol = {TOL:g}, cap {MAX_ITER} steps. Machine: {machine}.",
+        f"`dr`: explicit dynamic relaxation (FIRE), tol = {TOL:g}, cap {MAX_ITER} steps; iterations are "
+        "pseudo-time steps. `newton`: FIRE on 16 edges to 1e-3, then Newton at N = 16, 32, ... N; iterations "
+        f"are the Newton steps at the final N. Machine: {machine}.",
         "Written by `benchmarks/bench_default_scene.py`.",
         "",
-        "| N | wall [s] | iterations | converged | residual | Mbar | D | ns per node-step |",
+        "| N | method | wall [s] | iterations | converged | residual | Mbar | D |",
         "|---|---|---|---|---|---|---|---|",
         *rows,
         "",

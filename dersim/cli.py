@@ -79,6 +79,14 @@ def build_parser() -> argparse.ArgumentParser:
     compare.add_argument("--n", type=_int_at_least("--n", 2), default=100, help="edges of the discrete rod (default 100)")
     compare.add_argument("--tol", type=_finite("--tol"), default=1e-8, help="tolerance of both solves (default 1e-8)")
     compare.add_argument("--json", action="store_true", help="print one JSON object")
+    buck = sub.add_parser("buckling", help="self-weight buckling load |W_cr| of an upright rod, L_r and the mode")
+    buck.add_argument("--lam", type=_finite("--lam"), default=0.0022, help="lambda = (EI)_y/(EI)_x > 0 (default 0.0022)")
+    buck.add_argument("--eta", type=_finite("--eta"), default=0.675, help="eta = (EI)_y/GJ > 0 (default 0.675)")
+    buck.add_argument("--twist-deg", type=_finite("--twist-deg"), default=0.0, help="intrinsic twist tau0, degrees (default 0)")
+    buck.add_argument("--psi0-deg", type=_finite("--psi0-deg"), default=0.0, help="root incidence psi0, degrees (default 0)")
+    buck.add_argument("--section", choices=["ribbon", "circular"], default="ribbon", help="cross-section (default ribbon)")
+    buck.add_argument("--n", type=_int_at_least("--n", 4), default=100, help="edges of the discrete rod (default 100)")
+    buck.add_argument("--json", action="store_true", help="print one JSON object")
     sweep = sub.add_parser("sweep", help="equilibria over twist x incidence (x flow speed) of a case, to CSV")
     sweep.add_argument("--case", required=True, help="a Table 2 case or Table 1 specimen")
     sweep.add_argument("--twist-deg", default="0:720:30", help="tau0 values, A:B:STEP or A,B,C (default 0:720:30)")
@@ -227,6 +235,19 @@ def cmd_compare(args) -> int:
     return 0 if rod.converged and ref.converged else 1
 
 
+def cmd_buckling(args) -> int:
+    from dersim.buckling import critical_weight
+    from dersim.params import RodParams
+
+    rod = RodParams(lam=args.lam, eta=args.eta, twist_deg=args.twist_deg, section=args.section)
+    result = critical_weight(rod, args.n, psi0_deg=args.psi0_deg)
+    if args.json:
+        print(json.dumps(result.to_dict()))
+    else:
+        print(result.summary())
+    return 0 if result.converged else 1
+
+
 def cmd_sweep(args) -> int:
     from tqdm import tqdm
 
@@ -261,7 +282,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"solve": cmd_solve, "compare": cmd_compare, "sweep": cmd_sweep}[args.command](args)
+        return {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep}[args.command](args)
     except ValueError as exc:
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 2
