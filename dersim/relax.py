@@ -46,7 +46,7 @@ DIVERGED = 3
 REASONS = {
     CONVERGED: "residual below tolerance",
     MAX_ITER: "iteration cap reached before the residual fell below tolerance",
-    DIVERGED: "non-finite state (diverged)",
+    DIVERGED: "diverged (non-finite state, or a node beyond 4 rod lengths)",
 }
 
 
@@ -201,9 +201,11 @@ def relax_kernel(
         power = wp.float64(0.0)
         vv = wp.float64(0.0)
         ff = wp.float64(0.0)
+        reach = wp.float64(0.0)
         for i in range(1, n + 1):
             fi = s.f[nb + i]
             vi = s.v[nb + i]
+            reach = wp.max(reach, wp.length(s.x[nb + i]))
             w = wp.float64(1.0)
             if i == n:
                 w = wp.float64(0.5)
@@ -219,7 +221,9 @@ def relax_kernel(
             power = power + qj * oj
             vv = vv + ij * oj * oj
             ff = ff + qj * qj / ij
-        if not wp.isfinite(res):
+        # A rod of length 1 cannot reach beyond ~1 from its clamp; far beyond, the motion has
+        # blown up (an unstable step) even if the numbers are still finite.
+        if not wp.isfinite(res) or reach > wp.float64(4.0):
             status = 3
             break
         if res < tol:
@@ -334,10 +338,17 @@ def _fire_params(opts: RelaxOptions) -> FireParams:
     return fp
 
 
+RECOVERY_TRIES = 2  # restarts of a diverged rod, each with half the step and twice the load stages
+
+
 def relax_batch(
     scenes, n: int, *, options: RelaxOptions | None = None, initial=None, device=None, progress=None,
 ) -> list[Result]:
     """Relax a batch of scenes, all with ``n`` edges, in shared launches.
+
+    A rod whose state turns non-finite is restarted from its initial state with half the largest
+    pseudo-time step and twice the continuation stages, up to twice, before its divergence is
+    reported; a recovered result says so in its ``reason``.
 
     Parameters
     ----------
@@ -356,6 +367,31 @@ def relax_batch(
     -------
     list of Result, in the order of ``scenes``.
     """
+    from dataclasses import replace
+
+    opts = options or RelaxOptions()
+    scenes = list(scenes)
+    results = _relax_once(scenes, n, options=opts, initial=initial, device=device, progress=progress)
+    for attempt in range(1, RECOVERY_TRIES + 1):
+        bad = [k for k, r in enumerate(results) if r.extra.get("status") == DIVERGED]
+        if not bad:
+            break
+        retry = replace(opts, dt_max=opts.dt_max / 2**attempt, dt0=min(opts.dt0, opts.dt_max / 2**attempt),
+                        continuation=opts.continuation * 2**attempt)
+        again = _relax_once([scenes[k] for k in bad], n, options=retry,
+                            initial=None if initial is None else [initial[k] for k in bad], device=device)
+        for k, r in zip(bad, again):
+            r.reason += (f" (after divergence, restarted with dt_max = {retry.dt_max:g} and "
+                         f"{retry.continuation} load stages)")
+            r.iterations += results[k].iterations
+            results[k] = r
+    return results
+
+
+def _relax_once(
+    scenes, n: int, *, options: RelaxOptions | None = None, initial=None, device=None, progress=None,
+) -> list[Result]:
+    """One relaxation of the batch; ``relax_batch`` adds the recovery from divergence."""
     opts = options or RelaxOptions()
     scenes = list(scenes)
     if not scenes:
@@ -409,7 +445,7 @@ def relax_batch(
         results.append(make_result(
             scene, hosts[b], method="dr", converged=code == CONVERGED, reason=reason,
             iterations=int(iters[b]), residual=float(resid[b]), wall_time_s=wall / count,
-            extra={"dr_state": hosts[b], "tol": opts.tol},
+            extra={"dr_state": hosts[b], "tol": opts.tol, "status": code},
         ))
     return results
 

@@ -59,3 +59,22 @@ def test_bad_input_is_one_line_and_exit_2(args, word):
     lines = [line for line in out.stderr.splitlines() if line.strip() and "CUDA" not in line]
     assert len(lines) == 1 and word in lines[0], out.stderr
     assert "Traceback" not in out.stderr
+
+
+def test_buckling_command():
+    # Greenhill: the untwisted upright rod buckles at |W| = 7.837 (physics.md section 9).
+    out = run("buckling", "--lam", "0.16", "--eta", "1.25", "--twist-deg", "0", "--n", "60", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["converged"] is True
+    assert data["W_cr"] == pytest.approx(7.8373, rel=2e-3)
+    assert data["L_r"] == pytest.approx(1.0, abs=1e-12)  # relative to itself untwisted
+
+
+def test_compare_command():
+    out = run("compare", "--case", "weightless-rod", "--n", "40", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    m_rod, m_bvp, diff = data["differences"]["root_bending_moment"]
+    # Second order: the N = 40 rod is within ~1e-3 of the continuum (docs/convergence.md).
+    assert abs(diff) < 2e-3 * m_bvp

@@ -108,3 +108,13 @@ def test_newton_and_relaxation_reach_the_same_discrete_equilibrium():
     assert b.root_bending_moment == pytest.approx(a.root_bending_moment, rel=1e-6)
     assert b.drag == pytest.approx(a.drag, rel=1e-6)
     assert np.max(np.abs(a.positions - b.positions)) < 1e-6
+
+
+def test_divergence_is_detected_and_recovered():
+    # A pseudo-time step 40 times the stable one blows the relaxation up; the solver must see
+    # it (a node far beyond the rod's reach) and restart with a smaller step, not report junk.
+    scene = Scene(RodParams(lam=1.0, eta=1.0), loads=(LoadTipForce((1.0, 0.0, 0.0)),))
+    r = relax(scene, 20, options=RelaxOptions(tol=1e-7, dt_max=40.0, dt0=40.0))
+    assert r.converged and "after divergence" in r.reason
+    x, z = planar_cantilever(lambda s, th: -np.cos(th))
+    assert r.tip[0] == pytest.approx(x, rel=5e-3)
