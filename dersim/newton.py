@@ -45,6 +45,9 @@ MIN_INCREMENT = 1.0 / 1024
 # exact to round-off; the residual then sits at the float64 floor of the force sums, which grows
 # like eps (EI)_x N^4 (about 4e-6 of the load per node for a lambda = 0.0022 ribbon at N = 100).
 STEP_TOL = 1e-11
+# Where no step length lowers the residual any more, a full correction below this (in edge
+# lengths) is taken as the round-off floor rather than a failure.
+FLOOR_STEP = 1e-8
 
 
 class _Forces:
@@ -177,7 +180,7 @@ def _apply(x, theta, dq, alpha, h):
 
 
 def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None,
-                 stretch_factor=STRETCH_FACTOR, progress=None) -> list[Result]:
+                 stretch_factor=STRETCH_FACTOR, progress=None, max_turn=MAX_EDGE_TURN) -> list[Result]:
     """Static equilibria of the discrete rods of ``scenes`` by damped Newton with load ramping.
 
     Parameters
@@ -192,6 +195,10 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
         Cap on Newton steps per rod, over all load stages.
     initial : sequence of (RodStateHost or Result or None), optional
         Starting states (a neighbour's equilibrium in a sweep).
+    max_turn : float
+        Largest change of an edge vector per step, in edge lengths (a trust region): small when
+        the start is known to be close, so that round-off in the forces of a fine, stiff rod
+        cannot walk the iteration away to another state.
 
     Returns
     -------
@@ -226,6 +233,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
     stage_iter = np.zeros(B, dtype=int)
     iters = np.zeros(B, dtype=int)
     mu = np.zeros(B)
+    newton_size = np.full(B, np.inf)  # size of the last undamped Newton correction, in edge lengths
     res = np.full(B, np.inf)
     merit = np.full(B, np.inf)
     status = np.zeros(B, dtype=int)  # 0 running, 1 converged, 2 failed
@@ -283,25 +291,32 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
                 mu[b] = 0.0
                 continue
             ab = _band(dF[k], eps_x, eps_t, n)
-            if mu[b] > 0.0:
-                ab[BAND] += mu[b] * np.abs(ab).sum(axis=0)
             try:
                 dq = solve_banded((BAND, BAND), ab, F0[k].reshape(-1), check_finite=False).reshape(n, DOF)
             except (np.linalg.LinAlgError, ValueError):
                 dq = None
+            if dq is not None:
+                newton_size[b] = max(np.max(np.abs(dq[:, :3])) / h, np.max(np.abs(dq[:, 3])))
+            if (dq is not None and factor[b] >= 1.0 and newton_size[b] < STEP_TOL):
+                # The full Newton correction is below round-off: the state is exact, whatever the
+                # residual (its float64 floor) says; a damped step would only hide this.
+                status[b] = 1
+                reason[b] = (f"Newton correction below {STEP_TOL:g} of an edge length: exact to round-off "
+                             f"(the residual {res[b]:.1e} is the float64 floor of the force sums)")
+                continue
+            if mu[b] > 0.0:
+                ab[BAND] += mu[b] * np.abs(ab).sum(axis=0)
+                try:
+                    dq = solve_banded((BAND, BAND), ab, F0[k].reshape(-1), check_finite=False).reshape(n, DOF)
+                except (np.linalg.LinAlgError, ValueError):
+                    dq = None
             if dq is None or not np.all(np.isfinite(dq)):
                 mu[b] = max(10.0 * mu[b], 1e-4)
                 stage_iter[b] += 1
                 iters[b] += 1
                 continue
-            if factor[b] >= 1.0 and mu[b] == 0.0 and (np.max(np.abs(dq[:, :3])) < STEP_TOL * h
-                                                      and np.max(np.abs(dq[:, 3])) < STEP_TOL):
-                status[b] = 1
-                reason[b] = (f"Newton correction below {STEP_TOL:g} of an edge length: exact to round-off "
-                             f"(the residual {res[b]:.1e} is the float64 floor of the force sums)")
-                continue
             turn = np.max(np.linalg.norm(np.diff(np.vstack([np.zeros(3), dq[:, :3]]), axis=0), axis=1)) / h
-            steps[b] = (dq, min(1.0, MAX_EDGE_TURN / turn) if turn > 0 else 1.0)
+            steps[b] = (dq, min(1.0, max_turn / turn) if turn > 0 else 1.0)
         # Backtracking line search, all rods' trial states in one launch per step length.
         pending = list(steps)
         for alpha in LINE_SEARCH:
@@ -325,6 +340,13 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
             iters[b] += 1
             stage_iter[b] += 1
         for b in pending:
+            if factor[b] >= 1.0 and newton_size[b] < FLOOR_STEP:
+                # No step length lowers the residual and the full Newton correction is tiny: the
+                # residual is at its round-off floor (which grows like eps (EI)_x N^4).
+                status[b] = 1
+                reason[b] = (f"residual at its float64 round-off floor ({res[b]:.1e}): no step lowers it and the "
+                             f"Newton correction is {newton_size[b]:.1e} of an edge length")
+                continue
             # No step length helped: damp the next step toward the gradient-like direction.
             mu[b] = max(10.0 * mu[b], 1e-4)
     wall = time.perf_counter() - t0

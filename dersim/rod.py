@@ -168,9 +168,15 @@ def resample_state(state: RodStateHost, scene: Scene, n: int) -> RodStateHost:
         return state.copy()
     from dersim.postprocess import edge_frames
 
+    from scipy.interpolate import CubicSpline
+
     s_old = np.linspace(0.0, 1.0, state.n + 1)
     s_new = np.linspace(0.0, 1.0, n + 1)
-    x = np.stack([np.interp(s_new, s_old, state.x[:, k]) for k in range(3)], axis=1)
+    # A cubic through the old nodes, not the polygon: on a grid that does not nest in the old
+    # one, linear interpolation cuts corners unevenly and aliases the curvature, which the stiff
+    # axis of a thin ribbon turns into huge forces (measured: a residual of 1e5 from 256 to 400).
+    x = CubicSpline(s_old, state.x, axis=0)(s_new) if state.n >= 3 else np.stack(
+        [np.interp(s_new, s_old, state.x[:, k]) for k in range(3)], axis=1)
     # Carry the material frame: interpolate the unwrapped material angle relative to a
     # space-parallel frame of the new centreline.
     d1_old, _, _ = edge_frames(state)

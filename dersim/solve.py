@@ -26,6 +26,7 @@ from dersim.results import Result
 METHODS = ("dr", "newton", "bvp")
 COARSE_N = 16  # edges of the rod that FIRE relaxes first in the "newton" method
 COARSE_TOL = 1e-3  # residual FIRE stops at before Newton takes over
+FALLBACK_ITER = 400_000  # FIRE steps a failed Newton solve gets before the failure is reported
 WARM_ITER = 15  # Newton steps a warm start gets before the point starts again cold
 NEUTRAL = 1e-6  # relative size below which a stiffness eigenvalue counts as zero
 STABILITY_KICK = 0.02  # largest nodal displacement of the step along an unstable mode (L = 1)
@@ -148,7 +149,7 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
             cold = [k for k in cold if results[k] is None or not results[k].converged]
     if cold:
         sub = [scenes[k] for k in cold]
-        n0 = min(n, COARSE_N)
+        n0 = _ladder_start(n)
         coarse = relax_batch(sub, n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device)
         level_results = solve_newton(sub, n0, tol=tol, max_iter=max_iter, initial=coarse, device=device)
         level = n0
@@ -163,6 +164,14 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
     return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
 
 
+def _ladder_start(n: int) -> int:
+    """The coarse N that doubles up to ``n`` exactly when one lies in [12, 24], else 16 (or n)."""
+    k = n
+    while k > 24 and k % 2 == 0:
+        k //= 2
+    return k if 12 <= k <= 24 else min(n, COARSE_N)
+
+
 def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
     """Rods Newton could not finish are relaxed by FIRE from where Newton left them, then polished."""
     from dersim.newton import solve_newton
@@ -170,8 +179,8 @@ def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
     failed = [k for k, r in enumerate(results) if not r.converged]
     if failed:
         sub = [scenes[k] for k in failed]
-        relaxed = relax_batch(sub, n, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device,
-                              initial=[results[k] for k in failed])
+        relaxed = relax_batch(sub, n, options=RelaxOptions(tol=max(tol, COARSE_TOL), max_iter=FALLBACK_ITER),
+                              device=device, initial=[results[k] for k in failed])
         polished = solve_newton(sub, n, tol=tol, max_iter=max_iter, initial=relaxed, device=device)
         for k, r, rr in zip(failed, polished, relaxed):
             r.iterations += rr.iterations
