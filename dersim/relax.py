@@ -21,7 +21,6 @@ per chunk of steps; a batch of rods (sweep points) shares the launch.
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -33,7 +32,7 @@ from dersim.elastic.forces import e_z, rod_elastic_forces, rod_external_forces, 
 from dersim.params import Scene, check_finite
 from dersim.postprocess import make_result
 from dersim.results import Result
-from dersim.rod import STRETCH_FACTOR, RodArrays, RodBatch, RodCoeffs, RodStateHost
+from dersim.rod import STRETCH_FACTOR, RodArrays, RodBatch, RodCoeffs
 
 wp.set_module_options({"enable_backward": False})
 
@@ -74,11 +73,6 @@ class FireState:
 
 
 @wp.func
-def outer(u: wp.vec3d, v: wp.vec3d):
-    return wp.outer(u, v)
-
-
-@wp.func
 def rod_masses(n: int, nb: int, eb: int, c: RodCoeffs, s: RodArrays, load_factor: wp.float64):
     """Gershgorin bounds of each node's and each angle's stiffness row, as fictitious masses.
 
@@ -104,11 +98,11 @@ def rod_masses(n: int, nb: int, eb: int, c: RodCoeffs, s: RodArrays, load_factor
                     coef = coef + wp.float64(4.0)  # the clamp vertex has half the Voronoi length
                 d1 = s.d1[eb + j]
                 d2 = s.d2[eb + j]
-                k = k + (outer(d1, d1) * c.ei_y + outer(d2, d2) * c.ei_x) * (coef / h3)
+                k = k + (wp.outer(d1, d1) * c.ei_y + wp.outer(d2, d2) * c.ei_x) * (coef / h3)
         for j in range(i - 1, i + 1):
             if j >= 0 and j < n:
                 t = s.tang[eb + j]
-                k = k + outer(t, t) * (wp.float64(2.0) * c.ea / h)
+                k = k + wp.outer(t, t) * (wp.float64(2.0) * c.ea / h)
                 strain = wp.length(s.x[nb + j + 1] - s.x[nb + j]) / h - wp.float64(1.0)
                 iso = iso + wp.float64(2.0) * c.ea * wp.abs(strain) / h
         for v in range(i - 1, i + 2):
@@ -457,4 +451,3 @@ def relax(scene: Scene, n: int = 100, *, options: RelaxOptions | None = None, in
 
 
 __all__ = ["RelaxOptions", "relax", "relax_batch", "RUNNING", "CONVERGED", "MAX_ITER", "DIVERGED"]
-_ = (math, RodStateHost)

@@ -14,7 +14,6 @@ Every other vertex has Voronoi length ``h``; the free end carries no vertex.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -364,4 +363,3 @@ __all__ = [
     "resample_state", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
     "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "STRETCH_FACTOR",
 ]
-_ = math

@@ -20,8 +20,6 @@ import math
 import os
 from dataclasses import dataclass
 
-import numpy as np
-
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import Case, RodParams, Scene, check_finite
 from dersim.rod import rotate_state
@@ -197,4 +195,3 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int, method: str, tol: f
 
 
 __all__ = ["run_sweep", "solve_chunk", "parse_range", "SweepPoint", "COLUMNS"]
-_ = np
