@@ -164,12 +164,26 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
     return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
 
 
-def _ladder_start(n: int) -> int:
-    """The coarse N that doubles up to ``n`` exactly when one lies in [12, 24], else 16 (or n)."""
+def _nested(n: int) -> int:
+    """The least N >= n of the form n0 2^k with 12 <= n0 <= 24 (a clean coarse-to-fine ladder)."""
+    m = n
+    while _ladder_base(m) is None:
+        m += 1
+    return m
+
+
+def _ladder_base(n: int):
+    """``n0`` if ``n = n0 2^k`` with ``12 <= n0 <= 24``, else ``None``."""
     k = n
     while k > 24 and k % 2 == 0:
         k //= 2
-    return k if 12 <= k <= 24 else min(n, COARSE_N)
+    return k if 12 <= k <= 24 else None
+
+
+def _ladder_start(n: int) -> int:
+    """The coarse N that doubles up to ``n`` exactly when there is one, else 16 (or n)."""
+    base = _ladder_base(n)
+    return base if base is not None else min(n, COARSE_N)
 
 
 def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
@@ -250,10 +264,12 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "newton", 
     n = 2 * n_prev
     tried = [n_prev]
     while True:
-        cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False)
+        # Each finer rod starts from the coarser equilibrium, interpolated (Newton polishes it in
+        # a few steps); only if that fails does it start again from the straight rod.
+        cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False,
+                    initial=prev if prev.converged else None)
         if not cur.converged and prev.converged:
-            # Start again from the coarser equilibrium, interpolated.
-            cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False, initial=prev)
+            cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False)
         tried.append(n)
         if not (cur.converged and prev.converged):
             cur.extra["error_estimate"] = float("nan")
@@ -265,7 +281,7 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "newton", 
         est = max(_rel(cur.root_bending_moment, prev.root_bending_moment), _rel(cur.drag, prev.drag)) / (ratio - 1)
         if est <= accuracy / ACCURACY_MARGIN or n >= n_max:
             break
-        n_next = int(np.ceil(n * np.sqrt(est * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY))
+        n_next = _nested(int(np.ceil(n * np.sqrt(est * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY)))
         n_prev, prev = n, cur
         n = min(max(n_next, n + 2), n_max)
     cur.extra["error_estimate"] = float(est)
