@@ -8,13 +8,10 @@ to ``docs/benchmarks-default.md`` (with the machine it ran on). Each solve is ca
 
 from __future__ import annotations
 
-import os
-import platform
-import sys
 import time
-from pathlib import Path
 
 import warp as wp
+from _docs import machine, write_doc
 
 from dersim.cli import DEFAULTS
 from dersim.loads import AeroLaw, LoadAero, LoadBody
@@ -46,14 +43,13 @@ def main(ns=(50, 100, 200)) -> str:
             rows.append(f"| {n} | {method} | {wall:.2f} | {r.iterations} | {'yes' if r.converged else 'no'} | "
                         f"{r.residual:.1e} | {r.root_bending_moment:.6f} | {r.drag:.6f} |")
             print(rows[-1], flush=True)
-    machine = f"{platform.processor() or platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}, warp {wp.__version__}"
     text = "\n".join([
         "# Default scene: relaxation cost against N",
         "",
         "Upright chiral ribbon in wind: lambda = 0.0022, eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30.",
         f"`dr`: explicit dynamic relaxation (FIRE), tol = {TOL:g}, cap {MAX_ITER} steps; iterations are "
         "pseudo-time steps. `newton`: FIRE on 16 edges to 1e-3, then Newton at N = 16, 32, ... N; iterations "
-        f"are the Newton steps at the final N. Machine: {machine}.",
+        f"are the Newton steps at the final N. Machine: {machine()}.",
         "Written by `benchmarks/bench_default_scene.py`.",
         "",
         "| N | method | wall [s] | iterations | converged | residual | Mbar | D |",
@@ -61,11 +57,7 @@ def main(ns=(50, 100, 200)) -> str:
         *rows,
         "",
     ])
-    out = Path(__file__).resolve().parents[1] / "docs" / "benchmarks-default.md"
-    out.parent.mkdir(exist_ok=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
+    write_doc("benchmarks-default.md", text)
     return text
 
 

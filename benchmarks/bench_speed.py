@@ -17,21 +17,17 @@ from __future__ import annotations
 
 import argparse
 import os
-import platform
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
+from _docs import DOCS, machine, write_doc
 
 from dersim.bvp import solve_bvp
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import RodParams, Scene, get_case
 from dersim.relax import RelaxOptions, relax_batch
 from dersim.solve import solve, solve_batch, solve_to_accuracy
-
-DOCS = Path(__file__).resolve().parents[1] / "docs"
-
 
 def cases():
     up = lambda tw: Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=tw), 0.0,  # noqa: E731
@@ -194,11 +190,10 @@ def main(argv=None):
     batch = batching()
     cost, ns = cost_exponent(points)
     has_plot = plot(points)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}"
     text = "\n".join([
         "# Speed against accuracy",
         "",
-        f"Written by `benchmarks/bench_speed.py`{' --quick' if args.quick else ''} on {machine}, in one run.",
+        f"Written by `benchmarks/bench_speed.py`{' --quick' if args.quick else ''} on {machine()}, in one run.",
         "Times are wall seconds per equilibrium; errors are relative to a BVP solved at tol 1e-9,",
         "the larger of the errors in Mbar and D.",
         "",
@@ -247,9 +242,7 @@ def main(argv=None):
         *bvp_rows,
         "",
     ])
-    tmp = DOCS / "benchmarks.tmp"
-    tmp.write_text(text)
-    os.replace(tmp, DOCS / "benchmarks.md")
+    write_doc("benchmarks.md", text)
     print(text)
 
 

@@ -11,13 +11,10 @@ vertices over the largest ``k_t``), with the order fitted between successive N. 
 from __future__ import annotations
 
 import argparse
-import os
-import platform
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
+from _docs import machine, write_doc
 
 from dersim.bvp import solution_spline, solve_bvp
 from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipMoment
@@ -98,11 +95,10 @@ def main(argv=None):
         table += rows
         if summary:
             refs.append(summary)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}"
     text = "\n".join([
         "# Convergence of the discrete rod to the BVP",
         "",
-        "Written by `benchmarks/convergence.py`" + (" --quick" if args.quick else "") + f" on {machine}.",
+        "Written by `benchmarks/convergence.py`" + (" --quick" if args.quick else "") + f" on {machine()}.",
         "Discrete rod: `method=\"newton\"` (the relaxation's own equations, residual 1e-8 or round-off).",
         "Errors are relative to the BVP for `Mbar` and `D`, absolute (L = 1) for the tip, and the largest",
         "`|k_t - k_t,BVP|` at the rod's vertices over the largest `k_t`. Orders are `log2(e(N/2)/e(N))`",
@@ -120,10 +116,7 @@ def main(argv=None):
         *refs,
         "",
     ])
-    out = Path(__file__).resolve().parents[1] / "docs" / "convergence.md"
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
+    write_doc("convergence.md", text)
     print(text)
 
 

@@ -10,11 +10,9 @@ from the BVP where both converged. Writes ``docs/stability.md``.
 
 from __future__ import annotations
 
-import os
-import platform
-import sys
 import time
-from pathlib import Path
+
+from _docs import machine, write_doc
 
 from dersim.bvp import solve_bvp
 from dersim.loads import AeroLaw, LoadAero, LoadBody
@@ -83,11 +81,10 @@ def main():
         seen.add(key)
         rows.append(cell(p))
         print(rows[-1], flush=True)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, Python {sys.version.split()[0]}"
     text = "\n".join([
         "# Stability at the extremes",
         "",
-        f"Written by `benchmarks/extremes.py` on {machine}. Base cell: upright ribbon, lambda = 0.0022,",
+        f"Written by `benchmarks/extremes.py` on {machine()}. Base cell: upright ribbon, lambda = 0.0022,",
         "eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30, N = 100; each row changes what its",
         "label says. Discrete rod: `method=\"newton\"`, tol 1e-8 (or its round-off stop), with the",
         "stability check (`stable`: no clearly negative eigenvalue of the discrete stiffness). BVP:",
@@ -98,10 +95,7 @@ def main():
         *rows,
         "",
     ])
-    out = Path(__file__).resolve().parents[1] / "docs" / "stability.md"
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(text)
-    os.replace(tmp, out)
+    write_doc("stability.md", text)
     print(text)
 
 
