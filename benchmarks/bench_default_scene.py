@@ -48,7 +48,8 @@ def main(ns=(50, 100, 200)) -> str:
         "",
         "Upright chiral ribbon in wind: lambda = 0.0022, eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30.",
         f"`dr`: explicit dynamic relaxation (FIRE), tol = {TOL:g}, cap {MAX_ITER} steps; iterations are "
-        "pseudo-time steps. `newton`: FIRE on 16 edges to 1e-3, then Newton at N = 16, 32, ... N; iterations "
+        "pseudo-time steps. `newton`: FIRE on a coarse rod (N / 2^k in [12, 24]) to 1e-3, then Newton at each "
+        "doubling up to N; iterations "
         f"are the Newton steps at the final N. Machine: {machine()}.",
         "Written by `benchmarks/bench_default_scene.py`.",
         "",

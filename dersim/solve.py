@@ -5,9 +5,10 @@ Methods
 ``"dr"``
     Dynamic relaxation of the discrete rod (``relax.py``): explicit FIRE pseudo-time steps.
 ``"newton"``
-    The same discrete rod solved coarse to fine: FIRE relaxes a 16-edge rod to a loose residual
-    (damped motion settles on a stable state), Newton polishes it (``newton.py``), and each
-    doubling of N starts Newton from the interpolated coarser equilibrium. Same answer as
+    The same discrete rod solved coarse to fine: FIRE relaxes a coarse rod (``N0 = N / 2^k`` in
+    [12, 24] when there is one, else 16) to a loose residual (damped motion settles on a stable
+    state), Newton polishes it (``newton.py``), and each doubling of N starts Newton from the
+    interpolated coarser equilibrium. Same answer as
     ``"dr"`` (the same equations), in a fraction of the time.
 ``"bvp"``
     The continuum Kirchhoff rod with ``scipy.integrate.solve_bvp`` (``bvp.py``), the reference.
