@@ -110,7 +110,8 @@ def test_tip_force_elastica_matches_planar_shooting_and_bisshopp_drucker():
     np.testing.assert_allclose(res.root_force, [1.0, 0.0, 0.0], atol=1e-12)
     # Bisshopp & Drucker (1945), P L^2/EI = 1: deflection 0.302 L, shortening 0.056 L (3 digits).
     assert res.tip[0] == pytest.approx(0.302, abs=1e-3)
-    assert 1.0 - res.tip[2] == pytest.approx(0.056, abs=1e-3)
+    shortening = 1.0 - res.tip[2]
+    assert shortening == pytest.approx(0.056, abs=1e-3)
 
 
 def test_unloaded_rod_is_straight_and_twisted():

@@ -63,7 +63,8 @@ def test_tip_force_cantilever_matches_planar_elastica(method):
     x, z = planar_cantilever(lambda s, th: -np.cos(th))
     assert x == pytest.approx(0.3017, abs=5e-4)
     assert r.tip[0] == pytest.approx(x, rel=5e-3)
-    assert 1 - r.tip[2] == pytest.approx(1 - z, rel=5e-3)
+    shortening = 1 - r.tip[2]
+    assert shortening == pytest.approx(1 - z, rel=5e-3)
     assert abs(r.tip[1]) < 1e-9
 
 
