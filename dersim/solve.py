@@ -150,7 +150,7 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
             cold = [k for k in cold if results[k] is None or not results[k].converged]
     if cold:
         sub = [scenes[k] for k in cold]
-        n0 = _ladder_start(n)
+        n0 = _ladder_start(n, max(abs(sc.rod.twist_deg) for sc in sub) / 360.0)
         coarse = relax_batch(sub, n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device)
         level_results = solve_newton(sub, n0, tol=tol, max_iter=max_iter, initial=coarse, device=device)
         level = n0
@@ -181,10 +181,22 @@ def _ladder_base(n: int):
     return k if 12 <= k <= 24 else None
 
 
-def _ladder_start(n: int) -> int:
-    """The coarse N that doubles up to ``n`` exactly when there is one, else 16 (or n)."""
-    base = _ladder_base(n)
-    return base if base is not None else min(n, COARSE_N)
+EDGES_PER_TURN = 12  # the coarse rod must resolve the natural twist: at least this many edges a turn
+
+
+def _ladder_start(n: int, turns: float = 0.0) -> int:
+    """The coarse N that doubles up to ``n`` exactly, at least 12 and 12 edges per turn of twist.
+
+    A coarse rod with too few edges per turn of natural twist is a different rod: its equilibrium
+    is no start for the fine one (measured: tau0 = 1440 deg from 25 edges failed at N = 100).
+    """
+    lower = max(12, int(np.ceil(EDGES_PER_TURN * turns)))
+    k = n
+    while k % 2 == 0 and k // 2 >= lower:
+        k //= 2
+    if k <= 3 * lower:
+        return k
+    return min(n, max(lower, COARSE_N))
 
 
 def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
