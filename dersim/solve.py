@@ -151,8 +151,25 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
     if cold:
         sub = [scenes[k] for k in cold]
         n0 = _ladder_start(n, max(abs(sc.rod.twist_deg) for sc in sub) / 360.0)
-        coarse = relax_batch(sub, n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)), device=device)
-        level_results = solve_newton(sub, n0, tol=tol, max_iter=max_iter, initial=coarse, device=device)
+        level_results = [None] * len(sub)
+        if initial is not None:
+            # A warm start that Newton could not finish at N may still be close on the coarse rod:
+            # try it there before relaxing that rod from straight.
+            hint = [j for j, k in enumerate(cold) if initial[k] is not None]
+            if hint:
+                states = [resample_state(initial[cold[j]].extra["dr_state"] if isinstance(initial[cold[j]], Result)
+                                         else initial[cold[j]], sub[j], n0) for j in hint]
+                for j, r in zip(hint, solve_newton([sub[j] for j in hint], n0, tol=tol,
+                                                   max_iter=min(max_iter, WARM_ITER), initial=states, device=device)):
+                    if r.converged:
+                        level_results[j] = r
+        need = [j for j, r in enumerate(level_results) if r is None]
+        if need:
+            coarse = relax_batch([sub[j] for j in need], n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)),
+                                 device=device)
+            for j, r in zip(need, solve_newton([sub[j] for j in need], n0, tol=tol, max_iter=max_iter,
+                                               initial=coarse, device=device)):
+                level_results[j] = r
         level = n0
         while level < n:
             level = min(2 * level, n)
