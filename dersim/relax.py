@@ -73,6 +73,24 @@ class FireState:
 
 
 @wp.func
+def voronoi_length(h: wp.float64, v: int):
+    """Vertex ``v``'s Voronoi length: ``h``, and ``h/2`` at the clamp vertex."""
+    l = h
+    if v == 0:
+        l = wp.float64(0.5) * h
+    return l
+
+
+@wp.func
+def vertex_binormal(eb: int, v: int, s: RodArrays):
+    """The curvature binormal at vertex ``v`` from the stored unit tangents (the clamp's is e_Z)."""
+    a = e_z()
+    if v > 0:
+        a = s.tang[eb + v - 1]
+    return curvature_binormal(a, s.tang[eb + v])
+
+
+@wp.func
 def rod_masses(n: int, nb: int, eb: int, c: RodCoeffs, s: RodArrays, load_factor: wp.float64):
     """Gershgorin bounds of each node's and each angle's stiffness row, as fictitious masses.
 
@@ -107,14 +125,9 @@ def rod_masses(n: int, nb: int, eb: int, c: RodCoeffs, s: RodArrays, load_factor
                 iso = iso + wp.float64(2.0) * c.ea * wp.abs(strain) / h
         for v in range(i - 1, i + 2):
             if v >= 0 and v < n:
-                l = h
-                a = e_z()
-                if v == 0:
-                    l = wp.float64(0.5) * h
-                else:
-                    a = s.tang[eb + v - 1]
-                kb = curvature_binormal(a, s.tang[eb + v])
-                iso = iso + wp.float64(4.0) * (ei_max * wp.length(kb) + c.gj * wp.abs(s.mref[eb + v])) / (l * h * h)
+                l = voronoi_length(h, v)
+                kbl = wp.length(vertex_binormal(eb, v, s))
+                iso = iso + wp.float64(4.0) * (ei_max * kbl + c.gj * wp.abs(s.mref[eb + v])) / (l * h * h)
         iso = iso + wp.float64(2.0) * load_factor * c.load_norm
         if i >= n - 1:
             iso = iso + wp.float64(2.0) * load_factor * wp.length(c.tip_moment) / (h * h)
@@ -125,14 +138,8 @@ def rod_masses(n: int, nb: int, eb: int, c: RodCoeffs, s: RodArrays, load_factor
         kt = wp.float64(0.0)
         for v in range(j, j + 2):
             if v < n:
-                l = h
-                a = e_z()
-                if v == 0:
-                    l = wp.float64(0.5) * h
-                else:
-                    a = s.tang[eb + v - 1]
-                kb = curvature_binormal(a, s.tang[eb + v])
-                kbl = wp.length(kb)
+                l = voronoi_length(h, v)
+                kbl = wp.length(vertex_binormal(eb, v, s))
                 kt = kt + wp.float64(2.0) * c.gj / l + (c.ei_x + c.ei_y) * (kbl * kbl + wp.float64(2.0) * kbl) / l
         if j == n - 1:
             kt = kt + load_factor * wp.length(c.tip_moment)
