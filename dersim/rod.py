@@ -162,69 +162,83 @@ def straight_state(scene: Scene, n: int) -> RodStateHost:
 
 
 def resample_state(state: RodStateHost, scene: Scene, n: int) -> RodStateHost:
-    """A state of another resolution with the same centreline and twist (coarse-to-fine starts)."""
+    """A state of another resolution with the same strains: a start for the rod at ``n`` edges.
+
+    The old rod's curvatures and twist at its vertices are interpolated (a cubic spline in arc
+    length) to the new vertices and the new rod is built from them (``state_from_strains``).
+    Interpolating the centreline instead puts its error into every direction of curvature; for
+    a thin ribbon the stiff axis (``(EI)_x = 1/lambda``, 2e5 times the easy one) turns that
+    error into forces far from equilibrium, and Newton from there lost the branch (measured:
+    the flexible ribbon at tau0 = 480 deg, psi0 = 30 deg from 16 to 32 edges). Built from the
+    strains, the new rod's stiff curvature is the old one's, smoothly resampled, and what does
+    not match (the tip moves by O(h^2)) is in the soft directions that Newton corrects cheaply.
+    """
     if state.n == n:
         return state.copy()
-    from dersim.postprocess import edge_frames
-
     from scipy.interpolate import CubicSpline
 
-    s_old = np.linspace(0.0, 1.0, state.n + 1)
-    s_new = np.linspace(0.0, 1.0, n + 1)
-    # A cubic through the old nodes, not the polygon: on a grid that does not nest in the old
-    # one, linear interpolation cuts corners unevenly and aliases the curvature, which the stiff
-    # axis of a thin ribbon turns into huge forces (measured: a residual of 1e5 from 256 to 400).
-    x = CubicSpline(s_old, state.x, axis=0)(s_new) if state.n >= 3 else np.stack(
-        [np.interp(s_new, s_old, state.x[:, k]) for k in range(3)], axis=1)
-    # Carry the material frame: interpolate the unwrapped material angle relative to a
-    # space-parallel frame of the new centreline.
-    d1_old, _, _ = edge_frames(state)
-    out = straight_state(scene, n)
-    t = x[1:] - x[:-1]
-    t /= np.linalg.norm(t, axis=1)[:, None]
-    # New edges that span an old vertex are chords, shorter than 1/n: rebuild the centreline from
-    # the edge directions at the exact rest length, or the stiff stretching penalty would start
-    # the solver far from equilibrium.
-    x = np.vstack([state.x[:1], state.x[:1] + np.cumsum(t / n, axis=0)])
-    out.x = x
-    ref = np.empty((n, 3))
-    prev_t = np.array([0.0, 0.0, 1.0])
-    prev_a = scene.clamp_frame()[0]
-    for j in range(n):
-        prev_a = _transport(prev_a, prev_t, t[j])
-        prev_a -= t[j] * (prev_a @ t[j])
-        prev_a /= np.linalg.norm(prev_a)
-        ref[j] = prev_a
-        prev_t = t[j]
-    se_old = (np.arange(state.n) + 0.5) / state.n
-    se_new = (np.arange(n) + 0.5) / n
-    # Material angle of the old frames relative to a space-parallel frame of the old rod.
-    ref_old = np.empty((state.n, 3))
-    t_old = state.x[1:] - state.x[:-1]
-    t_old /= np.linalg.norm(t_old, axis=1)[:, None]
-    prev_t = np.array([0.0, 0.0, 1.0])
-    prev_a = scene.clamp_frame()[0]
-    for j in range(state.n):
-        prev_a = _transport(prev_a, prev_t, t_old[j])
-        prev_a -= t_old[j] * (prev_a @ t_old[j])
-        prev_a /= np.linalg.norm(prev_a)
-        ref_old[j] = prev_a
-        prev_t = t_old[j]
-    ang = np.arctan2(np.einsum("ij,ij->i", np.cross(ref_old, d1_old), t_old), np.einsum("ij,ij->i", ref_old, d1_old))
-    ang = np.unwrap(ang)
-    out.theta = np.interp(se_new, se_old, ang, left=None, right=None)
-    # Extrapolate linearly at the ends rather than holding the end values.
-    if n > 1 and state.n > 1:
-        slope0 = (ang[1] - ang[0]) / (se_old[1] - se_old[0])
-        slope1 = (ang[-1] - ang[-2]) / (se_old[-1] - se_old[-2])
-        lo = se_new < se_old[0]
-        hi = se_new > se_old[-1]
-        out.theta[lo] = ang[0] + slope0 * (se_new[lo] - se_old[0])
-        out.theta[hi] = ang[-1] + slope1 * (se_new[hi] - se_old[-1])
-    out.ref1 = ref
-    out.tang = t
-    out.mref = np.zeros(n)  # space-parallel frames: no reference twist
-    return out
+    from dersim.postprocess import vertex_strains
+
+    s_old, kx, ky, twist = vertex_strains(scene, state)
+    s_new = vertex_arclength(n)
+    strains = np.stack([kx, ky, twist], axis=1)
+    if state.n >= 4:
+        new = CubicSpline(s_old, strains, axis=0)(s_new)
+    else:
+        new = np.stack([np.interp(s_new, s_old, strains[:, k]) for k in range(3)], axis=1)
+    return state_from_strains(scene, new[:, 0], new[:, 1], new[:, 2])
+
+
+def _rotate(v, axis, c, s):
+    """``v`` turned by the angle (cos ``c``, sin ``s``) about the unit ``axis`` (Rodrigues)."""
+    return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1.0 - c)
+
+
+def state_from_strains(scene: Scene, kx, ky, twist) -> RodStateHost:
+    """The discrete rod whose vertex strains are ``kx, ky, twist`` (per unit length), from the clamp.
+
+    The exact inverse of ``postprocess.vertex_strains`` (the kernels' definitions, ``bend.py``):
+    at vertex ``i`` with Voronoi length ``l`` and twist ``m = l twist``, the vertex directors are
+    the previous edge's turned by ``(1 - w) m`` (``w = 1/2``; at the clamp vertex ``w = 1``);
+    the curvature binormal ``kb = l (kx D1 + ky D2)`` fixes the turn to the next edge, by
+    ``2 atan(|kb| / 2)`` about ``kb``, which carries the vertex directors along; the edge's own
+    directors are those turned by ``w m``. Edges have their rest length ``1/N``; reference frames
+    are space-parallel (zero reference twist), so ``theta`` is the running sum of ``m``.
+    """
+    kx, ky, twist = (np.asarray(a, dtype=float) for a in (kx, ky, twist))
+    n = kx.shape[0]
+    h = 1.0 / n
+    frame = scene.clamp_frame()
+    d1, d2, t = frame[0].copy(), frame[1].copy(), frame[2].copy()
+    ref = frame[0].copy()
+    theta_prev = 0.0
+    x = np.zeros((n + 1, 3))
+    theta = np.empty(n)
+    ref1 = np.empty((n, 3))
+    tang = np.empty((n, 3))
+    for i in range(n):
+        l, w = (0.5 * h, 1.0) if i == 0 else (h, 0.5)
+        m = l * twist[i]
+        a = (1.0 - w) * m
+        A1 = np.cos(a) * d1 + np.sin(a) * d2
+        A2 = -np.sin(a) * d1 + np.cos(a) * d2
+        kb = l * (kx[i] * A1 + ky[i] * A2)
+        size = np.linalg.norm(kb)
+        if size > 0.0:
+            axis = kb / size
+            phi = 2.0 * np.arctan(0.5 * size)
+            c, s = np.cos(phi), np.sin(phi)
+            t = _rotate(t, axis, c, s)
+            A1, A2, ref = (_rotate(v, axis, c, s) for v in (A1, A2, ref))
+        b = w * m
+        d1 = np.cos(b) * A1 + np.sin(b) * A2
+        d2 = -np.sin(b) * A1 + np.cos(b) * A2
+        theta_prev += m
+        theta[i] = theta_prev
+        ref1[i] = ref
+        tang[i] = t
+        x[i + 1] = x[i] + h * t
+    return RodStateHost(x, theta, ref1, tang, np.zeros(n))
 
 
 def rotate_state(state: RodStateHost, angle_deg: float) -> RodStateHost:
@@ -242,14 +256,6 @@ def rotate_state(state: RodStateHost, angle_deg: float) -> RodStateHost:
     out.ref1 = state.ref1 @ R.T
     out.tang = state.tang @ R.T
     return out
-
-
-def _transport(v, t1, t2):
-    b = np.cross(t1, t2)
-    c = float(t1 @ t2)
-    if c <= -1.0 + 1e-14:
-        return v.copy()
-    return v * c + np.cross(b, v) + b * (b @ v) / (1.0 + c)
 
 
 class RodBatch:
@@ -360,6 +366,6 @@ def edge_arclength(n: int) -> np.ndarray:
 
 __all__ = [
     "RodBatch", "RodCoeffs", "RodArrays", "RodStateHost", "rod_coeffs", "straight_state",
-    "resample_state", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
+    "resample_state", "state_from_strains", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
     "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "STRETCH_FACTOR",
 ]

@@ -1,0 +1,65 @@
+"""Coarse-to-fine starts: the rod rebuilt from its strains (rod.state_from_strains)."""
+
+import numpy as np
+import pytest
+
+from dersim.params import CASES
+from dersim.postprocess import edge_frames, vertex_strains
+from dersim.rod import resample_state, state_from_strains, straight_state
+from dersim.solve import solve
+from dersim.sweep import SweepPoint, scene_for
+
+
+def _scene(name, twist, psi0):
+    case = CASES[name]
+    return scene_for(case, SweepPoint(name, twist, psi0, case.cauchy))
+
+
+def test_state_from_strains_inverts_vertex_strains():
+    # Random strains -> rod -> strains must come back to round-off: the construction is the exact
+    # inverse of the kernels' discrete definitions, not an approximation of them.
+    rng = np.random.default_rng(3)
+    sc = _scene("flexible-ribbon", 360.0, 30.0)
+    n = 40
+    kx, ky = rng.normal(0.0, 2.0, n), rng.normal(0.0, 5.0, n)
+    twist = sc.rod.tau0 + rng.normal(0.0, 3.0, n)
+    st = state_from_strains(sc, kx, ky, twist)
+    _, kx2, ky2, tw2 = vertex_strains(sc, st)
+    assert np.max(np.abs(kx2 - kx)) < 1e-11
+    assert np.max(np.abs(ky2 - ky)) < 1e-11
+    assert np.max(np.abs(tw2 - twist)) < 1e-11
+    assert np.max(np.abs(np.linalg.norm(np.diff(st.x, axis=0), axis=1) * n - 1.0)) < 1e-13
+
+
+def test_straight_rod_rebuilt_exactly():
+    sc = _scene("flexible-ribbon", 720.0, 0.0)
+    st = straight_state(sc, 24)
+    _, kx, ky, tw = vertex_strains(sc, st)
+    again = state_from_strains(sc, kx, ky, tw)
+    assert np.max(np.abs(again.x - st.x)) < 1e-14
+    assert np.max(np.abs(again.theta - st.theta)) < 1e-12
+
+
+def test_resample_keeps_the_equilibrium_frames():
+    # Same N: the rebuilt rod of an equilibrium has its frames to round-off; to 2N and back
+    # the shape moves by the O(h^2) interpolation error only.
+    sc = _scene("flexible-ribbon", 360.0, 45.0)
+    r = solve(sc, 32, method="newton", check_stability=False)
+    st = r.extra["dr_state"]
+    _, kx, ky, tw = vertex_strains(sc, st)
+    rebuilt = state_from_strains(sc, kx, ky, tw)
+    assert max(np.max(np.abs(a - b)) for a, b in zip(edge_frames(st), edge_frames(rebuilt))) < 1e-12
+    back = resample_state(resample_state(st, sc, 64), sc, 32)
+    assert np.max(np.abs(back.x - st.x)) < 1e-3
+
+
+@pytest.mark.parametrize("n", [32, 64])
+def test_thin_twisted_ribbon_climbs_the_ladder_by_newton(n):
+    # Measured before the strain-based resampling: the flexible ribbon at tau0 = 480 deg,
+    # psi0 = 30 deg lost its branch from 16 to 32 edges and needed 8e4 (N = 32) and 3e5
+    # (N = 64) FIRE steps of the fallback. Now each level is a few Newton steps.
+    sc = _scene("flexible-ribbon", 480.0, 30.0)
+    r = solve(sc, n, method="newton", check_stability=False)
+    assert r.converged
+    assert "fallback" not in r.extra
+    assert r.iterations < 20
