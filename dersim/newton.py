@@ -30,7 +30,8 @@ from dersim.elastic.forces import eval_forces_kernel
 from dersim.params import check_finite
 from dersim.postprocess import make_result
 from dersim.results import Result
-from dersim.rod import STRETCH_FACTOR, RodBatch, RodCoeffs, RodStateHost, rod_coeffs, state_arrays, straight_state
+from dersim.rod import (STRETCH_FACTOR, RodBatch, RodCoeffs, RodStateHost, build_from_strains, rod_coeffs,
+                        state_arrays, straight_state)
 
 UNIT_REACH = 2  # the forces on a unit (node u+1, edge u) depend on units at most this far away
 COLOURS = 2 * UNIT_REACH + 1  # units this far apart share a colour
@@ -179,6 +180,96 @@ def _apply(x, theta, dq, alpha, h):
     return x_new, theta + alpha * dq[:, 3]
 
 
+def _rodrigues(v, w):
+    """Each row of ``v`` turned by its rotation vector ``w`` (angle ``|w|`` about ``w / |w|``)."""
+    angle = np.linalg.norm(w, axis=1)
+    safe = np.where(angle > 0.0, angle, 1.0)
+    k = w / safe[:, None]
+    c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
+    return v * c + np.cross(k, v) * s + k * np.einsum("ij,ij->i", k, v)[:, None] * (1.0 - c)
+
+
+def _transport(v, t1, t2):
+    """Parallel transport of each row of ``v`` from unit ``t1`` to unit ``t2`` (``frames.py``)."""
+    b = np.cross(t1, t2)
+    c = np.einsum("ij,ij->i", t1, t2)
+    return v * c[:, None] + np.cross(b, v) + b * (np.einsum("ij,ij->i", b, v) / (1.0 + c))[:, None]
+
+
+def _material(x, theta, ref1, tang):
+    """Unit tangents and material directors ``d1`` of each edge, as the kernels read the state."""
+    e = np.diff(x, axis=0)
+    t = e / np.linalg.norm(e, axis=1)[:, None]
+    a1 = _transport(ref1, tang, t)
+    return t, np.cos(theta)[:, None] * a1 + np.sin(theta)[:, None] * np.cross(t, a1)
+
+
+def _frame_strains(t, d1, clamp, m_near=None):
+    """Vertex strains from the tangents and directors alone (no reference frames): ``(3, N)``.
+
+    The definitions of ``bend.py`` and ``twist.py``: rows ``kx``, ``ky`` (per unit length) and the
+    twist angle ``m`` at each vertex, the angle from the previous edge's director, carried along
+    by parallel transport, to this edge's (on the branch nearest ``m_near``, else the principal
+    one: a twist of less than half a turn per edge).
+    """
+    n = t.shape[0]
+    a = np.vstack([clamp[2], t[:-1]])
+    d1_prev = np.vstack([clamp[0], d1[:-1]])
+    kb = 2.0 * np.cross(a, t) / (1.0 + np.einsum("ij,ij->i", a, t))[:, None]
+    carried = _transport(d1_prev, a, t)
+    m = np.arctan2(np.einsum("ij,ij->i", np.cross(carried, d1), t), np.einsum("ij,ij->i", carried, d1))
+    if m_near is not None:
+        m += 2.0 * np.pi * np.round((m_near - m) / (2.0 * np.pi))
+    l = _voronoi(n)
+    w = np.full(n, 0.5)
+    w[0] = 1.0
+    d2 = np.cross(t, d1)
+    c, s = np.cos(w * m)[:, None], np.sin(w * m)[:, None]
+    D1 = c * d1 - s * d2
+    D2 = s * d1 + c * d2
+    return np.stack([np.einsum("ij,ij->i", kb, D1) / l, np.einsum("ij,ij->i", kb, D2) / l, m])
+
+
+def _voronoi(n):
+    """Voronoi length of each vertex: ``h``, and ``h/2`` at the clamp vertex."""
+    l = np.full(n, 1.0 / n)
+    l[0] = 0.5 / n
+    return l
+
+
+def _strain_step(x, theta, ref1, tang, dq, clamp):
+    """The Newton correction ``dq`` as changes of the vertex strains and edge lengths.
+
+    Returns ``(S, dS, length, dlength)``: the strains ``kx, ky, twist`` ``(3, N)`` of the state and
+    their first-order change along ``dq`` (central differences of exact rotations of each edge's
+    frame by ``w_j = t_j x de_j / |e_j| + dtheta_j t_j``), the edge lengths and their change.
+
+    The step is then taken in these coordinates (``rod.build_from_strains``), not by moving the
+    nodes along ``dq``. Both agree to first order, so Newton's convergence is kept, but the
+    stiff-axis curvature of a thin ribbon is one of the coordinates: it changes exactly as
+    predicted. Moved along ``dq`` instead, it picks up a second-order term (twist times soft
+    curvature) times ``(EI)_x = 1/lambda``. Measured on the flexible ribbon at tau0 = 510 deg,
+    N = 64, starting from its neighbour 2.5 deg away in psi0: the second-order part of the
+    residual along the full step was 1.9 (normalised) moving the nodes, 30 times the residual
+    it was meant to remove, and 0.005 in strains.
+    """
+    e = np.diff(x, axis=0)
+    length = np.linalg.norm(e, axis=1)
+    t, d1 = _material(x, theta, ref1, tang)
+    de = np.diff(np.vstack([np.zeros(3), dq[:, :3]]), axis=0)
+    w = np.cross(t, de) / length[:, None] + dq[:, 3][:, None] * t
+    S = _frame_strains(t, d1, clamp)
+    # Central differences over a turn of at most 1e-5 rad, whatever the size of the step: a step
+    # near convergence is tiny and a fixed fraction of it would difference round-off.
+    eps = 1e-5 / max(np.max(np.linalg.norm(w, axis=1)), 1e-300)
+    plus, minus = (_frame_strains(_rodrigues(t, a * w), _rodrigues(d1, a * w), clamp, S[2]) for a in (eps, -eps))
+    l = _voronoi(len(theta))
+    S[2] /= l
+    dS = (plus - minus) / (2.0 * eps)
+    dS[2] /= l
+    return S, dS, length, np.einsum("ij,ij->i", t, de)
+
+
 def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None,
                  stretch_factor=STRETCH_FACTOR, progress=None, max_turn=MAX_EDGE_TURN) -> list[Result]:
     """Static equilibria of the discrete rods of ``scenes`` by damped Newton with load ramping.
@@ -225,6 +316,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
     tang = np.stack([st.tang for st in hosts])
     mref = np.stack([st.mref for st in hosts])
     norm = np.array([sc.load_scale() * h for sc in scenes])
+    clamps = np.stack([sc.clamp_frame() for sc in scenes])
 
     factor = np.ones(B)  # load factor being solved for
     done_factor = np.zeros(B)  # last load factor reached
@@ -316,21 +408,25 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
                 iters[b] += 1
                 continue
             turn = np.max(np.linalg.norm(np.diff(np.vstack([np.zeros(3), dq[:, :3]]), axis=0), axis=1)) / h
-            steps[b] = (dq, min(1.0, max_turn / turn) if turn > 0 else 1.0)
-        # Backtracking line search, all rods' trial states in one launch per step length.
+            steps[b] = (_strain_step(x[b], theta[b], ref1[b], tang[b], dq, clamps[b]),
+                        min(1.0, max_turn / turn) if turn > 0 else 1.0)
+        # Backtracking line search, all rods' trial states in one launch per step length. Each
+        # trial is rebuilt from the strains and edge lengths moved along the step (_strain_step).
         pending = list(steps)
         for alpha in LINE_SEARCH:
             if not pending:
                 break
-            trial = {b: _apply(x[b], theta[b], steps[b][0], alpha * steps[b][1], h) for b in pending}
             idx = np.array(pending)
-            F, r1, tg, mr = evaluate(idx, np.stack([trial[b][0] for b in pending])[:, None],
-                                     np.stack([trial[b][1] for b in pending])[:, None])
+            a = np.array([alpha * steps[b][1] for b in pending])[:, None]
+            S = np.stack([steps[b][0][0] + a[k] * steps[b][0][1] for k, b in enumerate(pending)])
+            lengths = np.stack([steps[b][0][2] + a[k] * steps[b][0][3] for k, b in enumerate(pending)])
+            tx, tt, tr, tg0 = build_from_strains(clamps[idx], S[:, 0], S[:, 1], S[:, 2], lengths)
+            F, (r1, tg, mr) = forces(idx, tx[:, None], tt[:, None], tr, tg0, np.zeros_like(tt), factor[idx])
             still = []
             for k, b in enumerate(pending):
                 _, m_new = _residual(F[k, 0], norm[b])
                 if np.isfinite(m_new) and m_new < (1.0 - 1e-4 * alpha) * merit[b]:
-                    x[b], theta[b] = trial[b]
+                    x[b], theta[b] = tx[k], tt[k]
                     ref1[b], tang[b], mref[b] = r1[k], tg[k], mr[k]
                     mu[b] = 0.0 if alpha == 1.0 else mu[b]
                 else:

@@ -189,56 +189,69 @@ def resample_state(state: RodStateHost, scene: Scene, n: int) -> RodStateHost:
     return state_from_strains(scene, new[:, 0], new[:, 1], new[:, 2])
 
 
-def _rotate(v, axis, c, s):
-    """``v`` turned by the angle (cos ``c``, sin ``s``) about the unit ``axis`` (Rodrigues)."""
-    return v * c + np.cross(axis, v) * s + axis * (axis @ v) * (1.0 - c)
-
-
-def state_from_strains(scene: Scene, kx, ky, twist) -> RodStateHost:
+def state_from_strains(scene: Scene, kx, ky, twist, lengths=None) -> RodStateHost:
     """The discrete rod whose vertex strains are ``kx, ky, twist`` (per unit length), from the clamp.
 
-    The exact inverse of ``postprocess.vertex_strains`` (the kernels' definitions, ``bend.py``):
-    at vertex ``i`` with Voronoi length ``l`` and twist ``m = l twist``, the vertex directors are
-    the previous edge's turned by ``(1 - w) m`` (``w = 1/2``; at the clamp vertex ``w = 1``);
-    the curvature binormal ``kb = l (kx D1 + ky D2)`` fixes the turn to the next edge, by
-    ``2 atan(|kb| / 2)`` about ``kb``, which carries the vertex directors along; the edge's own
-    directors are those turned by ``w m``. Edges have their rest length ``1/N``; reference frames
-    are space-parallel (zero reference twist), so ``theta`` is the running sum of ``m``.
+    The exact inverse of ``postprocess.vertex_strains`` (the kernels' definitions, ``bend.py``);
+    see ``build_from_strains``. Edges have their rest length ``1/N`` unless ``lengths`` is given.
     """
-    kx, ky, twist = (np.asarray(a, dtype=float) for a in (kx, ky, twist))
-    n = kx.shape[0]
+    kx, ky, twist = (np.asarray(a, dtype=float)[None] for a in (kx, ky, twist))
+    x, theta, ref1, tang = build_from_strains(scene.clamp_frame()[None], kx, ky, twist,
+                                              None if lengths is None else np.asarray(lengths, dtype=float)[None])
+    return RodStateHost(x[0], theta[0], ref1[0], tang[0], np.zeros(kx.shape[1]))
+
+
+def build_from_strains(clamp, kx, ky, twist, lengths=None):
+    """Rods rebuilt from their vertex strains, a batch at once: arrays ``(B, N)``, clamps ``(B, 3, 3)``.
+
+    At vertex ``i`` with Voronoi length ``l`` and twist ``m = l twist``, the vertex directors are
+    the previous edge's turned by ``(1 - w) m`` (``w = 1/2``; at the clamp vertex, ``w = 1``); the
+    curvature binormal ``kb = l (kx D1 + ky D2)`` fixes the turn to the next edge, by
+    ``2 atan(|kb| / 2)`` about ``kb``, which carries the vertex directors along; the edge's own
+    directors are those turned by ``w m``. Reference frames are space-parallel (zero reference
+    twist), so ``theta`` is the running sum of ``m``. Returns ``x (B, N+1, 3)``, ``theta``,
+    ``ref1`` and ``tang``.
+    """
+    B, n = kx.shape
     h = 1.0 / n
-    frame = scene.clamp_frame()
-    d1, d2, t = frame[0].copy(), frame[1].copy(), frame[2].copy()
-    ref = frame[0].copy()
-    theta_prev = 0.0
-    x = np.zeros((n + 1, 3))
-    theta = np.empty(n)
-    ref1 = np.empty((n, 3))
-    tang = np.empty((n, 3))
+    if lengths is None:
+        lengths = np.full((B, n), h)
+    d1, d2, t = clamp[:, 0].copy(), clamp[:, 1].copy(), clamp[:, 2].copy()
+    ref = clamp[:, 0].copy()
+    x = np.zeros((B, n + 1, 3))
+    ref1 = np.empty((B, n, 3))
+    tang = np.empty((B, n, 3))
+    l = np.full(n, h)
+    l[0] = 0.5 * h
+    w = np.full(n, 0.5)
+    w[0] = 1.0
+    m = l * twist  # (B, N)
+    theta = np.cumsum(m, axis=1)
+    ca, sa = np.cos((1.0 - w) * m), np.sin((1.0 - w) * m)
+    cb, sb = np.cos(w * m), np.sin(w * m)
     for i in range(n):
-        l, w = (0.5 * h, 1.0) if i == 0 else (h, 0.5)
-        m = l * twist[i]
-        a = (1.0 - w) * m
-        A1 = np.cos(a) * d1 + np.sin(a) * d2
-        A2 = -np.sin(a) * d1 + np.cos(a) * d2
-        kb = l * (kx[i] * A1 + ky[i] * A2)
-        size = np.linalg.norm(kb)
-        if size > 0.0:
-            axis = kb / size
-            phi = 2.0 * np.arctan(0.5 * size)
-            c, s = np.cos(phi), np.sin(phi)
-            t = _rotate(t, axis, c, s)
-            A1, A2, ref = (_rotate(v, axis, c, s) for v in (A1, A2, ref))
-        b = w * m
-        d1 = np.cos(b) * A1 + np.sin(b) * A2
-        d2 = -np.sin(b) * A1 + np.cos(b) * A2
-        theta_prev += m
-        theta[i] = theta_prev
-        ref1[i] = ref
-        tang[i] = t
-        x[i + 1] = x[i] + h * t
-    return RodStateHost(x, theta, ref1, tang, np.zeros(n))
+        A1 = ca[:, i, None] * d1 + sa[:, i, None] * d2
+        A2 = -sa[:, i, None] * d1 + ca[:, i, None] * d2
+        kb = l[i] * (kx[:, i, None] * A1 + ky[:, i, None] * A2)
+        size = np.sqrt(np.einsum("ij,ij->i", kb, kb))
+        axis = kb / np.where(size > 0.0, size, 1.0)[:, None]
+        # The turn phi = 2 atan(|kb| / 2): cos phi = (4 - |kb|^2) / (4 + |kb|^2), sin phi = 4 |kb| / (4 + |kb|^2).
+        c = ((4.0 - size**2) / (4.0 + size**2))[:, None]
+        s = (4.0 * size / (4.0 + size**2))[:, None]
+        t, A1, A2, ref = (_turn(v, axis, c, s) for v in (t, A1, A2, ref))
+        d1 = cb[:, i, None] * A1 + sb[:, i, None] * A2
+        d2 = -sb[:, i, None] * A1 + cb[:, i, None] * A2
+        ref1[:, i] = ref
+        tang[:, i] = t
+        x[:, i + 1] = x[:, i] + lengths[:, i, None] * t
+    return x, theta, ref1, tang
+
+
+def _turn(v, axis, c, s):
+    """Rows of ``v`` turned about the unit rows of ``axis`` (cos ``c``, sin ``s``), Rodrigues."""
+    cross = np.stack([axis[:, 1] * v[:, 2] - axis[:, 2] * v[:, 1], axis[:, 2] * v[:, 0] - axis[:, 0] * v[:, 2],
+                      axis[:, 0] * v[:, 1] - axis[:, 1] * v[:, 0]], axis=1)
+    return v * c + cross * s + axis * (np.einsum("ij,ij->i", axis, v)[:, None] * (1.0 - c))
 
 
 def rotate_state(state: RodStateHost, angle_deg: float) -> RodStateHost:
@@ -366,6 +379,6 @@ def edge_arclength(n: int) -> np.ndarray:
 
 __all__ = [
     "RodBatch", "RodCoeffs", "RodArrays", "RodStateHost", "rod_coeffs", "straight_state",
-    "resample_state", "state_from_strains", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
+    "resample_state", "state_from_strains", "build_from_strains", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
     "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "STRETCH_FACTOR",
 ]

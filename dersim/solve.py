@@ -58,10 +58,16 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
 def _stabilise(scene, result, n, *, method, tol, max_iter, device):
     """Report whether ``result`` is stable; if it is not, relax from it along its unstable mode.
 
-    An equilibrium reached from a symmetric start can be unstable (the straight upright rod past
-    its buckling weight: physics.md section 8). Damped motion from a small step along the mode
-    of the negative stiffness eigenvalue settles on a stable state, which replaces it; the
-    result says so in ``reason`` and keeps the unstable one's eigenvalue in ``extra``.
+    An equilibrium reached from a symmetric start, or followed along a sweep past a
+    bifurcation, can be unstable (the straight upright rod past its buckling weight:
+    physics.md section 8). Damped motion from a small step along the mode of the negative
+    stiffness eigenvalue settles on a stable state, which replaces it; the result says so in
+    ``reason`` and keeps the unstable one's eigenvalue in ``extra``.
+
+    The damped motion runs on the coarse rod of the coarse-to-fine ladder when ``n`` has one
+    (``method="newton"``), and Newton carries the stable state it finds back up to ``n``: FIRE
+    on a fine thin ribbon is the slow part of the whole solver (measured: the eelgrass blade at
+    N = 128, tau0 = 60 deg, psi0 = 45 deg, did not settle in 2e6 steps, 62 s).
     """
     from dersim.newton import lowest_stiffness
 
@@ -78,11 +84,7 @@ def _stabilise(scene, result, n, *, method, tol, max_iter, device):
     scale = STABILITY_KICK / max(np.max(np.abs(dx)), 1e-300)
     st.x[1:] += scale * dx
     st.theta += scale * mode[:, 3]
-    from dersim.rod import resample_state
-
-    st = resample_state(st, scene, n)  # restores exact edge lengths after the kick
-    # Damped motion all the way: Newton from a loose state could fall back onto the saddle.
-    again = relax_batch([scene], n, options=RelaxOptions(tol=tol), initial=[st], device=device)[0]
+    again = _escape(scene, st, n, method=method, tol=tol, device=device)
     if not again.converged:
         result.reason += (f"; UNSTABLE (lowest stiffness eigenvalue {lowest:.3g}) and the relaxation from its "
                           f"unstable mode did not converge: {again.reason}")
@@ -94,9 +96,40 @@ def _stabilise(scene, result, n, *, method, tol, max_iter, device):
                                            "root_bending_moment": result.root_bending_moment}
     again.reason += (f"; the first equilibrium found was unstable (lowest stiffness eigenvalue {lowest:.3g}), "
                      f"this one was relaxed from it along its unstable mode")
+    if not again.extra["stable"]:
+        again.reason += " and is itself unstable"
     again.iterations += result.iterations
     again.wall_time_s += result.wall_time_s
     return again
+
+
+def _escape(scene, kicked, n, *, method, tol, device):
+    """Damped motion from a state pushed off a saddle, to the stable equilibrium it falls to."""
+    from dersim.newton import solve_newton
+    from dersim.rod import resample_state
+
+    n0 = _ladder_start(n, abs(scene.rod.twist_deg) / 360.0) if method == "newton" else n
+    # Damped motion all the way at the coarse level: Newton from a loose state could fall back
+    # onto the saddle. Rebuilding the kicked state from its strains also restores edge lengths.
+    if n0 == n:
+        from dersim.postprocess import vertex_strains
+        from dersim.rod import state_from_strains
+
+        start = state_from_strains(scene, *vertex_strains(scene, kicked)[1:])
+    else:
+        start = resample_state(kicked, scene, n0)
+    coarse = relax_batch([scene], n0, options=RelaxOptions(tol=tol), initial=[start], device=device)[0]
+    if n0 == n or not coarse.converged:
+        return coarse
+    level, r = n0, coarse
+    while level < n:
+        level = min(2 * level, n)
+        r = solve_newton([scene], level, tol=tol, initial=[resample_state(r.extra["dr_state"], scene, level)],
+                         device=device)[0]
+        if not r.converged:
+            return r
+    r.iterations += coarse.iterations
+    return r
 
 
 def _is_stable(vals) -> bool:
