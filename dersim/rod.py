@@ -210,48 +210,80 @@ def build_from_strains(clamp, kx, ky, twist, lengths=None):
     ``2 atan(|kb| / 2)`` about ``kb``, which carries the vertex directors along; the edge's own
     directors are those turned by ``w m``. Reference frames are space-parallel (zero reference
     twist), so ``theta`` is the running sum of ``m``. Returns ``x (B, N+1, 3)``, ``theta``,
-    ``ref1`` and ``tang``.
+    ``ref1`` and ``tang``. One Warp thread per rod (on the CPU: the arrays live on the host).
     """
+    kx = np.ascontiguousarray(kx, dtype=float)
     B, n = kx.shape
-    h = 1.0 / n
     if lengths is None:
-        lengths = np.full((B, n), h)
-    d1, d2, t = clamp[:, 0].copy(), clamp[:, 1].copy(), clamp[:, 2].copy()
-    ref = clamp[:, 0].copy()
-    x = np.zeros((B, n + 1, 3))
-    ref1 = np.empty((B, n, 3))
-    tang = np.empty((B, n, 3))
-    l = np.full(n, h)
-    l[0] = 0.5 * h
-    w = np.full(n, 0.5)
-    w[0] = 1.0
-    m = l * twist  # (B, N)
-    theta = np.cumsum(m, axis=1)
-    ca, sa = np.cos((1.0 - w) * m), np.sin((1.0 - w) * m)
-    cb, sb = np.cos(w * m), np.sin(w * m)
+        lengths = np.full((B, n), 1.0 / n)
+    dev = "cpu"
+    clamp = np.ascontiguousarray(clamp, dtype=float)
+    x = wp.zeros(B * (n + 1), dtype=wp.vec3d, device=dev)
+    theta = wp.zeros(B * n, dtype=wp.float64, device=dev)
+    ref1 = wp.zeros(B * n, dtype=wp.vec3d, device=dev)
+    tang = wp.zeros(B * n, dtype=wp.vec3d, device=dev)
+    flat = lambda a: wp.array(np.ascontiguousarray(a, dtype=float).reshape(-1), dtype=wp.float64, device=dev)  # noqa: E731
+    wp.launch(_build_kernel, dim=B, device=dev,
+              inputs=[n, wp.array(clamp[:, 0], dtype=wp.vec3d, device=dev), wp.array(clamp[:, 1], dtype=wp.vec3d, device=dev),
+                      wp.array(clamp[:, 2], dtype=wp.vec3d, device=dev), flat(kx), flat(ky), flat(twist), flat(lengths)],
+              outputs=[x, theta, ref1, tang])
+    return (x.numpy().reshape(B, n + 1, 3), theta.numpy().reshape(B, n), ref1.numpy().reshape(B, n, 3),
+            tang.numpy().reshape(B, n, 3))
+
+
+@wp.func
+def _turn(v: wp.vec3d, axis: wp.vec3d, c: wp.float64, s: wp.float64):
+    """``v`` turned about the unit ``axis`` by the angle of cosine ``c`` and sine ``s`` (Rodrigues)."""
+    return v * c + wp.cross(axis, v) * s + axis * (wp.dot(axis, v) * (wp.float64(1.0) - c))
+
+
+@wp.kernel
+def _build_kernel(n: int, clamp_d1: wp.array(dtype=wp.vec3d), clamp_d2: wp.array(dtype=wp.vec3d),
+                  clamp_t: wp.array(dtype=wp.vec3d), kx: wp.array(dtype=wp.float64), ky: wp.array(dtype=wp.float64),
+                  twist: wp.array(dtype=wp.float64), lengths: wp.array(dtype=wp.float64),
+                  x: wp.array(dtype=wp.vec3d), theta: wp.array(dtype=wp.float64), ref1: wp.array(dtype=wp.vec3d),
+                  tang: wp.array(dtype=wp.vec3d)):
+    b = wp.tid()
+    h = wp.float64(1.0) / wp.float64(n)
+    d1 = clamp_d1[b]
+    d2 = clamp_d2[b]
+    t = clamp_t[b]
+    ref = clamp_d1[b]
+    pos = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    x[b * (n + 1)] = pos
+    angle = wp.float64(0.0)
     for i in range(n):
-        A1 = ca[:, i, None] * d1 + sa[:, i, None] * d2
-        A2 = -sa[:, i, None] * d1 + ca[:, i, None] * d2
-        kb = l[i] * (kx[:, i, None] * A1 + ky[:, i, None] * A2)
-        size = np.sqrt(np.einsum("ij,ij->i", kb, kb))
-        axis = kb / np.where(size > 0.0, size, 1.0)[:, None]
-        # The turn phi = 2 atan(|kb| / 2): cos phi = (4 - |kb|^2) / (4 + |kb|^2), sin phi = 4 |kb| / (4 + |kb|^2).
-        c = ((4.0 - size**2) / (4.0 + size**2))[:, None]
-        s = (4.0 * size / (4.0 + size**2))[:, None]
-        t, A1, A2, ref = (_turn(v, axis, c, s) for v in (t, A1, A2, ref))
-        d1 = cb[:, i, None] * A1 + sb[:, i, None] * A2
-        d2 = -sb[:, i, None] * A1 + cb[:, i, None] * A2
-        ref1[:, i] = ref
-        tang[:, i] = t
-        x[:, i + 1] = x[:, i] + lengths[:, i, None] * t
-    return x, theta, ref1, tang
-
-
-def _turn(v, axis, c, s):
-    """Rows of ``v`` turned about the unit rows of ``axis`` (cos ``c``, sin ``s``), Rodrigues."""
-    cross = np.stack([axis[:, 1] * v[:, 2] - axis[:, 2] * v[:, 1], axis[:, 2] * v[:, 0] - axis[:, 0] * v[:, 2],
-                      axis[:, 0] * v[:, 1] - axis[:, 1] * v[:, 0]], axis=1)
-    return v * c + cross * s + axis * (np.einsum("ij,ij->i", axis, v)[:, None] * (1.0 - c))
+        k = b * n + i
+        l = h
+        w = wp.float64(0.5)
+        if i == 0:
+            l = wp.float64(0.5) * h
+            w = wp.float64(1.0)
+        m = l * twist[k]
+        a = (wp.float64(1.0) - w) * m
+        A1 = d1 * wp.cos(a) + d2 * wp.sin(a)
+        A2 = d2 * wp.cos(a) - d1 * wp.sin(a)
+        kb = (A1 * kx[k] + A2 * ky[k]) * l
+        size = wp.length(kb)
+        if size > wp.float64(0.0):
+            axis = kb / size
+            # The turn phi = 2 atan(|kb| / 2): cos phi = (4 - |kb|^2) / (4 + |kb|^2), sin phi = 4 |kb| / (4 + |kb|^2).
+            q = wp.float64(4.0) + size * size
+            c = (wp.float64(4.0) - size * size) / q
+            s = wp.float64(4.0) * size / q
+            t = _turn(t, axis, c, s)
+            A1 = _turn(A1, axis, c, s)
+            A2 = _turn(A2, axis, c, s)
+            ref = _turn(ref, axis, c, s)
+        bm = w * m
+        d1 = A1 * wp.cos(bm) + A2 * wp.sin(bm)
+        d2 = A2 * wp.cos(bm) - A1 * wp.sin(bm)
+        angle += m
+        theta[k] = angle
+        ref1[k] = ref
+        tang[k] = t
+        pos = pos + t * lengths[k]
+        x[b * (n + 1) + i + 1] = pos
 
 
 def rotate_state(state: RodStateHost, angle_deg: float) -> RodStateHost:

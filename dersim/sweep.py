@@ -79,6 +79,16 @@ def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: 
     ``points`` must be ordered by incidence within each (twist, cauchy) line; the lines are
     batched together. Returns one row (dict of ``COLUMNS``) per point.
     """
+    from threadpoolctl import threadpool_limits
+
+    # One BLAS thread: the chunks are the parallelism. Several worker processes each running
+    # OpenBLAS's default pool fight over the cores (measured: the cattail sweep at N = 128 on 2
+    # workers took 22 s with it, 9.5 s without; one process alone is not slower).
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _solve_chunk(case, points, n, method, tol, device)
+
+
+def _solve_chunk(case, points, n, method, tol, device):
     from dersim.solve import solve_batch
 
     lines: dict[tuple, list[SweepPoint]] = {}
