@@ -508,7 +508,9 @@ def lowest_stiffness(result: Result, scene, *, device=None, k=3):
     ab = stiffness_band([scene], [st], n, device=device)[0]
     K = band_to_sparse(ab, n)
     # Scale so that eigenvalues are comparable across N: K's entries grow like N^3.
-    vals, vecs = eigs(K, k=min(k, DOF * n - 2), sigma=0.0)
+    # A fixed start vector: ARPACK's random one would make the sign of the mode, and so the side an
+    # unstable equilibrium is left to, differ from run to run.
+    vals, vecs = eigs(K, k=min(k, DOF * n - 2), sigma=0.0, v0=np.ones(DOF * n))
     order = np.argsort(vals.real)
     vals, vecs = vals[order], vecs[:, order]
     return vals, np.real(vecs[:, 0]).reshape(n, DOF)

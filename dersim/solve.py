@@ -31,6 +31,7 @@ FALLBACK_ITER = 400_000  # FIRE steps a failed Newton solve gets before the fail
 WARM_ITER = 15  # Newton steps a warm start gets before the point starts again cold
 NEUTRAL = 1e-6  # relative size below which a stiffness eigenvalue counts as zero
 STABILITY_KICK = 0.02  # largest nodal displacement of the step along an unstable mode (L = 1)
+ESCAPE_TOL = 1e-4  # residual at which FIRE, leaving an unstable equilibrium, hands over to Newton
 
 
 def _check(n, tol, method):
@@ -118,7 +119,7 @@ def _escape(scene, kicked, n, *, method, tol, device):
         start = state_from_strains(scene, *vertex_strains(scene, kicked)[1:])
     else:
         start = resample_state(kicked, scene, n0)
-    coarse = relax_batch([scene], n0, options=RelaxOptions(tol=tol), initial=[start], device=device)[0]
+    coarse = _settle(scene, start, n0, tol=tol, device=device)
     if n0 == n or not coarse.converged:
         return coarse
     level, r = n0, coarse
@@ -130,6 +131,26 @@ def _escape(scene, kicked, n, *, method, tol, device):
             return r
     r.iterations += coarse.iterations
     return r
+
+
+def _settle(scene, start, n, *, tol, device):
+    """Damped motion from ``start`` to a stable equilibrium of the rod of ``n`` edges.
+
+    FIRE runs only until the residual is below ``ESCAPE_TOL`` (its last digits are the slow
+    part; measured: three escapes with FIRE to 1e-6 took 6.5 s of a 9.4 s cattail sweep chunk
+    at N = 64), and Newton finishes. Should Newton have fallen back onto the saddle, FIRE is run
+    to the end instead.
+    """
+    from dersim.newton import lowest_stiffness, solve_newton
+
+    loose = relax_batch([scene], n, options=RelaxOptions(tol=max(tol, ESCAPE_TOL)), initial=[start],
+                        device=device)[0]
+    if loose.converged:
+        r = solve_newton([scene], n, tol=tol, initial=[loose], device=device)[0]
+        if r.converged and _is_stable(lowest_stiffness(r, scene, device=device)[0]):
+            r.iterations += loose.iterations
+            return r
+    return relax_batch([scene], n, options=RelaxOptions(tol=tol), initial=[start], device=device)[0]
 
 
 def _is_stable(vals) -> bool:
