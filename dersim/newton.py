@@ -30,7 +30,7 @@ from dersim.elastic.forces import eval_forces_kernel
 from dersim.params import check_finite
 from dersim.postprocess import make_result
 from dersim.results import Result
-from dersim.rod import (STRETCH_FACTOR, RodBatch, RodCoeffs, RodStateHost, build_from_strains, rod_coeffs,
+from dersim.rod import (STRETCH_FACTOR, RodCoeffs, RodStateHost, build_from_strains, law_tables, rod_coeffs,
                         state_arrays, straight_state)
 
 UNIT_REACH = 2  # the forces on a unit (node u+1, edge u) depend on units at most this far away
@@ -58,8 +58,7 @@ class _Forces:
         self.n = n
         self.device = wp.get_device(device)
         self.coeffs = np.array([rod_coeffs(sc, n, stretch_factor=stretch_factor) for sc in scenes], dtype=object)
-        law_batch = RodBatch(scenes[:1], n, None, device=device, stretch_factor=stretch_factor)
-        self.table_cd, self.table_cl = law_batch.table_cd, law_batch.table_cl
+        self.table_cd, self.table_cl = law_tables(scenes, self.device)
         self._cache = {}
 
     def __call__(self, idx, X, T, ref1, tang, mref, factor):
@@ -180,20 +179,29 @@ def _apply(x, theta, dq, alpha, h):
     return x_new, theta + alpha * dq[:, 3]
 
 
+def _cross(a, b):
+    """Row-wise cross product of (N, 3) arrays (``np.cross`` costs ten times more on short rods)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
+
+
 def _rodrigues(v, w):
     """Each row of ``v`` turned by its rotation vector ``w`` (angle ``|w|`` about ``w / |w|``)."""
     angle = np.linalg.norm(w, axis=1)
     safe = np.where(angle > 0.0, angle, 1.0)
     k = w / safe[:, None]
     c, s = np.cos(angle)[:, None], np.sin(angle)[:, None]
-    return v * c + np.cross(k, v) * s + k * np.einsum("ij,ij->i", k, v)[:, None] * (1.0 - c)
+    return v * c + _cross(k, v) * s + k * np.einsum("ij,ij->i", k, v)[:, None] * (1.0 - c)
 
 
 def _transport(v, t1, t2):
     """Parallel transport of each row of ``v`` from unit ``t1`` to unit ``t2`` (``frames.py``)."""
-    b = np.cross(t1, t2)
+    b = _cross(t1, t2)
     c = np.einsum("ij,ij->i", t1, t2)
-    return v * c[:, None] + np.cross(b, v) + b * (np.einsum("ij,ij->i", b, v) / (1.0 + c))[:, None]
+    return v * c[:, None] + _cross(b, v) + b * (np.einsum("ij,ij->i", b, v) / (1.0 + c))[:, None]
 
 
 def _material(x, theta, ref1, tang):
@@ -201,7 +209,7 @@ def _material(x, theta, ref1, tang):
     e = np.diff(x, axis=0)
     t = e / np.linalg.norm(e, axis=1)[:, None]
     a1 = _transport(ref1, tang, t)
-    return t, np.cos(theta)[:, None] * a1 + np.sin(theta)[:, None] * np.cross(t, a1)
+    return t, np.cos(theta)[:, None] * a1 + np.sin(theta)[:, None] * _cross(t, a1)
 
 
 def _frame_strains(t, d1, clamp, m_near=None):
@@ -215,15 +223,15 @@ def _frame_strains(t, d1, clamp, m_near=None):
     n = t.shape[0]
     a = np.vstack([clamp[2], t[:-1]])
     d1_prev = np.vstack([clamp[0], d1[:-1]])
-    kb = 2.0 * np.cross(a, t) / (1.0 + np.einsum("ij,ij->i", a, t))[:, None]
+    kb = 2.0 * _cross(a, t) / (1.0 + np.einsum("ij,ij->i", a, t))[:, None]
     carried = _transport(d1_prev, a, t)
-    m = np.arctan2(np.einsum("ij,ij->i", np.cross(carried, d1), t), np.einsum("ij,ij->i", carried, d1))
+    m = np.arctan2(np.einsum("ij,ij->i", _cross(carried, d1), t), np.einsum("ij,ij->i", carried, d1))
     if m_near is not None:
         m += 2.0 * np.pi * np.round((m_near - m) / (2.0 * np.pi))
     l = _voronoi(n)
     w = np.full(n, 0.5)
     w[0] = 1.0
-    d2 = np.cross(t, d1)
+    d2 = _cross(t, d1)
     c, s = np.cos(w * m)[:, None], np.sin(w * m)[:, None]
     D1 = c * d1 - s * d2
     D2 = s * d1 + c * d2
@@ -257,7 +265,7 @@ def _strain_step(x, theta, ref1, tang, dq, clamp):
     length = np.linalg.norm(e, axis=1)
     t, d1 = _material(x, theta, ref1, tang)
     de = np.diff(np.vstack([np.zeros(3), dq[:, :3]]), axis=0)
-    w = np.cross(t, de) / length[:, None] + dq[:, 3][:, None] * t
+    w = _cross(t, de) / length[:, None] + dq[:, 3][:, None] * t
     S = _frame_strains(t, d1, clamp)
     # Central differences over a turn of at most 1e-5 rad, whatever the size of the step: a step
     # near convergence is tiny and a fixed fraction of it would difference round-off.
@@ -322,6 +330,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
     done_factor = np.zeros(B)  # last load factor reached
     increment = np.ones(B)
     stage_start = [None] * B
+    bands = {}  # K = -dF/dq at each rod's current state, where the last evaluation gave it
     stage_iter = np.zeros(B, dtype=int)
     iters = np.zeros(B, dtype=int)
     mu = np.zeros(B)
@@ -358,6 +367,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
             if res[b] < stage_tol:
                 if factor[b] >= 1.0:
                     status[b], reason[b] = 1, "residual below tolerance"
+                    bands[b] = _band(dF[k], eps_x, eps_t, n)  # K at the equilibrium, for the stability check
                     continue
                 # Stage done: ramp further, faster.
                 done_factor[b] = factor[b]
@@ -383,6 +393,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
                 mu[b] = 0.0
                 continue
             ab = _band(dF[k], eps_x, eps_t, n)
+            bands[b] = ab.copy()  # K at the current state, until a step moves it
             try:
                 dq = solve_banded((BAND, BAND), ab, F0[k].reshape(-1), check_finite=False).reshape(n, DOF)
             except (np.linalg.LinAlgError, ValueError):
@@ -427,6 +438,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
                 _, m_new = _residual(F[k, 0], norm[b])
                 if np.isfinite(m_new) and m_new < (1.0 - 1e-4 * alpha) * merit[b]:
                     x[b], theta[b] = tx[k], tt[k]
+                    bands.pop(b, None)
                     ref1[b], tang[b], mref[b] = r1[k], tg[k], mr[k]
                     mu[b] = 0.0 if alpha == 1.0 else mu[b]
                 else:
@@ -451,7 +463,8 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
         st = RodStateHost(x[b].copy(), theta[b].copy(), ref1[b].copy(), tang[b].copy(), mref[b].copy())
         out.append(make_result(scene, st, method="newton", converged=status[b] == 1, reason=reason[b],
                                iterations=int(iters[b]), residual=float(res[b]), wall_time_s=wall / B,
-                               extra={"dr_state": st, "tol": tol}))
+                               extra={"dr_state": st, "tol": tol,
+                                      **({"stiffness_band": bands[b]} if b in bands and status[b] == 1 else {})}))
     return out
 
 
@@ -505,7 +518,10 @@ def lowest_stiffness(result: Result, scene, *, device=None, k=3):
 
     st = result.extra["dr_state"]
     n = st.n
-    ab = stiffness_band([scene], [st], n, device=device)[0]
+    # Newton's last Jacobian was taken at this very state when it stopped there.
+    ab = result.extra.get("stiffness_band")
+    if ab is None:
+        ab = stiffness_band([scene], [st], n, device=device)[0]
     K = band_to_sparse(ab, n)
     # Scale so that eigenvalues are comparable across N: K's entries grow like N^3.
     # A fixed start vector: ARPACK's random one would make the sign of the mode, and so the side an

@@ -336,16 +336,7 @@ class RodBatch:
         self.state = state_arrays(np.stack([st.x for st in hosts]), np.stack([st.theta for st in hosts]),
                                   np.stack([st.ref1 for st in hosts]), np.stack([st.tang for st in hosts]),
                                   np.stack([st.mref for st in hosts]), dev)
-        # User drag/lift tables (one law per batch; a batch mixing custom laws is split by the caller).
-        table_cd = np.zeros(1)
-        table_cl = np.zeros(1)
-        for sc in self.scenes:
-            aero = sc.load(LoadAero)
-            if aero is not None and aero.law.is_table:
-                table_cd, table_cl = aero.law.table()
-                break
-        self.table_cd = wp.array(table_cd, dtype=wp.float64, device=dev)
-        self.table_cl = wp.array(table_cl, dtype=wp.float64, device=dev)
+        self.table_cd, self.table_cl = law_tables(self.scenes, dev)
 
     def host_states(self) -> list[RodStateHost]:
         """Copy each rod's state back to numpy."""
@@ -358,6 +349,19 @@ class RodBatch:
         mr = s.mref.numpy().reshape(self.count, n)
         return [RodStateHost(x[b].copy(), th[b].copy(), r1[b].copy(), tg[b].copy(), mr[b].copy())
                 for b in range(self.count)]
+
+
+def law_tables(scenes, device):
+    """The user drag and lift tables of a batch as device arrays (one law per batch; a batch
+    mixing custom laws is split by the caller), or one-element placeholders."""
+    table_cd = np.zeros(1)
+    table_cl = np.zeros(1)
+    for sc in scenes:
+        aero = sc.load(LoadAero)
+        if aero is not None and aero.law.is_table:
+            table_cd, table_cl = aero.law.table()
+            break
+    return wp.array(table_cd, dtype=wp.float64, device=device), wp.array(table_cl, dtype=wp.float64, device=device)
 
 
 def state_arrays(x, theta, ref1, tang, mref, device) -> RodArrays:
