@@ -1,10 +1,11 @@
 """The Fig. 5 sweep as a user runs it: 5 cases x 25 twists x 13 incidences = 1,625 equilibria.
 
-Run: ``.venv/bin/python benchmarks/bench_fig5_sweep.py [--n 128] [--workers 2]``. Each case goes
-through ``dersim.sweep.run_sweep`` (chunks of twists, batched, on a process pool). The error of
-the sweep's N is measured, not assumed: at four sample points per case the sweep's rows are
-compared with the BVP, and the table reports the worst relative error in Mbar and D. Writes
-``docs/benchmarks-fig5.md``.
+Run: ``.venv/bin/python benchmarks/bench_fig5_sweep.py [--accuracy 1e-3] [--n 64 128] [--workers 2]``.
+Each case goes through ``dersim.sweep.run_sweep`` (chunks of twists, batched, on a process pool),
+once with ``accuracy`` (N picked per case, each row with its own Richardson error estimate) and
+once at each fixed N. The error is measured, not assumed: at four fixed sample points per case,
+and (accuracy mode) at the two rows whose estimate is largest, the rows are compared with the
+BVP. Writes ``docs/benchmarks-fig5.md``.
 """
 
 from __future__ import annotations
@@ -21,60 +22,131 @@ from _docs import machine, write_doc
 from dersim.params import CASES
 from dersim.sweep import run_sweep
 
-
 SAMPLES = [(0.0, 0.0), (150.0, 45.0), (360.0, 90.0), (720.0, 135.0)]
 
 
-def worst_error(case, rows) -> float:
-    """Largest relative error in Mbar or D of the sweep's rows at SAMPLES, against the BVP."""
-    from dersim.bvp import solve_bvp
-    from dersim.sweep import SweepPoint, scene_for
+BRANCH = 1e-2  # tips this far apart are two equilibria, not one with a discretisation error
 
-    worst = 0.0
-    for tw, psi in SAMPLES:
-        row = next(r for r in rows if float(r["twist_deg"]) == tw and float(r["psi0_deg"]) == psi)
-        ref = solve_bvp(scene_for(case, SweepPoint(case.name, tw, psi, case.cauchy)), tol=1e-8)
-        if not ref.converged:
-            return float("nan")
-        worst = max(worst, abs(float(row["Mbar"]) / ref.root_bending_moment - 1),
-                    abs(float(row["D"]) / ref.drag - 1) if ref.drag else 0.0)
-    return worst
+
+def true_error(case, row, n, accuracy=None) -> tuple[float, bool]:
+    """Relative error of a row's Mbar and D (the larger) against the BVP, and whether the BVP had
+    to be started from the row's own state to find its equilibrium.
+
+    Some cases have several stable states at one point (the daffodil: docs/scenes.md); the sweep's
+    warm chain and the BVP's own load continuation can end on different ones. The error of the
+    row is then measured against the BVP started from the row's state, reproduced by solving its
+    chunk again (chunks are deterministic).
+    """
+    import numpy as np
+
+    from dersim.bvp import solve_bvp
+    from dersim.solve import relative_change
+    from dersim.sweep import SweepPoint, scene_for, solve_chunk
+
+    point = SweepPoint(case.name, float(row["twist_deg"]), float(row["psi0_deg"]), case.cauchy)
+    scene = scene_for(case, point)
+    ref = solve_bvp(scene, tol=1e-8)
+    tip = np.array([float(row[k]) for k in ("tip_x", "tip_y", "tip_z")])
+    seeded = False
+    if not ref.converged or np.linalg.norm(ref.tip - tip) > BRANCH:
+        twists = [30.0 * k for k in range(25)]
+        group = twists[5 * (twists.index(point.twist_deg) // 5):][:5]
+        chunk = sorted((SweepPoint(case.name, t, 15.0 * k, case.cauchy) for t in group for k in range(13)),
+                       key=lambda p: (p.psi0_deg, p.twist_deg))
+        kept = {}
+        solve_chunk(case, chunk, n, "newton", 1e-6, accuracy=accuracy, results=kept)
+        ref = solve_bvp(scene, tol=1e-8, initial=kept[point])
+        seeded = True
+    if not ref.converged:
+        return float("nan"), seeded
+    return max(relative_change(float(row["Mbar"]), ref.root_bending_moment),
+               relative_change(float(row["D"]), ref.drag) if ref.drag else 0.0), seeded
+
+
+def checked_rows(rows, worst_estimates: int):
+    """The rows at SAMPLES, then the ``worst_estimates`` rows of largest error estimate."""
+    picked = [next(r for r in rows if float(r["twist_deg"]) == tw and float(r["psi0_deg"]) == psi)
+              for tw, psi in SAMPLES]
+    if worst_estimates:
+        ranked = sorted((r for r in rows if r["error_estimate"]), key=lambda r: -float(r["error_estimate"]))
+        picked += [r for r in ranked if r not in picked][:worst_estimates]
+    return picked
+
+
+def run_case(case, pool, tmp, label, **kw):
+    twists = [30.0 * k for k in range(25)]
+    psis = [15.0 * k for k in range(13)]
+    out = str(Path(tmp) / f"{case.name}-{label}.csv")
+    t0 = time.perf_counter()
+    counts = run_sweep(case, twists, psis, [case.cauchy], method="newton", tol=1e-6, out=out, chunk_twists=5,
+                       executor=pool, **kw)
+    wall = time.perf_counter() - t0  # the sweep alone; the BVP checks are not timed
+    with open(out) as fh:
+        return list(csv.DictReader(fh)), wall, counts
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, nargs="+", default=[64, 128])
+    ap.add_argument("--accuracy", type=float, nargs="*", default=[1e-3])
+    ap.add_argument("--n", type=int, nargs="*", default=[64, 128])
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    twists = [30.0 * k for k in range(25)]
-    psis = [15.0 * k for k in range(13)]
     sections = []
     with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(args.workers) as pool:
         # Start the workers (and their kernel compilation) outside the timings.
         list(pool.map(time.sleep, [0.0] * args.workers))
-        for n in args.n:
-            rows, total_points, total_wall = [], 0, 0.0
+        for acc in args.accuracy:
+            lines, total_points, total_wall = [], 0, 0.0
             for name, case in CASES.items():
-                out = str(Path(tmp) / f"{name}-{n}.csv")
-                t0 = time.perf_counter()
-                run_sweep(case, twists, psis, [case.cauchy], n=n, method="newton", tol=1e-6, out=out,
-                          chunk_twists=5, executor=pool)
-                wall = time.perf_counter() - t0  # the sweep alone; the BVP checks below are not timed
-                with open(out) as fh:
-                    data = list(csv.DictReader(fh))
-                bad = sum(r["converged"] != "True" for r in data)
-                err = worst_error(case, data)
-                rows.append(f"| {name} | {len(data)} | {bad} | {wall:.1f} | {1e3 * wall / len(data):.0f} | {err:.1e} |")
-                print(f"N = {n}", rows[-1], flush=True)
-                total_points += len(data)
+                rows, wall, counts = run_case(case, pool, tmp, f"acc{acc:g}", accuracy=acc)
+                bad = sum(r["converged"] != "True" for r in rows)
+                refined = sum("refined" in r["reason"] for r in rows)
+                est = max(float(r["error_estimate"]) for r in rows if r["error_estimate"])
+                checks = [(r, *true_error(case, r, counts["n"], acc)) for r in checked_rows(rows, 2)]
+                at, worst, _ = max(checks, key=lambda c: c[1])
+                seeded = "; ".join(f"{r['twist_deg']}/{r['psi0_deg']}" for r, _, s in checks if s)
+                lines.append(f"| {name} | {counts['n']} | {len(rows)} | {refined} | {bad} | {wall:.1f} | "
+                             f"{1e3 * wall / len(rows):.0f} | {est:.1e} | {worst:.1e} (estimate "
+                             f"{float(at['error_estimate']):.1e}) | {seeded or '-'} |")
+                print(f"accuracy {acc:g}", lines[-1], flush=True)
+                total_points += len(rows)
+                total_wall += wall
+            sections += [
+                f"## `accuracy = {acc:g}`",
+                "",
+                "N is picked per case by `pick_resolution` (`solve_to_accuracy` at the grid's corners); each row",
+                "carries its Richardson estimate from a second solve at N / 2, and a row whose estimate is above",
+                f"{acc / 2:g} is solved again finer (\"refined\"). The last column is the true error, against the BVP, at",
+                "the four samples and the two rows of largest estimate: the worst of the six, with that row's estimate.",
+                "",
+                "| case | N | equilibria | refined | not converged | wall [s] | ms per equilibrium | largest estimate | "
+                "worst true error at 6 rows | BVP seeded from the row (tau0/psi0) |",
+                "|---|---|---|---|---|---|---|---|---|---|",
+                *lines,
+                f"| all | | {total_points} | | | {total_wall:.1f} | {1e3 * total_wall / total_points:.0f} | | | |",
+                "",
+            ]
+        for n in args.n:
+            lines, total_points, total_wall = [], 0, 0.0
+            for name, case in CASES.items():
+                rows, wall, _ = run_case(case, pool, tmp, f"n{n}", n=n)
+                bad = sum(r["converged"] != "True" for r in rows)
+                checks = [(r, *true_error(case, r, n)) for r in checked_rows(rows, 0)]
+                worst = max(e for _, e, _ in checks)
+                seeded = "; ".join(f"{r['twist_deg']}/{r['psi0_deg']}" for r, _, s in checks if s)
+                lines.append(f"| {name} | {len(rows)} | {bad} | {wall:.1f} | {1e3 * wall / len(rows):.0f} | {worst:.1e} | "
+                             f"{seeded or '-'} |")
+                print(f"N = {n}", lines[-1], flush=True)
+                total_points += len(rows)
                 total_wall += wall
             sections += [
                 f"## N = {n}",
                 "",
-                "| case | equilibria | not converged | wall [s] | ms per equilibrium | worst error at 4 samples |",
-                "|---|---|---|---|---|---|",
-                *rows,
-                f"| all | {total_points} | | {total_wall:.1f} | {1e3 * total_wall / total_points:.0f} | |",
+                "| case | equilibria | not converged | wall [s] | ms per equilibrium | worst true error at 4 samples | "
+                "BVP seeded from the row |",
+                "|---|---|---|---|---|---|---|",
+                *lines,
+                f"| all | {total_points} | | {total_wall:.1f} | {1e3 * total_wall / total_points:.0f} | | |",
                 "",
             ]
     text = "\n".join([
@@ -82,8 +154,10 @@ def main(argv=None):
         "",
         f"Written by `benchmarks/bench_fig5_sweep.py` on {machine()}: the five Table 2 cases, tau0 = 0..720",
         "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"newton\"`, chunks of 5 twists on "
-        f"{args.workers} worker processes. The last column compares the sweep's rows at tau0, psi0 = (0, 0),",
-        "(150, 45), (360, 90), (720, 135) with the BVP (relative error, the larger of Mbar and D).",
+        f"{args.workers} worker processes. Errors are relative, the larger of those of Mbar and D; the samples",
+        "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135). Where the BVP's own continuation ends on another",
+        f"equilibrium than the row's (tips more than {BRANCH:g} apart: the daffodil has several stable states), the",
+        "BVP is started from the row's state instead, and the last column names those rows.",
         "",
         *sections,
     ])

@@ -92,7 +92,10 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--twist-deg", default="0:720:30", help="tau0 values, A:B:STEP or A,B,C (default 0:720:30)")
     sweep.add_argument("--psi0-deg", default="0:180:15", help="psi0 values, A:B:STEP or A,B,C (default 0:180:15)")
     sweep.add_argument("--cauchy", default=None, help="C_Y values, A:B:STEP or A,B,C (default: the case's)")
-    sweep.add_argument("--n", type=_int_at_least("--n", 2), default=24, help="edges of the discrete rod (default 24)")
+    res = sweep.add_mutually_exclusive_group()
+    res.add_argument("--n", type=_int_at_least("--n", 2), default=None, help="edges of the discrete rod (default 24)")
+    res.add_argument("--accuracy", type=_finite("--accuracy"), default=None,
+                     help="relative error asked of Mbar and D: picks N, and each row carries its error estimate")
     sweep.add_argument("--method", choices=["dr", "newton", "bvp"], default="newton", help="solver (default newton)")
     sweep.add_argument("--tol", type=_finite("--tol"), default=1e-6, help="residual tolerance (default 1e-6)")
     sweep.add_argument("--out", required=True, help="CSV file; an existing one is resumed")
@@ -269,12 +272,14 @@ def cmd_sweep(args) -> int:
 
         executor = ProcessPoolExecutor(args.workers)
     with tqdm(total=total, desc=f"sweep {case.name}", unit="eq", disable=None) as bar:
-        counts = run_sweep(case, twists, psi0s, cauchys, n=args.n, method=args.method, tol=args.tol, out=args.out,
-                           chunk_twists=args.chunk_twists, executor=executor, device=args.device,
-                           progress=bar.update)
+        n = 24 if args.n is None and args.accuracy is None else args.n
+        counts = run_sweep(case, twists, psi0s, cauchys, n=n, accuracy=args.accuracy, method=args.method,
+                           tol=args.tol, out=args.out, chunk_twists=args.chunk_twists, executor=executor,
+                           device=args.device, progress=bar.update)
     if executor is not None:
         executor.shutdown()
-    print(f"{counts['written']} rows written, {counts['skipped']} already in {args.out}, of {counts['points']}")
+    at = f" at N = {counts['n']}" if args.accuracy is not None and counts["written"] else ""
+    print(f"{counts['written']} rows written{at}, {counts['skipped']} already in {args.out}, of {counts['points']}")
     return 0
 
 

@@ -362,7 +362,7 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "newton", 
             cur.converged = False
             return cur
         ratio = (n / n_prev) ** 2
-        est = max(_rel(cur.root_bending_moment, prev.root_bending_moment), _rel(cur.drag, prev.drag)) / (ratio - 1)
+        est = max(relative_change(cur.root_bending_moment, prev.root_bending_moment), relative_change(cur.drag, prev.drag)) / (ratio - 1)
         if est <= accuracy / ACCURACY_MARGIN or n >= n_max:
             break
         n_next = _nested(int(np.ceil(n * np.sqrt(est * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY)))
@@ -385,7 +385,8 @@ def _restabilise(scene, result, n, method, tol, device):
     return out
 
 
-def _rel(a, b):
+def relative_change(a, b):
+    """``|a - b|`` relative to the larger of the two (0 when both are 0)."""
     scale = max(abs(a), abs(b))
     return abs(a - b) / scale if scale > 0 else 0.0
 

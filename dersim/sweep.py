@@ -20,13 +20,21 @@ import math
 import os
 from dataclasses import dataclass
 
+import numpy as np
+
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import Case, RodParams, Scene, check_finite
 from dersim.rod import rotate_state
 
-COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "n", "method", "Mbar", "D", "tip_x", "tip_y",
-           "tip_z", "converged", "residual", "iterations", "reason"]
-KEY = ("case", "twist_deg", "psi0_deg", "cauchy", "n", "method")
+COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "n", "method", "accuracy", "Mbar", "D", "error_estimate",
+           "tip_x", "tip_y", "tip_z", "converged", "residual", "iterations", "reason"]
+COMPANION = 2  # accuracy mode: each row's error comes from a second solve at N / COMPANION
+
+
+def row_key(row: dict) -> tuple:
+    """What identifies a row: its inputs, and the resolution asked for (``n``, or the accuracy)."""
+    return (row["case"], row["twist_deg"], row["psi0_deg"], row["cauchy"], row["method"],
+            f"accuracy={row['accuracy']}" if row["accuracy"] else f"n={row['n']}")
 
 
 def parse_range(text: str, name: str) -> list[float]:
@@ -57,8 +65,9 @@ class SweepPoint:
     psi0_deg: float
     cauchy: float
 
-    def key(self, n, method):
-        return (self.case, f"{self.twist_deg:g}", f"{self.psi0_deg:g}", f"{self.cauchy:g}", str(n), method)
+    def key(self, n, method, accuracy=None):
+        return (self.case, f"{self.twist_deg:g}", f"{self.psi0_deg:g}", f"{self.cauchy:g}", method,
+                f"accuracy={accuracy:g}" if accuracy else f"n={n}")
 
 
 def scene_for(case: Case, point: SweepPoint) -> Scene:
@@ -73,11 +82,18 @@ def scene_for(case: Case, point: SweepPoint) -> Scene:
 
 
 def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: float,
-                device: str | None = None) -> list[dict]:
+                device: str | None = None, accuracy: float | None = None, results: dict | None = None) -> list[dict]:
     """Solve a chunk: one batch per incidence, each warm-started from the previous incidence.
 
     ``points`` must be ordered by incidence within each (twist, cauchy) line; the lines are
     batched together. Returns one row (dict of ``COLUMNS``) per point.
+
+    With ``accuracy``, each row also gets its error: the batch is solved again at ``n / 2``,
+    starting from its own equilibria, and Richardson's comparison of the two resolutions (second
+    order) estimates the relative error of ``Mbar`` and ``D`` at ``n``. A row whose estimate is
+    above ``accuracy / ACCURACY_MARGIN`` is solved again by ``solve_to_accuracy`` (a finer N).
+
+    ``results``, a dict given in the same process, receives each point's ``Result`` (its state).
     """
     from threadpoolctl import threadpool_limits
 
@@ -85,10 +101,10 @@ def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: 
     # OpenBLAS's default pool fight over the cores (measured: the cattail sweep at N = 128 on 2
     # workers took 22 s with it, 9.5 s without; one process alone is not slower).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _solve_chunk(case, points, n, method, tol, device)
+        return _solve_chunk(case, points, n, method, tol, device, accuracy, results)
 
 
-def _solve_chunk(case, points, n, method, tol, device):
+def _solve_chunk(case, points, n, method, tol, device, accuracy, keep):
     from dersim.solve import solve_batch
 
     lines: dict[tuple, list[SweepPoint]] = {}
@@ -114,15 +130,100 @@ def _solve_chunk(case, points, n, method, tol, device):
         for (key, p), r in zip(batch, results):
             if r.converged:
                 previous[key] = (r, p.psi0_deg)  # warm-start the next incidence from a converged neighbour only
+        if accuracy is not None:
+            results = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device)
+        for (key, p), r in zip(batch, results):
+            if keep is not None:
+                keep[p] = r
+            est = r.extra.get("error_estimate")
             rows[p] = {
                 "case": case.name, "twist_deg": f"{p.twist_deg:g}", "psi0_deg": f"{p.psi0_deg:g}",
-                "cauchy": f"{p.cauchy:g}", "W": f"{case.W:g}", "n": str(n), "method": method,
-                "Mbar": repr(r.root_bending_moment), "D": repr(r.drag), "tip_x": repr(float(r.tip[0])),
-                "tip_y": repr(float(r.tip[1])), "tip_z": repr(float(r.tip[2])),
+                "cauchy": f"{p.cauchy:g}", "W": f"{case.W:g}", "n": str(r.n), "method": method,
+                "accuracy": "" if accuracy is None else f"{accuracy:g}",
+                "Mbar": repr(r.root_bending_moment), "D": repr(r.drag),
+                "error_estimate": "" if est is None else f"{est:.2e}",
+                "tip_x": repr(float(r.tip[0])), "tip_y": repr(float(r.tip[1])), "tip_z": repr(float(r.tip[2])),
                 "converged": str(bool(r.converged)), "residual": f"{r.residual:.3e}",
                 "iterations": str(r.iterations), "reason": r.reason,
             }
     return [rows[p] for p in points]
+
+
+def _with_error(scenes, results, n, accuracy, *, method, tol, device):
+    """Each result with ``extra["error_estimate"]``; those that miss ``accuracy`` solved again finer."""
+    from dersim.solve import ACCURACY_MARGIN, relative_change, solve_batch, solve_to_accuracy
+
+    ok = [k for k, r in enumerate(results) if r.converged]
+    coarse = {}
+    if ok:
+        # From the fine equilibria themselves, restricted: Newton needs a step or two.
+        got = solve_batch([scenes[k] for k in ok], n // COMPANION, method=method, tol=tol, device=device,
+                          initial=[results[k].extra["dr_state"] for k in ok], check_stability=False)
+        coarse = dict(zip(ok, got))
+    out = []
+    ratio = COMPANION**2 - 1.0
+    for k, r in enumerate(results):
+        c = coarse.get(k)
+        if c is not None and c.converged:
+            r.extra["error_estimate"] = max(relative_change(r.root_bending_moment, c.root_bending_moment),
+                                            relative_change(r.drag, c.drag)) / ratio
+        if r.converged and r.extra.get("error_estimate", float("inf")) > accuracy / ACCURACY_MARGIN:
+            r = _refine(scenes[k], r, n, accuracy, method=method, tol=tol, device=device)
+        out.append(r)
+    return out
+
+
+def _refine(scene, r, n, accuracy, *, method, tol, device):
+    """A row past what N resolves: once more at the N its estimate asks for, from its own
+    equilibrium, the pair (N, N') giving the estimate; failing that, ``solve_to_accuracy``."""
+    from dersim.solve import (ACCURACY_MARGIN, ACCURACY_SAFETY, _nested, relative_change, solve_batch,
+                              solve_to_accuracy)
+
+    est = r.extra.get("error_estimate")
+    note = f"; refined from n = {n} (estimate there {float('nan') if est is None else est:.1e})"
+    if est is not None and np.isfinite(est):
+        m = _nested(int(np.ceil(n * np.sqrt(est * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY)))
+        fine = solve_batch([scene], m, method=method, tol=tol, device=device, initial=[r.extra["dr_state"]])[0]
+        if fine.converged:
+            fine.extra["error_estimate"] = max(relative_change(fine.root_bending_moment, r.root_bending_moment),
+                                               relative_change(fine.drag, r.drag)) / ((m / n) ** 2 - 1.0)
+            if fine.extra["error_estimate"] <= accuracy / ACCURACY_MARGIN:
+                fine.reason += note
+                fine.iterations += r.iterations
+                return fine
+    again = solve_to_accuracy(scene, accuracy, method=method, device=device)
+    again.reason += note
+    again.iterations += r.iterations
+    return again
+
+
+def pick_resolution(case: Case, twists, psi0s, cauchys, accuracy: float, *, method: str = "newton",
+                    executor=None, device=None) -> int:
+    """The N a sweep at ``accuracy`` runs at: the largest that ``solve_to_accuracy`` needs at the
+    corners of the grid (first and last twist, first, middle and last incidence, the fastest
+    flow), made even so that the rows' companion solves at N / 2 are on the ladder."""
+    from dersim.solve import _nested
+
+    t = sorted(set(twists))
+    p = sorted(set(psi0s))
+    probes = [SweepPoint(case.name, float(tw), float(ps), float(max(cauchys)))
+              for tw in {t[0], t[-1]} for ps in {p[0], p[len(p) // 2], p[-1]}]
+    args = [(case, pt, accuracy, method, device) for pt in probes]
+    if executor is None:
+        needed = [_probe(*a) for a in args]
+    else:
+        needed = list(executor.map(_probe, *zip(*args)))
+    n = _nested(max(needed))
+    return n + n % 2
+
+
+def _probe(case, point, accuracy, method, device):
+    from dersim.solve import solve_to_accuracy
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1, user_api="blas"):
+        r = solve_to_accuracy(scene_for(case, point), accuracy, method=method, device=device)
+    return r.n if r.converged else max(r.extra.get("resolutions", [24]))
 
 
 def _read_done(path: str) -> set:
@@ -143,7 +244,7 @@ def _read_done(path: str) -> set:
     reader = csv.DictReader(io.StringIO(data.decode()))
     if reader.fieldnames != COLUMNS:
         raise ValueError(f"--out {path!r} exists with other columns; give a new file to start a new sweep")
-    return {tuple(row[k] for k in KEY) for row in reader}
+    return {row_key(row) for row in reader}
 
 
 def _append(fh, rows) -> None:
@@ -156,21 +257,37 @@ def _append(fh, rows) -> None:
     os.fsync(fh.fileno())
 
 
-def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int, method: str, tol: float, out: str,
-              chunk_twists: int = 5, executor=None, device=None, progress=None) -> dict:
+def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, method: str, tol: float, out: str,
+              accuracy: float | None = None, chunk_twists: int = 5, executor=None, device=None,
+              progress=None) -> dict:
     """Solve every point not already in ``out`` and append its row; returns counts.
 
     Parameters
     ----------
+    n : int, optional
+        Edges of every rod. Give ``n`` or ``accuracy``.
+    accuracy : float, optional
+        Relative error asked of ``Mbar`` and ``D``: N is picked by ``pick_resolution`` and each
+        row carries its own Richardson estimate (``solve_chunk``); the counts report the N.
     executor : concurrent.futures.Executor, optional
         Where chunks run (``None``: in this process, one after the other).
     progress : callable, optional
         ``progress(rows_done)`` after each chunk.
     """
     check_finite("tol", tol)
+    if (n is None) == (accuracy is None):
+        raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
+    if accuracy is not None:
+        accuracy = check_finite("accuracy", accuracy)
+        if not 1e-7 <= accuracy < 1.0:
+            raise ValueError(f"accuracy must be in [1e-7, 1), got {accuracy!r}")
+        if method == "bvp":
+            raise ValueError("accuracy applies to the discrete rod (method dr or newton), not to bvp")
     points = [SweepPoint(case.name, float(t), float(p), float(c)) for c in cauchys for t in twists for p in psi0s]
     done = _read_done(out)
-    todo = [p for p in points if p.key(n, method) not in done]
+    todo = [p for p in points if p.key(n, method, accuracy) not in done]
+    if accuracy is not None and todo:
+        n = pick_resolution(case, twists, psi0s, cauchys, accuracy, method=method, executor=executor, device=device)
     # Chunks: a few twists (and one flow speed) with all their incidences, in incidence order.
     # They are cut from the whole grid, not from what is left, so a resumed chunk repeats the
     # same warm-start chain and gives the same numbers as an uninterrupted run.
@@ -180,7 +297,7 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int, method: str, tol: f
             group = {float(t) for t in twists[k:k + chunk_twists]}
             pts = [p for p in points if p.cauchy == float(c) and p.twist_deg in group]
             pts.sort(key=lambda p: (p.psi0_deg, p.twist_deg))
-            if any(p.key(n, method) not in done for p in pts):
+            if any(p.key(n, method, accuracy) not in done for p in pts):
                 chunks.append(pts)
     new_file = not os.path.exists(out) or os.path.getsize(out) == 0
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
@@ -191,17 +308,17 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int, method: str, tol: f
             fh.flush()
             os.fsync(fh.fileno())
         if executor is None:
-            results = (solve_chunk(case, ch, n, method, tol, device) for ch in chunks)
+            results = (solve_chunk(case, ch, n, method, tol, device, accuracy) for ch in chunks)
         else:
-            futures = [executor.submit(solve_chunk, case, ch, n, method, tol, device) for ch in chunks]
+            futures = [executor.submit(solve_chunk, case, ch, n, method, tol, device, accuracy) for ch in chunks]
             results = (f.result() for f in futures)
         for rows in results:
-            rows = [r for r in rows if tuple(r[k] for k in KEY) not in done]
+            rows = [r for r in rows if row_key(r) not in done]
             _append(fh, rows)
             written += len(rows)
             if progress is not None:
                 progress(len(rows))
-    return {"points": len(points), "skipped": len(points) - len(todo), "written": written}
+    return {"points": len(points), "skipped": len(points) - len(todo), "written": written, "n": n}
 
 
-__all__ = ["run_sweep", "solve_chunk", "parse_range", "SweepPoint", "COLUMNS"]
+__all__ = ["run_sweep", "solve_chunk", "pick_resolution", "parse_range", "row_key", "SweepPoint", "COLUMNS"]

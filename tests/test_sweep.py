@@ -83,3 +83,45 @@ def test_torn_last_line_is_dropped_on_resume(tmp_path):
     assert out.returncode == 0, out.stderr
     assert out_path.read_bytes().count(b"\n") == 13
     assert "1 rows written" in out.stdout
+
+
+def test_accuracy_sweep_rows_carry_estimates_that_hold_against_the_bvp(tmp_path):
+    # The knob on a sweep: N is picked at the grid's corners and every row carries its own
+    # Richardson estimate (a second solve at N / 2). The cattail leaf was not used to tune the
+    # knob (docs/benchmarks.md); its rows must meet the promise against the BVP.
+    from dersim.bvp import solve_bvp
+    from dersim.params import get_case
+    from dersim.solve import relative_change
+    from dersim.sweep import SweepPoint, run_sweep, scene_for
+
+    case = get_case("cattail")
+    out = tmp_path / "acc.csv"
+    accuracy = 2e-3
+    counts = run_sweep(case, [120.0, 480.0], [30.0, 60.0], [case.cauchy], accuracy=accuracy, method="newton",
+                       tol=1e-6, out=str(out), chunk_twists=2)
+    rows = _rows(out)
+    assert len(rows) == 4 and counts["n"] >= 48
+    for row in rows:
+        assert row["converged"] == "True" and row["accuracy"] == "0.002"
+        est = float(row["error_estimate"])
+        assert est <= accuracy / 2  # the margin the knob keeps (solve.ACCURACY_MARGIN)
+        ref = solve_bvp(scene_for(case, SweepPoint("cattail", float(row["twist_deg"]), float(row["psi0_deg"]),
+                                                   case.cauchy)), tol=1e-8)
+        err = max(relative_change(float(row["Mbar"]), ref.root_bending_moment),
+                  relative_change(float(row["D"]), ref.drag))
+        assert err <= accuracy
+    # Resumed with the same accuracy, nothing is solved again.
+    again = run_sweep(case, [120.0, 480.0], [30.0, 60.0], [case.cauchy], accuracy=accuracy, method="newton",
+                      tol=1e-6, out=str(out), chunk_twists=2)
+    assert again["written"] == 0 and again["skipped"] == 4
+
+
+def test_sweep_n_and_accuracy_exclusive(tmp_path):
+    from dersim.cli import main
+
+    out = str(tmp_path / "x.csv")
+    with pytest.raises(SystemExit) as exc:
+        main([*ARGS, "--accuracy", "1e-3", "--out", out])
+    assert exc.value.code == 2
+    assert main(["sweep", "--case", "cattail", "--accuracy", "0", "--out", out]) == 2
+    assert main(["sweep", "--case", "cattail", "--accuracy", "1e-3", "--method", "bvp", "--out", out]) == 2
