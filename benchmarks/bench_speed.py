@@ -120,9 +120,9 @@ def warm_vs_cold(n=24):
             return out
 
         warm, t_warm = timed(warm_run)
-        it_cold = np.mean([r.iterations for r in cold])
-        it_warm = np.mean([r.iterations for r in warm])
-        rows.append(f"| {case}, tau0 = 180, psi0 0..180 by 15, N = {n} | {it_cold:.1f} | {it_warm:.1f} | "
+        steps = lambda rs, key: np.mean([r.extra.get(key, 0) for r in rs[1:]])  # noqa: E731  (the first is cold in both)
+        rows.append(f"| {case}, tau0 = 180, psi0 0..180 by 15, N = {n} | {steps(cold, 'newton_steps'):.1f} + "
+                    f"{steps(cold, 'fire_steps'):.0f} | {steps(warm, 'newton_steps'):.1f} + {steps(warm, 'fire_steps'):.0f} | "
                     f"{t_cold:.2f} | {t_warm:.2f} | {t_cold / t_warm:.2f} |")
         print(rows[-1], flush=True)
     return rows
@@ -213,7 +213,12 @@ def main(argv=None):
         "",
         "## Warm starts along a psi0 sweep",
         "",
-        "| sweep | Newton steps, cold | warm | wall cold [s] | warm [s] | speed-up |",
+        "Steps per equilibrium after the first, all stages counted: Newton steps (each one Jacobian: 40 force",
+        "evaluations in one launch) + FIRE steps (one force evaluation each) of the coarse start. A cold",
+        "solve relaxes a coarse rod and climbs the ladder; a warm one starts at N from the neighbour turned",
+        "onto the new clamp.",
+        "",
+        "| sweep | steps cold: Newton + FIRE | warm: Newton + FIRE | wall cold [s] | warm [s] | speed-up |",
         "|---|---|---|---|---|---|",
         *warm,
         "",

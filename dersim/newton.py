@@ -13,9 +13,17 @@ first, halving the increment on failure) so that every stage starts near its sol
 ``K`` is the finite-difference Jacobian of the force kernels, built by colouring: the forces on a
 node depend on DOFs at most two nodes away, so DOFs five nodes apart are perturbed together and
 40 force evaluations (central differences) give the whole band (half-width 11). The perturbed copies of every rod in a
-batch go through one launch. Each update keeps edge lengths to first order (a retraction): a
-linear step turns an edge by stretching it at second order, which the stiff stretching penalty
-would punish far more than the step gains.
+batch go through one launch.
+
+The correction ``dq`` is not added to the nodes. It is turned into changes of the rod's own
+coordinates, the vertex strains ``kx, ky, twist`` and the edge lengths (``_strain_step``), and the
+trial state is rebuilt from those by integrating from the clamp (``rod.build_from_strains``).
+Both agree to first order, so Newton converges as fast near the solution, but farther away a thin
+ribbon's stiff curvature changes only as the step says: moving the nodes straight along ``dq``
+gives it a second-order error (twist change times soft curvature) that ``(EI)_x = 1/lambda``
+magnifies. Measured on the flexible ribbon (lambda = 0.0022) at tau0 = 510 deg, N = 64: from the
+equilibrium of its neighbour 15 deg away in psi0, Newton on the nodes stalled at a residual of
+0.4 after 100 steps; in strains it converges in 4.
 """
 
 from __future__ import annotations

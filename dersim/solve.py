@@ -190,6 +190,10 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
 
     t0 = time.perf_counter()
     results = [None] * len(scenes)
+    # The work of every stage, failed attempts included: Newton steps (each one Jacobian, 40
+    # force evaluations in one launch) and FIRE steps (one force evaluation each).
+    newton_steps = np.zeros(len(scenes), dtype=int)
+    fire_steps = np.zeros(len(scenes), dtype=int)
     cold = list(range(len(scenes)))
     if initial is not None:
         # A warm start (a sweep neighbour) is usually close: Newton directly at N. Those it
@@ -201,6 +205,7 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
             for k, r in zip(warm, solve_newton([scenes[k] for k in warm], n, tol=tol,
                                                max_iter=min(max_iter, WARM_ITER), initial=states, device=device)):
                 results[k] = r
+                newton_steps[k] += r.iterations
             cold = [k for k in cold if results[k] is None or not results[k].converged]
     if cold:
         sub = [scenes[k] for k in cold]
@@ -215,22 +220,30 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
                                          else initial[cold[j]], sub[j], n0) for j in hint]
                 for j, r in zip(hint, solve_newton([sub[j] for j in hint], n0, tol=tol,
                                                    max_iter=min(max_iter, WARM_ITER), initial=states, device=device)):
+                    newton_steps[cold[j]] += r.iterations
                     if r.converged:
                         level_results[j] = r
         need = [j for j, r in enumerate(level_results) if r is None]
         if need:
             coarse = relax_batch([sub[j] for j in need], n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)),
                                  device=device)
-            for j, r in zip(need, solve_newton([sub[j] for j in need], n0, tol=tol, max_iter=max_iter,
-                                               initial=coarse, device=device)):
+            for j, r, c in zip(need, solve_newton([sub[j] for j in need], n0, tol=tol, max_iter=max_iter,
+                                                  initial=coarse, device=device), coarse):
                 level_results[j] = r
+                fire_steps[cold[j]] += c.iterations
+                newton_steps[cold[j]] += r.iterations
         level = n0
         while level < n:
             level = min(2 * level, n)
             states = [resample_state(r.extra["dr_state"], sc, level) for r, sc in zip(level_results, sub)]
             level_results = solve_newton(sub, level, tol=tol, max_iter=max_iter, initial=states, device=device)
+            for k, r in zip(cold, level_results):
+                newton_steps[k] += r.iterations
         for k, r in zip(cold, level_results):
             results[k] = r
+    for k, r in enumerate(results):
+        r.extra["newton_steps"], r.extra["fire_steps"] = int(newton_steps[k]), int(fire_steps[k])
+        r.iterations = int(newton_steps[k] + fire_steps[k])
     if progress is not None:
         progress(len(scenes), len(scenes))
     return _retry_failed(scenes, n, results, tol=tol, max_iter=max_iter, device=device, t0=t0)
@@ -281,7 +294,9 @@ def _retry_failed(scenes, n, results, *, tol, max_iter, device, t0):
                               device=device, initial=[results[k] for k in failed])
         polished = solve_newton(sub, n, tol=tol, max_iter=max_iter, initial=relaxed, device=device)
         for k, r, rr in zip(failed, polished, relaxed):
-            r.iterations += rr.iterations
+            r.extra["newton_steps"] = results[k].extra.get("newton_steps", 0) + r.iterations
+            r.extra["fire_steps"] = results[k].extra.get("fire_steps", 0) + rr.iterations
+            r.iterations = r.extra["newton_steps"] + r.extra["fire_steps"]
             r.extra["fallback"] = "fire"
             results[k] = r
     wall = time.perf_counter() - t0

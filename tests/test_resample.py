@@ -62,4 +62,5 @@ def test_thin_twisted_ribbon_climbs_the_ladder_by_newton(n):
     r = solve(sc, n, method="newton", check_stability=False)
     assert r.converged
     assert "fallback" not in r.extra
-    assert r.iterations < 20
+    assert r.extra["newton_steps"] < 20
+    assert r.extra["fire_steps"] < 3e4  # the coarse start's own relaxation (13018 steps at N = 16), no fallback
