@@ -40,7 +40,9 @@ def main(ns=(50, 100, 200)) -> str:
             t0 = time.perf_counter()
             r = solve(scene, n, method=method, tol=TOL, max_iter=MAX_ITER if method == "dr" else None)
             wall = time.perf_counter() - t0
-            rows.append(f"| {n} | {method} | {wall:.2f} | {r.iterations} | {'yes' if r.converged else 'no'} | "
+            steps = (f"{r.extra['fire_steps']} + {r.extra['newton_steps']}" if "newton_steps" in r.extra
+                     else str(r.iterations))
+            rows.append(f"| {n} | {method} | {wall:.2f} | {steps} | {'yes' if r.converged else 'no'} | "
                         f"{r.residual:.1e} | {r.root_bending_moment:.6f} | {r.drag:.6f} |")
             print(rows[-1], flush=True)
     text = "\n".join([
@@ -49,8 +51,8 @@ def main(ns=(50, 100, 200)) -> str:
         "Upright chiral ribbon in wind: lambda = 0.0022, eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30.",
         f"`dr`: explicit dynamic relaxation (FIRE), tol = {TOL:g}, cap {MAX_ITER} steps; iterations are "
         "pseudo-time steps. `newton`: FIRE on a coarse rod (N / 2^k in [12, 24]) to 1e-3, then Newton at each "
-        "doubling up to N; iterations "
-        f"are the Newton steps at the final N. Machine: {machine()}.",
+        "doubling up to N; iterations are the coarse rod's FIRE steps + the Newton steps of every level "
+        f"(each one Jacobian, 40 force evaluations in one launch). Machine: {machine()}.",
         "Written by `benchmarks/bench_default_scene.py`.",
         "",
         "| N | method | wall [s] | iterations | converged | residual | Mbar | D |",

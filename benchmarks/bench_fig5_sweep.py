@@ -85,6 +85,45 @@ def run_case(case, pool, tmp, label, **kw):
         return list(csv.DictReader(fh)), wall, counts
 
 
+ACCURACY_HEADER = [
+    "| case | N | equilibria | refined | not converged | wall [s] | ms per equilibrium | largest estimate | "
+    "worst true error at 6 rows | BVP seeded from the row (tau0/psi0) |",
+    "|---|---|---|---|---|---|---|---|---|---|",
+]
+
+
+def accuracy_table(pool, tmp, acc) -> list[str]:
+    """The five cases swept with ``accuracy = acc``: one table row per case and the total."""
+    lines, total_points, total_wall = [], 0, 0.0
+    for name, case in CASES.items():
+        rows, wall, counts = run_case(case, pool, tmp, f"acc{acc:g}", accuracy=acc)
+        bad = sum(r["converged"] != "True" for r in rows)
+        refined = sum("refined" in r["reason"] for r in rows)
+        est = max(float(r["error_estimate"]) for r in rows if r["error_estimate"])
+        checks = [(r, *true_error(case, r, counts["n"], acc)) for r in checked_rows(rows, 2)]
+        at, worst, _ = max(checks, key=lambda c: c[1])
+        seeded = "; ".join(f"{r['twist_deg']}/{r['psi0_deg']}" for r, _, s in checks if s)
+        lines.append(f"| {name} | {counts['n']} | {len(rows)} | {refined} | {bad} | {wall:.1f} | "
+                     f"{1e3 * wall / len(rows):.0f} | {est:.1e} | {worst:.1e} (estimate "
+                     f"{float(at['error_estimate']):.1e}) | {seeded or '-'} |")
+        print(f"accuracy {acc:g}", lines[-1], flush=True)
+        total_points += len(rows)
+        total_wall += wall
+    return [*ACCURACY_HEADER, *lines,
+            f"| all | | {total_points} | | | {total_wall:.1f} | {1e3 * total_wall / total_points:.0f} | | | |"]
+
+
+ACCURACY_NOTE = [
+    "N is picked per case by `pick_resolution` (`solve_to_accuracy` at the grid's corners); each row",
+    "carries its Richardson estimate from a second solve at N / 2, and a row whose estimate is above",
+    "half the accuracy asked is solved again finer (\"refined\"). The true error is measured against",
+    "the BVP at the four samples and the two rows of largest estimate: the worst of the six, with that",
+    "row's estimate. Where the BVP's own continuation ends on another equilibrium than the row's (tips",
+    f"more than {BRANCH:g} apart: the daffodil has several stable states), the BVP is started from the",
+    "row's state instead, and the last column names those rows.",
+]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--accuracy", type=float, nargs="*", default=[1e-3])
@@ -96,36 +135,7 @@ def main(argv=None):
         # Start the workers (and their kernel compilation) outside the timings.
         list(pool.map(time.sleep, [0.0] * args.workers))
         for acc in args.accuracy:
-            lines, total_points, total_wall = [], 0, 0.0
-            for name, case in CASES.items():
-                rows, wall, counts = run_case(case, pool, tmp, f"acc{acc:g}", accuracy=acc)
-                bad = sum(r["converged"] != "True" for r in rows)
-                refined = sum("refined" in r["reason"] for r in rows)
-                est = max(float(r["error_estimate"]) for r in rows if r["error_estimate"])
-                checks = [(r, *true_error(case, r, counts["n"], acc)) for r in checked_rows(rows, 2)]
-                at, worst, _ = max(checks, key=lambda c: c[1])
-                seeded = "; ".join(f"{r['twist_deg']}/{r['psi0_deg']}" for r, _, s in checks if s)
-                lines.append(f"| {name} | {counts['n']} | {len(rows)} | {refined} | {bad} | {wall:.1f} | "
-                             f"{1e3 * wall / len(rows):.0f} | {est:.1e} | {worst:.1e} (estimate "
-                             f"{float(at['error_estimate']):.1e}) | {seeded or '-'} |")
-                print(f"accuracy {acc:g}", lines[-1], flush=True)
-                total_points += len(rows)
-                total_wall += wall
-            sections += [
-                f"## `accuracy = {acc:g}`",
-                "",
-                "N is picked per case by `pick_resolution` (`solve_to_accuracy` at the grid's corners); each row",
-                "carries its Richardson estimate from a second solve at N / 2, and a row whose estimate is above",
-                f"{acc / 2:g} is solved again finer (\"refined\"). The last column is the true error, against the BVP, at",
-                "the four samples and the two rows of largest estimate: the worst of the six, with that row's estimate.",
-                "",
-                "| case | N | equilibria | refined | not converged | wall [s] | ms per equilibrium | largest estimate | "
-                "worst true error at 6 rows | BVP seeded from the row (tau0/psi0) |",
-                "|---|---|---|---|---|---|---|---|---|---|",
-                *lines,
-                f"| all | | {total_points} | | | {total_wall:.1f} | {1e3 * total_wall / total_points:.0f} | | | |",
-                "",
-            ]
+            sections += [f"## `accuracy = {acc:g}`", "", *ACCURACY_NOTE, "", *accuracy_table(pool, tmp, acc), ""]
         for n in args.n:
             lines, total_points, total_wall = [], 0, 0.0
             for name, case in CASES.items():
@@ -155,9 +165,8 @@ def main(argv=None):
         f"Written by `benchmarks/bench_fig5_sweep.py` on {machine()}: the five Table 2 cases, tau0 = 0..720",
         "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"newton\"`, chunks of 5 twists on "
         f"{args.workers} worker processes. Errors are relative, the larger of those of Mbar and D; the samples",
-        "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135). Where the BVP's own continuation ends on another",
-        f"equilibrium than the row's (tips more than {BRANCH:g} apart: the daffodil has several stable states), the",
-        "BVP is started from the row's state instead, and the last column names those rows.",
+        "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135), and the BVP is seeded from the row's state",
+        "where its own continuation finds another equilibrium (see below).",
         "",
         *sections,
     ])

@@ -179,6 +179,24 @@ def plot(points):
     return True
 
 
+def fig5_sweep(accuracy):
+    """The Fig. 5 sweep table of ``bench_fig5_sweep`` at ``accuracy``, on both cores."""
+    import tempfile
+    from concurrent.futures import ProcessPoolExecutor
+
+    from bench_fig5_sweep import accuracy_table
+
+    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(2) as pool:
+        list(pool.map(time.sleep, [0.0] * 2))  # start the workers outside the timings
+        return accuracy_table(pool, tmp, accuracy)
+
+
+def fig5_note():
+    from bench_fig5_sweep import ACCURACY_NOTE
+
+    return ACCURACY_NOTE
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -190,6 +208,7 @@ def main(argv=None):
     batch = batching()
     cost, ns = cost_exponent(points)
     has_plot = plot(points)
+    fig5 = fig5_sweep(1e-3)
     text = "\n".join([
         "# Speed against accuracy",
         "",
@@ -202,6 +221,16 @@ def main(argv=None):
         "| solver | wall [s] | resolution | error |",
         "|---|---|---|---|",
         *knob,
+        "",
+        "## The Fig. 5 sweep at `accuracy = 1e-3` (1,625 equilibria, 2 worker processes)",
+        "",
+        "The five Table 2 cases, tau0 = 0..720 by 30 deg, psi0 = 0..180 by 15 deg, through `run_sweep(...,",
+        "accuracy=1e-3)` (what `dersim sweep --accuracy 1e-3 --workers 2` runs), in chunks of 5 twists.",
+        *fig5_note(),
+        "",
+        *fig5,
+        "",
+        "`docs/benchmarks-fig5.md` (`benchmarks/bench_fig5_sweep.py`) has the same sweep at fixed N = 64 and 128.",
         "",
         "## Cheapest setting per error level (Pareto front)",
         "",

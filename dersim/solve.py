@@ -5,11 +5,13 @@ Methods
 ``"dr"``
     Dynamic relaxation of the discrete rod (``relax.py``): explicit FIRE pseudo-time steps.
 ``"newton"``
-    The same discrete rod solved coarse to fine: FIRE relaxes a coarse rod (``N0 = N / 2^k`` in
-    [12, 24] when there is one, else 16) to a loose residual (damped motion settles on a stable
-    state), Newton polishes it (``newton.py``), and each doubling of N starts Newton from the
-    interpolated coarser equilibrium. Same answer as
-    ``"dr"`` (the same equations), in a fraction of the time.
+    The same discrete rod solved coarse to fine: on a coarse rod (``N0 = N / 2^k`` in [12, 24]
+    when there is one, at least 12 edges a turn of natural twist), Newton from the straight rod
+    (``newton.py``), or where that fails, FIRE to a loose residual and Newton from there; each
+    doubling of N starts Newton from the coarser equilibrium's interpolated strains. A warm
+    start (a sweep's neighbour) goes to Newton at N directly. Same answer as ``"dr"`` (the same
+    equations), in a fraction of the time; the stability check then leaves any unstable
+    equilibrium Newton stopped on.
 ``"bvp"``
     The continuum Kirchhoff rod with ``scipy.integrate.solve_bvp`` (``bvp.py``), the reference.
 """
@@ -29,6 +31,7 @@ COARSE_N = 16  # edges of the rod that FIRE relaxes first in the "newton" method
 COARSE_TOL = 1e-3  # residual FIRE stops at before Newton takes over
 FALLBACK_ITER = 400_000  # FIRE steps a failed Newton solve gets before the failure is reported
 WARM_ITER = 15  # Newton steps a warm start gets before the point starts again cold
+COLD_ITER = 40  # Newton steps from the straight coarse rod before FIRE relaxes it instead
 NEUTRAL = 1e-6  # relative size below which a stiffness eigenvalue counts as zero
 STABILITY_KICK = 0.02  # largest nodal displacement of the step along an unstable mode (L = 1)
 ESCAPE_TOL = 1e-4  # residual at which FIRE, leaving an unstable equilibrium, hands over to Newton
@@ -223,6 +226,17 @@ def _coarse_to_fine(scenes, n, *, tol, max_iter, initial, device, progress):
                     newton_steps[cold[j]] += r.iterations
                     if r.converged:
                         level_results[j] = r
+        need = [j for j, r in enumerate(level_results) if r is None]
+        if need:
+            # Newton from the straight rod, its loads ramped if a full step fails: with steps in
+            # strain coordinates it converges in 5-8 steps on every Table 2 case at N = 24
+            # (measured, 12 ms against 13-330 ms for FIRE to 1e-3 first). It can stop on an
+            # unstable equilibrium (the straight rod past buckling); the stability check leaves it.
+            for j, r in zip(need, solve_newton([sub[j] for j in need], n0, tol=tol, max_iter=min(max_iter, COLD_ITER),
+                                               device=device)):
+                newton_steps[cold[j]] += r.iterations
+                if r.converged:
+                    level_results[j] = r
         need = [j for j, r in enumerate(level_results) if r is None]
         if need:
             coarse = relax_batch([sub[j] for j in need], n0, options=RelaxOptions(tol=max(tol, COARSE_TOL)),
