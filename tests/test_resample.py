@@ -64,3 +64,35 @@ def test_thin_twisted_ribbon_climbs_the_ladder_by_newton(n):
     assert "fallback" not in r.extra
     assert r.extra["newton_steps"] < 20
     assert r.extra["fire_steps"] < 3e4  # the coarse start's own relaxation (13018 steps at N = 16), no fallback
+
+
+def test_strain_step_is_the_linearisation_of_the_nodal_step():
+    # Newton's correction dq (nodes and edge angles) and its image in strain coordinates must
+    # agree to first order, or Newton would lose its quadratic convergence: compare dS with
+    # central differences of the strains of the state moved along dq by the nodes.
+    from dersim import newton as nw
+
+    sc = _scene("flexible-ribbon", 360.0, 45.0)
+    n = 24
+    st = solve(sc, n, method="newton", check_stability=False).extra["dr_state"]
+    rng = np.random.default_rng(7)
+    dq = np.column_stack([rng.normal(0.0, 1e-2 / n, (n, 3)), rng.normal(0.0, 1e-2, n)])
+    clamp = sc.clamp_frame()
+    S, dS, length, dlength = nw._strain_step(st.x, st.theta, st.ref1, st.tang, dq, clamp)
+
+    def strains(a):
+        x, th = nw._apply(st.x, st.theta, dq, a, 1.0 / n)
+        t, d1 = nw._material(x, th, st.ref1, st.tang)
+        out = nw._frame_strains(t, d1, clamp, S[2] * nw._voronoi(n))
+        out[2] /= nw._voronoi(n)
+        return out
+
+    eps = 1e-4
+    fd = (strains(eps) - strains(-eps)) / (2 * eps)
+    assert np.max(np.abs(fd - dS)) < 1e-5 * np.max(np.abs(dS))
+    assert np.max(np.abs(strains(0.0) - S)) < 1e-9
+    # Edge lengths: the nodal step's stretch, to first order.
+    e = np.diff(st.x, axis=0)
+    de = np.diff(np.vstack([np.zeros(3), dq[:, :3]]), axis=0)
+    fd_len = (np.linalg.norm(e + eps * de, axis=1) - np.linalg.norm(e - eps * de, axis=1)) / (2 * eps)
+    assert np.max(np.abs(fd_len - dlength)) < 1e-8 * np.max(np.abs(dlength)) + 1e-15
