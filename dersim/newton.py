@@ -88,16 +88,21 @@ class _Forces:
             coeffs = wp.array([self.coeffs[b] for b in idx for _ in range(c)], dtype=RodCoeffs, device=self.device)
             lf = wp.zeros(m * c, dtype=wp.float64, device=self.device)
             energy = wp.zeros(m * c, dtype=wp.float64, device=self.device)
-            self._cache[key] = (state, coeffs, lf, energy)
-        state, coeffs, lf, energy = self._cache[key]
+            # A recorded launch, replayed on the same arrays refilled in place: it skips wp.launch's
+            # argument packing. Measured, within noise of the plain launch (a 65-point sweep chunk
+            # of the flexible ribbon at N = 128: 0.97 s against 0.99 s); the host copies around it
+            # cost more.
+            cmd = wp.launch(eval_forces_kernel, dim=m * c, device=self.device, record_cmd=True,
+                            inputs=[n, coeffs, state, lf, self.table_cd, self.table_cl, 1, 1, energy])
+            self._cache[key] = (state, lf, cmd)
+        state, lf, cmd = self._cache[key]
         state.x.assign(np.ascontiguousarray(X).reshape(-1, 3))
         state.theta.assign(np.ascontiguousarray(T).reshape(-1))
         state.ref1.assign(np.ascontiguousarray(rep(ref1)).reshape(-1, 3))
         state.tang.assign(np.ascontiguousarray(rep(tang)).reshape(-1, 3))
         state.mref.assign(np.ascontiguousarray(rep(mref)).reshape(-1))
         lf.assign(np.repeat(np.asarray(factor, dtype=float), c))
-        wp.launch(eval_forces_kernel, dim=m * c, device=self.device,
-                  inputs=[n, coeffs, state, lf, self.table_cd, self.table_cl, 1, 1, energy])
+        cmd.launch()
         f = state.f.numpy().reshape(m, c, n + 1, 3)
         q = state.q.numpy().reshape(m, c, n)
         F = np.concatenate([f[:, :, 1:, :], q[:, :, :, None]], axis=3)
