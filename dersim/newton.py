@@ -444,7 +444,8 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
             a = np.array([alpha * steps[b][1] for b in pending])[:, None]
             S = np.stack([steps[b][0][0] + a[k] * steps[b][0][1] for k, b in enumerate(pending)])
             lengths = np.stack([steps[b][0][2] + a[k] * steps[b][0][3] for k, b in enumerate(pending)])
-            tx, tt, tr, tg0 = build_from_strains(clamps[idx], S[:, 0], S[:, 1], S[:, 2], lengths)
+            tx, tt, tr, tg0 = build_from_strains(clamps[idx], S[:, 0], S[:, 1], S[:, 2], lengths,
+                                                 device=forces.device)
             F, (r1, tg, mr) = forces(idx, tx[:, None], tt[:, None], tr, tg0, np.zeros_like(tt), factor[idx])
             still = []
             for k, b in enumerate(pending):

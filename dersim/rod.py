@@ -201,7 +201,7 @@ def state_from_strains(scene: Scene, kx, ky, twist, lengths=None) -> RodStateHos
     return RodStateHost(x[0], theta[0], ref1[0], tang[0], np.zeros(kx.shape[1]))
 
 
-def build_from_strains(clamp, kx, ky, twist, lengths=None):
+def build_from_strains(clamp, kx, ky, twist, lengths=None, device=None):
     """Rods rebuilt from their vertex strains, a batch at once: arrays ``(B, N)``, clamps ``(B, 3, 3)``.
 
     At vertex ``i`` with Voronoi length ``l`` and twist ``m = l twist``, the vertex directors are
@@ -210,13 +210,13 @@ def build_from_strains(clamp, kx, ky, twist, lengths=None):
     ``2 atan(|kb| / 2)`` about ``kb``, which carries the vertex directors along; the edge's own
     directors are those turned by ``w m``. Reference frames are space-parallel (zero reference
     twist), so ``theta`` is the running sum of ``m``. Returns ``x (B, N+1, 3)``, ``theta``,
-    ``ref1`` and ``tang``. One Warp thread per rod (on the CPU: the arrays live on the host).
+    ``ref1`` and ``tang``. One Warp thread per rod, on ``device`` (Warp's default if ``None``).
     """
     kx = np.ascontiguousarray(kx, dtype=float)
     B, n = kx.shape
     if lengths is None:
         lengths = np.full((B, n), 1.0 / n)
-    dev = "cpu"
+    dev = wp.get_device(device)
     clamp = np.ascontiguousarray(clamp, dtype=float)
     x = wp.zeros(B * (n + 1), dtype=wp.vec3d, device=dev)
     theta = wp.zeros(B * n, dtype=wp.float64, device=dev)
