@@ -373,16 +373,18 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "newton", 
         raise ValueError(f"accuracy must be in [1e-7, 1), got {accuracy!r}")
     tol = min(1e-6, accuracy / 100.0)
     n_prev = ACCURACY_N0
-    prev = solve(scene, n_prev, method=method, tol=tol, device=device, check_stability=False)
+    # Every resolution is checked for stability, so that the pair compared is on the stable
+    # branch: an unstable straight rod past buckling is an exact equilibrium at every N, and
+    # compared with itself it would claim an error of 0 for the bent state that replaces it.
+    prev = solve(scene, n_prev, method=method, tol=tol, device=device)
     n = 2 * n_prev
     tried = [n_prev]
     while True:
         # Each finer rod starts from the coarser equilibrium, interpolated (Newton polishes it in
         # a few steps); only if that fails does it start again from the straight rod.
-        cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False,
-                    initial=prev if prev.converged else None)
+        cur = solve(scene, n, method=method, tol=tol, device=device, initial=prev if prev.converged else None)
         if not cur.converged and prev.converged:
-            cur = solve(scene, n, method=method, tol=tol, device=device, check_stability=False)
+            cur = solve(scene, n, method=method, tol=tol, device=device)
         tried.append(n)
         if not (cur.converged and prev.converged):
             cur.extra["error_estimate"] = float("nan")
@@ -402,16 +404,7 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "newton", 
     if est > accuracy / ACCURACY_MARGIN:
         cur.converged = False
         cur.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
-    return _restabilise(scene, cur, n, method, tol, device)
-
-
-def _restabilise(scene, result, n, method, tol, device):
-    """The stability report for the final resolution of ``solve_to_accuracy``."""
-    out = _stabilise(scene, result, n, method=method, tol=tol, max_iter=None, device=device)
-    for key in ("error_estimate", "resolutions"):
-        if key in result.extra:
-            out.extra[key] = result.extra[key]
-    return out
+    return cur
 
 
 def relative_change(a, b):

@@ -35,3 +35,20 @@ def test_accuracy_promise_is_kept(name):
 def test_accuracy_out_of_range():
     with pytest.raises(ValueError, match="accuracy must be in"):
         solve_to_accuracy(Scene(RodParams()), 0.0)
+
+
+def test_accuracy_past_buckling_is_measured_on_the_bent_branch():
+    # W = -20 > Greenhill's 7.84: the straight rod is an exact (unstable) equilibrium at every N.
+    # Compared with itself it gave an estimate of 0 for the bent state that replaced it; now each
+    # resolution is stable, and the estimate must match the bent rod's own convergence.
+    from dersim.solve import relative_change, solve
+
+    scene = Scene(RodParams(lam=1.0, eta=1.0), 0.0, (LoadBody.weight(-20.0),))
+    accuracy = 1e-3
+    r = solve_to_accuracy(scene, accuracy)
+    assert r.converged and r.extra["stable"] and abs(r.tip[0]) > 0.5
+    est = r.extra["error_estimate"]
+    assert 0.0 < est <= accuracy / 2
+    fine = solve(scene, 4 * r.n, method="newton", tol=1e-9, initial=r)
+    actual = relative_change(r.root_bending_moment, fine.root_bending_moment) / (1.0 - 1.0 / 16.0)
+    assert 0.5 * est < actual < 2.0 * est  # the Richardson estimate of a second-order error
