@@ -36,10 +36,11 @@ from scipy.linalg import solve_banded
 
 from dersim.elastic.forces import eval_forces_kernel
 from dersim.params import check_finite
-from dersim.postprocess import make_result
+from dersim.postprocess import cross_rows as _cross
+from dersim.postprocess import make_result, vertex_curvatures
 from dersim.results import Result
 from dersim.rod import (STRETCH_FACTOR, RodCoeffs, RodStateHost, build_from_strains, law_tables, rod_coeffs,
-                        state_arrays, straight_state)
+                        state_arrays, straight_state, vertex_lengths)
 
 UNIT_REACH = 2  # the forces on a unit (node u+1, edge u) depend on units at most this far away
 COLOURS = 2 * UNIT_REACH + 1  # units this far apart share a colour
@@ -192,15 +193,6 @@ def _apply(x, theta, dq, alpha, h):
     return x_new, theta + alpha * dq[:, 3]
 
 
-def _cross(a, b):
-    """Row-wise cross product of (N, 3) arrays (``np.cross`` costs ten times more on short rods)."""
-    out = np.empty_like(a)
-    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
-    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
-    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
-    return out
-
-
 def _rodrigues(v, w):
     """Each row of ``v`` turned by its rotation vector ``w`` (angle ``|w|`` about ``w / |w|``)."""
     angle = np.linalg.norm(w, axis=1)
@@ -228,34 +220,18 @@ def _material(x, theta, ref1, tang):
 def _frame_strains(t, d1, clamp, m_near=None):
     """Vertex strains from the tangents and directors alone (no reference frames): ``(3, N)``.
 
-    The definitions of ``bend.py`` and ``twist.py``: rows ``kx``, ``ky`` (per unit length) and the
-    twist angle ``m`` at each vertex, the angle from the previous edge's director, carried along
-    by parallel transport, to this edge's (on the branch nearest ``m_near``, else the principal
-    one: a twist of less than half a turn per edge).
+    Rows ``kx``, ``ky`` (per unit length, ``postprocess.vertex_curvatures``) and the twist angle
+    ``m`` at each vertex: the angle from the previous edge's director, carried along by parallel
+    transport, to this edge's (on the branch nearest ``m_near``, else the principal one: a twist
+    of less than half a turn per edge).
     """
-    n = t.shape[0]
     a = np.vstack([clamp[2], t[:-1]])
     d1_prev = np.vstack([clamp[0], d1[:-1]])
-    kb = 2.0 * _cross(a, t) / (1.0 + np.einsum("ij,ij->i", a, t))[:, None]
     carried = _transport(d1_prev, a, t)
     m = np.arctan2(np.einsum("ij,ij->i", _cross(carried, d1), t), np.einsum("ij,ij->i", carried, d1))
     if m_near is not None:
         m += 2.0 * np.pi * np.round((m_near - m) / (2.0 * np.pi))
-    l = _voronoi(n)
-    w = np.full(n, 0.5)
-    w[0] = 1.0
-    d2 = _cross(t, d1)
-    c, s = np.cos(w * m)[:, None], np.sin(w * m)[:, None]
-    D1 = c * d1 - s * d2
-    D2 = s * d1 + c * d2
-    return np.stack([np.einsum("ij,ij->i", kb, D1) / l, np.einsum("ij,ij->i", kb, D2) / l, m])
-
-
-def _voronoi(n):
-    """Voronoi length of each vertex: ``h``, and ``h/2`` at the clamp vertex."""
-    l = np.full(n, 1.0 / n)
-    l[0] = 0.5 / n
-    return l
+    return np.stack([*vertex_curvatures(t, d1, clamp, m), m])
 
 
 def _strain_step(x, theta, ref1, tang, dq, clamp):
@@ -284,7 +260,7 @@ def _strain_step(x, theta, ref1, tang, dq, clamp):
     # near convergence is tiny and a fixed fraction of it would difference round-off.
     eps = 1e-5 / max(np.max(np.linalg.norm(w, axis=1)), 1e-300)
     plus, minus = (_frame_strains(_rodrigues(t, a * w), _rodrigues(d1, a * w), clamp, S[2]) for a in (eps, -eps))
-    l = _voronoi(len(theta))
+    l = vertex_lengths(len(theta))
     S[2] /= l
     dS = (plus - minus) / (2.0 * eps)
     dS[2] /= l
@@ -406,7 +382,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
                 mu[b] = 0.0
                 continue
             ab = _band(dF[k], eps_x, eps_t, n)
-            bands[b] = ab.copy()  # K at the current state, until a step moves it
+            bands[b] = ab  # K at the current state, until a step moves it
             try:
                 dq = solve_banded((BAND, BAND), ab, F0[k].reshape(-1), check_finite=False).reshape(n, DOF)
             except (np.linalg.LinAlgError, ValueError):
@@ -421,6 +397,7 @@ def solve_newton(scenes, n, *, tol=1e-8, max_iter=400, initial=None, device=None
                              f"(the residual {res[b]:.1e} is the float64 floor of the force sums)")
                 continue
             if mu[b] > 0.0:
+                ab = ab.copy()  # the damped matrix; bands keeps K itself
                 ab[BAND] += mu[b] * np.abs(ab).sum(axis=0)
                 try:
                     dq = solve_banded((BAND, BAND), ab, F0[k].reshape(-1), check_finite=False).reshape(n, DOF)

@@ -12,7 +12,7 @@ import numpy as np
 from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
 from dersim.params import Scene
 from dersim.results import Result, bending_moment, curvature_nodes
-from dersim.rod import RodStateHost, edge_arclength, vertex_arclength, voronoi_weights
+from dersim.rod import RodStateHost, edge_arclength, vertex_arclength, vertex_lengths, voronoi_weights
 
 
 def edge_frames(state: RodStateHost) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -28,30 +28,37 @@ def edge_frames(state: RodStateHost) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 def vertex_strains(scene: Scene, state: RodStateHost):
     """``kx, ky, twist`` at each vertex (per unit length) and where they live."""
-    n = state.n
-    h = 1.0 / n
-    d1, d2, t = edge_frames(state)
-    clamp = scene.clamp_frame()
-    e = state.x[1:] - state.x[:-1]
-    a = np.vstack([clamp[2] * h, e[:-1]])
-    b = e
-    chi = np.linalg.norm(a, axis=1) * np.linalg.norm(b, axis=1) + np.einsum("ij,ij->i", a, b)
-    kb = 2.0 * np.cross(a, b) / chi[:, None]
-    l = np.full(n, h)
-    l[0] = 0.5 * h
+    d1, _, t = edge_frames(state)
     theta_p = np.concatenate([[0.0], state.theta[:-1]])
     m = state.theta - theta_p + state.mref
-    # The vertex frame: halfway in angle between its edges', the clamp frame at the clamp
-    # vertex (elastic/forces.py).
-    w = np.full(n, 0.5)
+    kx, ky = vertex_curvatures(t, d1, scene.clamp_frame(), m)
+    return vertex_arclength(state.n), kx, ky, m / vertex_lengths(state.n)
+
+
+def vertex_curvatures(t, d1, clamp, m):
+    """``kx, ky`` at each vertex from the edges' unit tangents ``t``, directors ``d1`` and the
+    twist angle ``m`` at each vertex (the definitions of ``elastic/bend.py``).
+
+    Vertex ``i`` joins edge ``i-1`` (the clamp's tangent for ``i = 0``) to edge ``i``; its frame is
+    halfway in angle between its edges', and the clamp frame at the clamp vertex.
+    """
+    a = np.vstack([clamp[2], t[:-1]])
+    kb = 2.0 * cross_rows(a, t) / (1.0 + np.einsum("ij,ij->i", a, t))[:, None]
+    w = np.full(len(m), 0.5)
     w[0] = 1.0
-    c, s_ = np.cos(w * m)[:, None], np.sin(w * m)[:, None]
-    D1 = c * d1 - s_ * d2
-    D2 = s_ * d1 + c * d2
-    kx = np.einsum("ij,ij->i", kb, D1) / l
-    ky = np.einsum("ij,ij->i", kb, D2) / l
-    twist = m / l
-    return vertex_arclength(n), kx, ky, twist
+    d2 = cross_rows(t, d1)
+    c, s = np.cos(w * m)[:, None], np.sin(w * m)[:, None]
+    l = vertex_lengths(len(m))
+    return np.einsum("ij,ij->i", kb, c * d1 - s * d2) / l, np.einsum("ij,ij->i", kb, s * d1 + c * d2) / l
+
+
+def cross_rows(a, b):
+    """Row-wise cross product of (N, 3) arrays (``np.cross`` costs ten times more on short rods)."""
+    out = np.empty_like(a)
+    out[:, 0] = a[:, 1] * b[:, 2] - a[:, 2] * b[:, 1]
+    out[:, 1] = a[:, 2] * b[:, 0] - a[:, 0] * b[:, 2]
+    out[:, 2] = a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+    return out
 
 
 def nodal_loads(scene: Scene, state: RodStateHost) -> tuple[np.ndarray, np.ndarray]:

@@ -409,12 +409,19 @@ def vertex_arclength(n: int) -> np.ndarray:
     return np.arange(n) / n
 
 
+def vertex_lengths(n: int) -> np.ndarray:
+    """The Voronoi length of each vertex: ``h``, and ``h/2`` at the clamp vertex."""
+    l = np.full(n, 1.0 / n)
+    l[0] = 0.5 / n
+    return l
+
+
 def edge_arclength(n: int) -> np.ndarray:
     return (np.arange(n) + 0.5) / n
 
 
 __all__ = [
     "RodBatch", "RodCoeffs", "RodArrays", "RodStateHost", "rod_coeffs", "straight_state",
-    "resample_state", "state_from_strains", "build_from_strains", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "edge_arclength",
+    "resample_state", "state_from_strains", "build_from_strains", "rotate_state", "state_arrays", "voronoi_weights", "vertex_arclength", "vertex_lengths", "edge_arclength",
     "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "STRETCH_FACTOR",
 ]

@@ -5,7 +5,7 @@ import pytest
 
 from dersim.params import CASES
 from dersim.postprocess import edge_frames, vertex_strains
-from dersim.rod import resample_state, state_from_strains, straight_state
+from dersim.rod import resample_state, state_from_strains, straight_state, vertex_lengths
 from dersim.solve import solve
 from dersim.sweep import SweepPoint, scene_for
 
@@ -83,8 +83,8 @@ def test_strain_step_is_the_linearisation_of_the_nodal_step():
     def strains(a):
         x, th = nw._apply(st.x, st.theta, dq, a, 1.0 / n)
         t, d1 = nw._material(x, th, st.ref1, st.tang)
-        out = nw._frame_strains(t, d1, clamp, S[2] * nw._voronoi(n))
-        out[2] /= nw._voronoi(n)
+        out = nw._frame_strains(t, d1, clamp, S[2] * vertex_lengths(n))
+        out[2] /= vertex_lengths(n)
         return out
 
     eps = 1e-4
