@@ -17,9 +17,9 @@ Run:   python scenes/buckling_fig2b.py [--quick] [--out DIR] [--n N] [--converge
                                       [--no-render]
        Default DIR = renders/buckling (pictures), data in DIR/data.
 Time:  about 4 s with --quick (N = 40, lambda = 0.0022, 0.16, 1, tau0 every 180 deg, one BVP
-       point), about 35 s in full (N = 100, six lambdas, tau0 every 45 deg: 102 critical weights
-       in 9 s, the BVP every 90 deg: 54 points in 17 s; 28 post-buckled equilibria in 4 s), plus
-       about 15 s with --convergence; on a 2-core CPU.
+       point), about 17 s in full (N = 100, six lambdas, tau0 every 45 deg: 102 critical weights
+       in 9 s, the BVP every 90 deg: 54 points in 0.3 s; 28 post-buckled equilibria in 3 s), about
+       19 s with --convergence; on a 2-core CPU.
 Writes DIR/data/buckling_fig2b.csv (lambda, tau0, W_cr, W_cr0, L_r, BVP values and differences),
 DIR/data/buckling_eta.csv, DIR/data/buckling_tip.csv (tip deflection against W), with
 --convergence DIR/data/buckling_convergence.csv, and DIR/buckling_fig2b.png, DIR/buckling_tip.png
