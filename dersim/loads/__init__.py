@@ -1,7 +1,7 @@
 """External loads. Each is a small frozen class that a scene includes only when it needs it.
 
-A load carries its parameters, a numpy reference of its force law (used by the BVP and by the
-post-processing), and a ``wp.func`` of the same law used by the fused relaxation kernel.
+A load carries its parameters, a numpy reference of its law (used by the BVP and the measurement
+of results) and, where the kernels need one, a ``wp.func`` of the same law.
 """
 
 from dersim.loads.aero import AeroLaw, LoadAero

@@ -19,7 +19,8 @@ from typing import Callable
 
 import numpy as np
 
-from dersim.params import Section, check_finite
+from dersim.params import Section
+from dersim.validate import check_finite
 
 # Below this ``1 - c32^2`` the lift direction is undefined and the lift is set to zero.
 LIFT_GUARD = 1.0e-12
@@ -79,6 +80,16 @@ class AeroLaw:
             return float(np.max(np.abs(self.table()[0])))
         return abs(self.cd_cos) + abs(self.cd_const)
 
+    def max_cl(self) -> float:
+        if self.is_table:
+            return float(np.max(np.abs(self.table()[1])))
+        return abs(self.cl_sin2)
+
+    def to_dict(self) -> dict:
+        if self.is_table:
+            return {"law": "custom (tabulated)", "table_size": TABLE_SIZE}
+        return {"cd_cos": self.cd_cos, "cd_const": self.cd_const, "cl_sin2": self.cl_sin2}
+
     def table(self) -> tuple[np.ndarray, np.ndarray]:
         """``C_D`` and ``C_L`` sampled at ``psi_k = 2 pi k / TABLE_SIZE``."""
         psi = 2.0 * np.pi * np.arange(TABLE_SIZE) / TABLE_SIZE
@@ -108,6 +119,13 @@ class LoadAero:
 
     def magnitude(self) -> float:
         return self.cauchy * self.law.max_cd()
+
+    def bound(self) -> float:
+        """An upper bound of the force per unit length: ``C_Y (max |C_D| + max |C_L|)``."""
+        return self.cauchy * (self.law.max_cd() + self.law.max_cl())
+
+    def to_dict(self) -> dict:
+        return {"load": "aero", "cauchy": self.cauchy, **self.law.to_dict()}
 
     def per_length(self, t, d1, d2) -> np.ndarray:
         """Aerodynamic force per unit length for tangents ``t`` and directors ``d1 = e_x``, ``d2 = e_y``.
@@ -157,18 +175,30 @@ def aero_coefficient_table(table: wp.array(dtype=wp.float64), psi: wp.float64):
 def aero_force(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.float64,
                cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, use_table: int,
                table_cd: wp.array(dtype=wp.float64), table_cl: wp.array(dtype=wp.float64)):
-    """Drag plus lift per unit length on an edge with tangent ``t`` and directors ``d1, d2``."""
+    """Drag plus lift per unit length on an edge with tangent ``t`` and directors ``d1, d2``.
+
+    The analytic law needs no angle: with ``r = sqrt(c11^2 + c21^2)``, ``|cos psi| = |c11| / r`` and
+    ``sin 2 psi = -2 c11 c21 / r^2``. Where ``r = 0`` the edge points along the flow and
+    ``1 - c31^2 = 0`` takes the load to zero with it.
+    """
     c11 = d1[0]
     c21 = d2[0]
     c31 = t[0]
     c32 = t[1]
-    psi = wp.atan2(-c21, c11)
-    cd = cd_cos * wp.abs(wp.cos(psi)) + cd_const
-    cl = cl_sin2 * wp.sin(wp.float64(2.0) * psi)
+    s31 = wp.max(wp.float64(1.0) - c31 * c31, wp.float64(0.0))
+    rr = c11 * c11 + c21 * c21
+    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    if rr <= wp.float64(0.0) or s31 <= wp.float64(0.0):
+        return zero
+    cd = wp.float64(0.0)
+    cl = wp.float64(0.0)
     if use_table != 0:
+        psi = wp.atan2(-c21, c11)
         cd = aero_coefficient_table(table_cd, psi)
         cl = aero_coefficient_table(table_cl, psi)
-    s31 = wp.max(wp.float64(1.0) - c31 * c31, wp.float64(0.0))
+    else:
+        cd = cd_cos * wp.abs(c11) / wp.sqrt(rr) + cd_const
+        cl = cl_sin2 * (wp.float64(-2.0) * c11 * c21 / rr)
     s32 = wp.max(wp.float64(1.0) - c32 * c32, wp.float64(0.0))
     ex = wp.vec3d(wp.float64(1.0), wp.float64(0.0), wp.float64(0.0))
     ey = wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))

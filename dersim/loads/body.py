@@ -1,4 +1,4 @@
-"""Body force per unit length: weight, buoyancy, any fixed direction (``physics.md`` section 4)."""
+"""Body force per unit length: weight, buoyancy, any fixed direction (docs/physics.md, "Loads")."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim.params import check_vec3
+from dersim.validate import check_vec3
 
 
 @dataclass(frozen=True)
@@ -33,12 +33,5 @@ class LoadBody:
         """The force per unit length at points of ``shape`` (numpy reference), shape ``shape + (3,)``."""
         return np.broadcast_to(np.asarray(self.force, dtype=float), tuple(shape) + (3,))
 
-
-# --- kernel side -------------------------------------------------------------------------------
-import warp as wp  # noqa: E402
-
-
-@wp.func
-def body_nodal_force(body: wp.vec3d, weight_length: wp.float64):
-    """A node's share of a uniform load: its Voronoi length times the load per unit length."""
-    return body * weight_length
+    def to_dict(self) -> dict:
+        return {"load": "body", "force": list(self.force)}

@@ -1,4 +1,4 @@
-"""Terminal loads at the free end: a fixed-frame moment and a fixed-frame force."""
+"""Terminal loads at the free end: a fixed-frame moment and a fixed-frame (dead) force."""
 
 from __future__ import annotations
 
@@ -6,12 +6,17 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim.params import check_vec3
+from dersim.validate import check_vec3
 
 
 @dataclass(frozen=True)
 class LoadTipMoment:
-    """A moment ``M`` (fixed frame) at ``s = L``: ``m(L) = M``. The paper's case is ``(0, 1.2, 0)``."""
+    """A moment ``M`` (fixed frame) at ``s = L``: ``m(L) = M``. The paper's case is ``(0, 1.2, 0)``.
+
+    Its vector stays fixed while the tip turns, so it is not the gradient of a potential in
+    general (a fixed-axis moment is conservative only about a fixed axis): a scene with it has a
+    non-symmetric stiffness (docs/solvers.md, "Stability").
+    """
 
     moment: tuple = (0.0, 0.0, 0.0)
 
@@ -20,6 +25,9 @@ class LoadTipMoment:
 
     def magnitude(self) -> float:
         return float(np.linalg.norm(self.moment))
+
+    def to_dict(self) -> dict:
+        return {"load": "tip_moment", "moment": list(self.moment)}
 
 
 @dataclass(frozen=True)
@@ -34,18 +42,5 @@ class LoadTipForce:
     def magnitude(self) -> float:
         return float(np.linalg.norm(self.force))
 
-
-# --- kernel side -------------------------------------------------------------------------------
-import warp as wp  # noqa: E402
-
-
-@wp.func
-def tip_moment_edge_force(moment: wp.vec3d, e: wp.vec3d):
-    """Force couple ``+-F`` on the last edge's nodes equivalent to the moment's bending part.
-
-    A moment ``M`` turns the edge ``e = |e| t``; the virtual work of the rotation ``t x dt`` is
-    ``M.(t x dt) = dt.(M x t)``, so ``F = (M x t)/|e|`` at the tip node and ``-F`` at the other;
-    the twisting part ``M.t`` acts on the edge angle.
-    """
-    le = wp.length(e)
-    return wp.cross(moment, e / le) / le
+    def to_dict(self) -> dict:
+        return {"load": "tip_force", "force": list(self.force)}

@@ -1,0 +1,202 @@
+"""The generalized forces of the discrete rod: the equilibrium equations in its own coordinates.
+
+The rod's unknowns are its vertex strains ``q_i = (kx, ky, tw)`` (``rod.model``). The generalized
+force on them is minus the derivative of the elastic energy plus the virtual work of the loads::
+
+    G_i = J_i^T M_i - l_i [ (EI)_x (kx - kx0), (EI)_y (ky - ky0), GJ (tw - tau0) ]_i
+
+where ``J_i`` turns a change of vertex ``i``'s strains into the rotation of everything beyond it
+(``rod.kinematics``) and ``M_i`` is the moment about ``x_i`` of every load beyond vertex ``i``.
+``G = 0`` is the discrete rod's equilibrium; ``G_i / l_i`` is the moment imbalance of vertex ``i``
+(its internal moment against the loads it carries), and for conservative loads ``G = -dPi/dq``
+with ``Pi`` the total potential energy (a test checks both by central differences).
+
+One evaluation is two sweeps along the rod, O(N):
+
+* root to tip: the frames and nodes, vertex by vertex (``vertex_turn``), and each edge's load
+  (its weight and its drag and lift, evaluated with the edge's own frame, acting at its midpoint:
+  the same as half of it at each end node);
+* tip to root: the force and moment carried across each vertex, ``S_i = S_{i+1} + F_i`` and
+  ``M_i = M_{i+1} + h t_i x (S_{i+1} + F_i / 2)``, starting from the tip force and moment. They
+  also give the root reactions ``n(0) = S_0`` and ``m(0) = M_0`` directly.
+
+The residual is the largest moment imbalance per unit Voronoi length over the load scale of the
+scene, ``max_i |G_i| / (l_i C)``. Its float64 floor is estimated along the way: the frames carry
+round-off that grows with the number of vertices crossed and the moments with the number of
+loads summed, so ``G_i / l_i`` is known to about ``eps (N + 1) |M_i|`` plus ``eps`` times the
+elastic moment; ``FLOOR_FACTOR`` times that, over ``C``, is the floor reported (measured in
+docs/solvers.md).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import warp as wp
+
+from dersim.loads.aero import aero_force
+from dersim.rod.kinematics import vertex_turn
+from dersim.rod.model import AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays
+
+wp.set_module_options({"enable_backward": False})
+
+__all__ = ["RodWork", "rod_forces", "Evaluator", "FLOOR_FACTOR"]
+
+_HAS_BODY = wp.constant(HAS_BODY)
+_HAS_AERO = wp.constant(HAS_AERO)
+_HAS_TIP_FORCE = wp.constant(HAS_TIP_FORCE)
+_HAS_TIP_MOMENT = wp.constant(HAS_TIP_MOMENT)
+_AERO_TABLE = wp.constant(AERO_TABLE)
+_EPS = wp.constant(wp.float64(2.220446049250313e-16))
+FLOOR_FACTOR = 4.0
+_FLOOR_FACTOR = wp.constant(wp.float64(FLOOR_FACTOR))
+
+
+@wp.struct
+class RodWork:
+    """Scratch arrays of the two sweeps, for ``C`` states of ``N`` edges."""
+
+    x: wp.array(dtype=wp.vec3d)  # nodes [C (N+1)]
+    t: wp.array(dtype=wp.vec3d)  # edge tangents [C N]
+    d1: wp.array(dtype=wp.vec3d)  # edge directors e_x [C N]
+    d2: wp.array(dtype=wp.vec3d)  # edge directors e_y [C N]
+    j1: wp.array(dtype=wp.vec3d)  # columns of each vertex's J [C N]
+    j2: wp.array(dtype=wp.vec3d)
+    j3: wp.array(dtype=wp.vec3d)
+    fe: wp.array(dtype=wp.vec3d)  # each edge's load (at its midpoint) [C N]
+
+
+def work_arrays(count: int, n: int, device) -> RodWork:
+    w = RodWork()
+    w.x = wp.zeros(count * (n + 1), dtype=wp.vec3d, device=device)
+    for name in ("t", "d1", "d2", "j1", "j2", "j3", "fe"):
+        setattr(w, name, wp.zeros(count * n, dtype=wp.vec3d, device=device))
+    return w
+
+
+@wp.func
+def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: RodWork,
+               g: wp.array(dtype=wp.vec3d), load_factor: wp.float64):
+    """Generalized forces ``g`` of state ``c`` (of rod ``rod``) at strains ``q``, loads times ``load_factor``.
+
+    Returns ``(residual, floor, root_force, root_moment)``.
+    """
+    n = ar.n
+    h = ar.h
+    L = ar.loads[rod]
+    vb = rod * n  # the rod's vertices in the model arrays
+    cb = c * n  # the state's vertices in q, g and the work arrays
+    nb = c * (n + 1)
+    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    half = wp.float64(0.5)
+    use_table = int(0)
+    if (L.flags & _AERO_TABLE) != 0:
+        use_table = 1
+    e1 = L.clamp_d1
+    e2 = L.clamp_d2
+    et = L.clamp_t
+    pos = zero
+    w.x[nb] = pos
+    for i in range(n):
+        l = h
+        clamp_vertex = int(0)
+        if i == 0:
+            l = half * h
+            clamp_vertex = 1
+        e1, e2, et, j1, j2, j3 = vertex_turn(e1, e2, et, q[cb + i], l, clamp_vertex)
+        w.j1[cb + i] = j1
+        w.j2[cb + i] = j2
+        w.j3[cb + i] = j3
+        w.t[cb + i] = et
+        w.d1[cb + i] = e1
+        w.d2[cb + i] = e2
+        f = zero
+        factor = ar.edge_factor[vb + i]
+        if (L.flags & _HAS_BODY) != 0:
+            f = f + L.body * (h * factor[1])
+        if (L.flags & _HAS_AERO) != 0:
+            f = f + aero_force(et, e1, e2, L.cauchy * factor[0], L.cd_cos, L.cd_const, L.cl_sin2, use_table,
+                               ar.table_cd, ar.table_cl) * h
+        w.fe[cb + i] = f * load_factor
+        pos = pos + et * h
+        w.x[nb + i + 1] = pos
+    S = zero
+    M = zero
+    if (L.flags & _HAS_TIP_FORCE) != 0:
+        S = L.tip_force * load_factor
+    if (L.flags & _HAS_TIP_MOMENT) != 0:
+        M = L.tip_moment * load_factor
+    res = wp.float64(0.0)
+    floor = wp.float64(0.0)
+    rounding = _EPS * wp.float64(n + 1)
+    for k in range(n):
+        i = n - 1 - k
+        f = w.fe[cb + i]
+        M = M + wp.cross(w.t[cb + i], S + f * half) * h
+        S = S + f
+        l = h
+        if i == 0:
+            l = half * h
+        dq = q[cb + i] - ar.rest[vb + i]
+        ei = ar.stiffness[vb + i]
+        elastic = wp.vec3d(ei[0] * dq[0], ei[1] * dq[1], ei[2] * dq[2])
+        gi = wp.vec3d(wp.dot(w.j1[cb + i], M), wp.dot(w.j2[cb + i], M), wp.dot(w.j3[cb + i], M)) - elastic * l
+        g[cb + i] = gi
+        res = wp.max(res, wp.length(gi) / l)
+        floor = wp.max(floor, rounding * wp.length(M) + _EPS * wp.length(elastic))
+    return res / L.scale, _FLOOR_FACTOR * floor / L.scale, S, M
+
+
+@wp.kernel
+def _forces_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.array(dtype=wp.float64),
+                   q: wp.array(dtype=wp.vec3d), w: RodWork, g: wp.array(dtype=wp.vec3d),
+                   residual: wp.array(dtype=wp.float64), floor: wp.array(dtype=wp.float64),
+                   root_force: wp.array(dtype=wp.vec3d), root_moment: wp.array(dtype=wp.vec3d)):
+    c = wp.tid()
+    r, fl, S, M = rod_forces(ar, rod_of[c], c, q, w, g, load_factor[c])
+    residual[c] = r
+    floor[c] = fl
+    root_force[c] = S
+    root_moment[c] = M
+
+
+class Evaluator:
+    """Generalized forces of many states of a model's rods in one launch each call.
+
+    The states are copies: state ``c`` belongs to rod ``rods[c]`` (several copies of a rod at
+    perturbed strains give its Jacobian, ``solvers.stiffness``). Device arrays are kept and reused
+    while the number of copies repeats.
+    """
+
+    def __init__(self, model):
+        self.model = model
+        self._arrays = {}
+
+    def _buffers(self, count):
+        if count not in self._arrays:
+            if len(self._arrays) > 4:
+                self._arrays.clear()
+            dev = self.model.device
+            n = self.model.n
+            self._arrays[count] = dict(
+                rods=wp.zeros(count, dtype=int, device=dev), lf=wp.zeros(count, dtype=wp.float64, device=dev),
+                q=wp.zeros(count * n, dtype=wp.vec3d, device=dev), g=wp.zeros(count * n, dtype=wp.vec3d, device=dev),
+                work=work_arrays(count, n, dev), res=wp.zeros(count, dtype=wp.float64, device=dev),
+                floor=wp.zeros(count, dtype=wp.float64, device=dev),
+                force=wp.zeros(count, dtype=wp.vec3d, device=dev), moment=wp.zeros(count, dtype=wp.vec3d, device=dev))
+        return self._arrays[count]
+
+    def __call__(self, q, rods=None, load_factor=1.0):
+        """``G`` at strains ``q (C, N, 3)``; returns ``(G (C, N, 3), residual (C,), floor (C,),
+        root force (C, 3), root moment (C, 3))``."""
+        q = np.ascontiguousarray(q, dtype=float)
+        C, n = q.shape[0], self.model.n
+        rods = np.arange(C) if rods is None else np.asarray(rods)
+        buf = self._buffers(C)
+        buf["rods"].assign(rods.astype(np.int32))
+        buf["lf"].assign(np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)).copy())
+        buf["q"].assign(q.reshape(-1, 3))
+        wp.launch(_forces_kernel, dim=C, device=self.model.device,
+                  inputs=[self.model.arrays, buf["rods"], buf["lf"], buf["q"], buf["work"], buf["g"],
+                          buf["res"], buf["floor"], buf["force"], buf["moment"]])
+        return (buf["g"].numpy().reshape(C, n, 3), buf["res"].numpy(), buf["floor"].numpy(),
+                buf["force"].numpy(), buf["moment"].numpy())

@@ -1,0 +1,258 @@
+"""The discrete rod's model: everything about a batch of rods that does not change while it relaxes.
+
+Discretisation (docs/physics.md, "The discrete rod"). ``N`` edges of length ``h = 1/N`` join the
+nodes ``x_0 = 0, ..., x_N``; edge ``j`` runs from ``x_j`` to ``x_{j+1}``. Vertex ``i`` (``0 <= i < N``)
+sits at node ``x_i`` and joins edge ``i - 1`` to edge ``i``; vertex 0 joins the clamp (a fixed
+ghost edge along ``e_Z`` with the clamp frame) to edge 0 over half a Voronoi length, so the clamp
+condition sits at ``s = 0``. Every other vertex has Voronoi length ``h``; the free end has none.
+
+The rod's unknowns are its strains at the vertices, ``q_i = (kx, ky, tw)`` per unit length (the
+curvatures about the vertex's ``e_x`` and ``e_y`` and the twist rate); the edges keep their length
+``h`` exactly (inextensible) and the centreline and frames follow from the clamp
+(``rod.kinematics``). The elastic energy is then diagonal::
+
+    E = sum_i l_i / 2 [ (EI)_x (kx_i - kx0_i)^2 + (EI)_y (ky_i - ky0_i)^2 + GJ (tw_i - tau0_i)^2 ]
+
+A batch holds ``B`` rods of the same ``N`` side by side in flat arrays (rod ``b`` owns vertices
+``b N ... b N + N - 1``) so that one launch serves all of them. The stiffnesses and rest strains
+are stored per vertex and the load factors per edge, so a rod whose properties vary along its
+length needs no other code.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import warp as wp
+
+from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
+from dersim.scene import Scene
+
+wp.set_module_options({"enable_backward": False})
+
+__all__ = ["RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
+           "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
+
+# Load flags (a bit mask per rod): a load absent from a scene is never evaluated.
+HAS_BODY = 1
+HAS_AERO = 2
+HAS_TIP_FORCE = 4
+HAS_TIP_MOMENT = 8
+AERO_TABLE = 16
+
+# The aerodynamic load turns with the section: its change per radian of the edge's rotation is
+# bounded by this multiple of its largest magnitude (drag ~ (1 - c31^2) |cos psi|, lift ~ sin 2 psi:
+# their derivatives are at most about twice the largest value). Enters the masses' load bound.
+FOLLOWER_FACTOR = 2.0
+
+
+@wp.struct
+class RodLoads:
+    """One rod's clamp and loads (dimensionless, ``L = 1``, ``(EI)_y = 1``)."""
+
+    clamp_d1: wp.vec3d  # e_x(0)
+    clamp_d2: wp.vec3d  # e_y(0)
+    clamp_t: wp.vec3d  # e_z(0) = e_Z
+    body: wp.vec3d  # body force per unit length (fixed frame)
+    cauchy: wp.float64  # C_Y
+    cd_cos: wp.float64  # C_D = cd_cos |cos psi| + cd_const
+    cd_const: wp.float64
+    cl_sin2: wp.float64  # C_L = cl_sin2 sin(2 psi)
+    tip_force: wp.vec3d
+    tip_moment: wp.vec3d
+    flags: int
+    scale: wp.float64  # load per unit length that normalises the residual (at least 1)
+
+
+@wp.struct
+class RodArrays:
+    """A batch's model as device arrays (what the kernels read)."""
+
+    n: int  # edges per rod
+    h: wp.float64  # edge length 1/N
+    loads: wp.array(dtype=RodLoads)  # [B]
+    stiffness: wp.array(dtype=wp.vec3d)  # [(EI)_x, (EI)_y, GJ] per vertex, [B N]
+    rest: wp.array(dtype=wp.vec3d)  # [kx0, ky0, tau0] per vertex, [B N]
+    edge_factor: wp.array(dtype=wp.vec2d)  # [width factor of the flow load, body-force factor] per edge, [B N]
+    load_bound: wp.array(dtype=wp.float64)  # the masses' bound of the load stiffness at full load, per vertex [B N]
+    table_cd: wp.array(dtype=wp.float64)  # a user's C_D(psi), C_L(psi) sampled (AeroLaw.custom), or one zero
+    table_cl: wp.array(dtype=wp.float64)
+
+
+def vertex_arclength(n: int) -> np.ndarray:
+    """Where vertex ``i``'s strains live: ``s_i = i h``, the clamp vertex at ``s = 0``.
+
+    The clamp vertex carries the root's reaction moment, so its curvature is ``m(0)/EI`` to second
+    order (docs/convergence.md).
+    """
+    return np.arange(n) / n
+
+
+def vertex_lengths(n: int) -> np.ndarray:
+    """The Voronoi length of each vertex: ``h``, and ``h/2`` at the clamp vertex."""
+    l = np.full(n, 1.0 / n)
+    l[0] = 0.5 / n
+    return l
+
+
+def edge_arclength(n: int) -> np.ndarray:
+    return (np.arange(n) + 0.5) / n
+
+
+def _loads_struct(scene: Scene) -> RodLoads:
+    c = RodLoads()
+    frame = scene.clamp_frame()
+    c.clamp_d1, c.clamp_d2, c.clamp_t = (wp.vec3d(*row) for row in frame)
+    flags = 0
+    body = scene.load(LoadBody)
+    c.body = wp.vec3d(*(body.force if body else (0.0, 0.0, 0.0)))
+    if body is not None:
+        flags |= HAS_BODY
+    aero = scene.load(LoadAero)
+    c.cauchy, c.cd_cos, c.cd_const, c.cl_sin2 = 0.0, 0.0, 0.0, 0.0
+    if aero is not None and aero.cauchy > 0.0:
+        flags |= HAS_AERO
+        c.cauchy = aero.cauchy
+        c.cd_cos, c.cd_const, c.cl_sin2 = aero.law.cd_cos, aero.law.cd_const, aero.law.cl_sin2
+        if aero.law.is_table:
+            flags |= AERO_TABLE
+    tip_f = scene.load(LoadTipForce)
+    c.tip_force = wp.vec3d(*(tip_f.force if tip_f else (0.0, 0.0, 0.0)))
+    if tip_f is not None:
+        flags |= HAS_TIP_FORCE
+    tip_m = scene.load(LoadTipMoment)
+    c.tip_moment = wp.vec3d(*(tip_m.moment if tip_m else (0.0, 0.0, 0.0)))
+    if tip_m is not None:
+        flags |= HAS_TIP_MOMENT
+    c.flags = flags
+    c.scale = scene.load_scale()
+    return c
+
+
+def load_stiffness_bound(scene: Scene, n: int, edge_factor: np.ndarray) -> np.ndarray:
+    """A Gershgorin bound, per vertex and per unit Voronoi length, of the loads' stiffness.
+
+    A change ``dq_k`` of the strains at vertex ``k`` turns everything beyond it about ``x_k`` by
+    ``J_k dq_k`` (``|J_k| <= l_k``), which moves the loads beyond, turns those that follow the
+    section (the flow) and turns vertex ``i``'s own axes. Each effect changes the moment about
+    ``x_i`` by at most a lever times a load: with ``b_i = sum_{j >= i} L_j (s_j - s_i) + |P| (1 - s_i)
+    + |M|`` (``L_j`` the largest possible load on edge ``j``, ``P`` and ``M`` the tip loads), the row
+    of vertex ``i`` sums to at most ``l_i (2 + FOLLOWER_FACTOR) b_i``.
+    """
+    h = 1.0 / n
+    s_edge = edge_arclength(n)
+    s_vert = vertex_arclength(n)
+    largest = np.zeros(n)
+    body = scene.load(LoadBody)
+    if body is not None:
+        largest += h * body.magnitude() * edge_factor[:, 1]
+    aero = scene.load(LoadAero)
+    follower = 0.0
+    if aero is not None and aero.cauchy > 0.0:
+        largest += h * aero.bound() * edge_factor[:, 0]
+        follower = FOLLOWER_FACTOR
+    tip_f = scene.load(LoadTipForce)
+    tip_m = scene.load(LoadTipMoment)
+    # b_i = sum_{j >= i} L_j s_j - s_i sum_{j >= i} L_j, by suffix sums.
+    moment_sum = np.cumsum((largest * s_edge)[::-1])[::-1]
+    force_sum = np.cumsum(largest[::-1])[::-1]
+    b = moment_sum - s_vert * force_sum
+    if tip_f is not None:
+        b += tip_f.magnitude() * (1.0 - s_vert)
+    if tip_m is not None:
+        b += tip_m.magnitude()
+    return (2.0 + follower) * b
+
+
+@dataclass
+class RodModel:
+    """A batch of ``B`` rods of ``N`` edges: the scenes, and their model as device arrays.
+
+    Built once per batch of scenes and ``N`` (``RodModel.build``) and read by every solver, the
+    stiffness toolkit and the measurement of results.
+
+    Attributes
+    ----------
+    scenes : list of Scene
+    n : int
+        Edges per rod.
+    device : warp.context.Device
+    arrays : RodArrays
+        The device arrays.
+    stiffness, rest : ndarray, shape (B, N, 3)
+        Host copies: ``[(EI)_x, (EI)_y, GJ]`` and ``[kx0, ky0, tau0]`` at each vertex.
+    load_bound : ndarray, shape (B, N)
+        The loads' stiffness bound per unit Voronoi length at full load (``load_stiffness_bound``).
+    symmetric : ndarray of bool, shape (B,)
+        Whether the rod's loads are conservative (weight and dead tip force only): its stiffness is
+        then the Hessian of a potential, symmetric.
+    """
+
+    scenes: list
+    n: int
+    device: object
+    arrays: RodArrays
+    stiffness: np.ndarray
+    rest: np.ndarray
+    load_bound: np.ndarray
+    symmetric: np.ndarray
+
+    @classmethod
+    def build(cls, scenes, n: int, *, device=None) -> "RodModel":
+        scenes = list(scenes)
+        n = int(n)
+        if n < 2:
+            raise ValueError(f"n must be an integer >= 2, got {n}")
+        if not scenes:
+            raise ValueError("scenes must hold at least one Scene")
+        for sc in scenes:
+            if not isinstance(sc, Scene):
+                raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
+        dev = wp.get_device(device)
+        B = len(scenes)
+        stiffness = np.empty((B, n, 3))
+        rest = np.empty((B, n, 3))
+        edge_factor = np.ones((B, n, 2))
+        bound = np.empty((B, n))
+        for b, sc in enumerate(scenes):
+            rod = sc.rod
+            stiffness[b] = (rod.ei_x, rod.ei_y, rod.gj)
+            rest[b] = (rod.kx0, rod.ky0, rod.tau0)
+            bound[b] = load_stiffness_bound(sc, n, edge_factor[b])
+        arrays = RodArrays()
+        arrays.n = n
+        arrays.h = 1.0 / n
+        arrays.loads = wp.array([_loads_struct(sc) for sc in scenes], dtype=RodLoads, device=dev)
+        arrays.stiffness = wp.array(stiffness.reshape(-1, 3), dtype=wp.vec3d, device=dev)
+        arrays.rest = wp.array(rest.reshape(-1, 3), dtype=wp.vec3d, device=dev)
+        arrays.edge_factor = wp.array(edge_factor.reshape(-1, 2), dtype=wp.vec2d, device=dev)
+        arrays.load_bound = wp.array(bound.reshape(-1), dtype=wp.float64, device=dev)
+        arrays.table_cd, arrays.table_cl = _law_tables(scenes, dev)
+        symmetric = np.array([sc.load(LoadAero) is None or sc.load(LoadAero).cauchy == 0.0 for sc in scenes])
+        symmetric &= np.array([sc.load(LoadTipMoment) is None for sc in scenes])
+        return cls(scenes, n, dev, arrays, stiffness, rest, bound, symmetric)
+
+    @property
+    def count(self) -> int:
+        return len(self.scenes)
+
+    def masses(self, load_factor=1.0) -> np.ndarray:
+        """The relaxation's fictitious masses ``(B, N, 3)``: each vertex's elastic stiffness
+        ``l_i (EI)_k`` plus the loads' bound, so that one pseudo-time step of ``dt = 1`` is stable."""
+        lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,))
+        l = vertex_lengths(self.n)[None, :, None]
+        return l * (self.stiffness + (lf[:, None] * self.load_bound)[:, :, None])
+
+
+def _law_tables(scenes, device):
+    """A batch's tabulated drag and lift law (one per batch: ``solvers`` split batches that mix
+    custom laws), or one-element placeholders."""
+    table_cd = np.zeros(1)
+    table_cl = np.zeros(1)
+    laws = {sc.load(LoadAero).law for sc in scenes if sc.load(LoadAero) is not None and sc.load(LoadAero).law.is_table}
+    if len(laws) > 1:
+        raise ValueError("a batch can hold one custom drag/lift law; solve scenes with different laws apart")
+    if laws:
+        table_cd, table_cl = next(iter(laws)).table()
+    return wp.array(table_cd, dtype=wp.float64, device=device), wp.array(table_cl, dtype=wp.float64, device=device)

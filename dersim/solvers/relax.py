@@ -1,0 +1,346 @@
+"""Dynamic relaxation in the rod's own coordinates: the default solver (``method="dr"``).
+
+The equilibrium ``G(q) = 0`` (``rod.forces``) is reached by integrating a fictitious, damped
+motion ``M q'' = G(q) - damping`` in pseudo-time until the residual vanishes:
+
+* The unknowns are the vertex strains ``q``; the edges keep their length, so the rod is exactly
+  inextensible and the stiff stretching mode of a nodal formulation does not exist. In these
+  coordinates the elastic stiffness is diagonal, ``l_i (EI)_k``, whatever ``N`` and ``lambda``.
+* Fictitious masses per degree of freedom (Underwood's mass scaling): that diagonal plus a
+  Gershgorin bound of the loads' stiffness (``rod.model.load_stiffness_bound``) times
+  ``RelaxOptions.mass_load``, so that the mass-scaled stiffness has its spectrum in ``(0, ~1]``
+  and a step ``dt ~ 1`` is stable. Its condition number, and so the number of steps, does not
+  grow with ``N`` (docs/solvers.md).
+* FIRE 2.0 as the damping (Bitzek et al., PRL 97, 170201, 2006; Guenole et al., Comput. Mater. Sci.
+  173, 109584, 2020): the velocity is steered toward the force and zeroed, half a step back, when
+  the power ``G.v`` turns negative; the step grows while the motion goes downhill. It needs no
+  damping constant. Measured against kinetic and viscous damping in docs/solvers.md.
+* Load continuation in stages (``continuation``): the loads are ramped as ``k / K``; each stage but
+  the last stops at ``stage_tol``.
+* Stopping: the residual (the largest moment imbalance per unit length over the load scale) below
+  ``tol``; or below its own float64 floor (``rod.forces``), which ends a run whose ``tol`` is out
+  of reach, and says so; or the iteration cap; or a blow-up (a non-finite state, or a vertex
+  turning by more than ``BLOWUP_TURN``).
+
+Everything runs inside Warp launches, one thread per rod and ``chunk`` steps per launch; Python
+only checks between launches whether every rod of the batch has stopped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import warp as wp
+
+from dersim.rod.forces import RodWork, rod_forces, work_arrays
+from dersim.rod.model import RodArrays, RodModel
+from dersim.validate import check_in, check_int, check_positive, check_tol
+
+wp.set_module_options({"enable_backward": False})
+
+__all__ = ["RelaxOptions", "RelaxRun", "relax_model", "RUNNING", "CONVERGED", "FLOOR", "MAX_ITER", "DIVERGED"]
+
+# Status codes of a rod in the kernel (results.Status names them).
+RUNNING = 0
+CONVERGED = 1
+FLOOR = 2
+MAX_ITER = 3
+DIVERGED = 4
+
+# A vertex that turns by more than this (radians) between its edges means the motion has blown up:
+# no resolved rod bends by 2 rad over one edge.
+BLOWUP_TURN = 2.0
+
+
+@dataclass(frozen=True)
+class RelaxOptions:
+    """Options of the relaxation; the defaults are measured (docs/solvers.md).
+
+    Attributes
+    ----------
+    tol : float
+        Stop when the residual falls below this (in (0, 1)).
+    max_iter : int
+        Cap on pseudo-time steps per rod, over all continuation stages.
+    continuation : int
+        Load stages: the loads are ramped as ``k / continuation``; stages before the last stop at
+        ``stage_tol``.
+    stage_tol : float
+    chunk : int
+        Steps per kernel launch (between checks of the batch's progress).
+    dt0, dt_max : float
+        FIRE's first and largest pseudo-time steps (the masses make ``dt = 1`` stable).
+    n_delay : int
+        Steps downhill before the step may grow.
+    f_inc, f_dec : float
+        Growth and cut of the step.
+    alpha0, f_alpha : float
+        FIRE's first mixing weight and its decay per step downhill.
+    mass_load : float
+        Multiple of the loads' stiffness bound in the masses.
+    """
+
+    tol: float = 1.0e-6
+    max_iter: int = 200_000
+    continuation: int = 1
+    stage_tol: float = 1.0e-3
+    chunk: int = 500
+    dt0: float = 0.5
+    dt_max: float = 1.5
+    n_delay: int = 5
+    f_inc: float = 1.1
+    f_dec: float = 0.5
+    alpha0: float = 0.25
+    f_alpha: float = 0.99
+    mass_load: float = 0.5
+
+    def __post_init__(self):
+        check_tol("tol", self.tol)
+        check_tol("stage_tol", self.stage_tol)
+        check_int("max_iter", self.max_iter, 1)
+        check_int("continuation", self.continuation, 1)
+        check_int("chunk", self.chunk, 1)
+        check_int("n_delay", self.n_delay, 0)
+        for name in ("dt0", "dt_max", "f_inc", "mass_load"):
+            check_positive(name, getattr(self, name))
+        check_in("f_dec", self.f_dec, 0.0, 1.0, closed_low=False)
+        check_in("alpha0", self.alpha0, 0.0, 1.0, closed_low=False)
+        check_in("f_alpha", self.f_alpha, 0.0, 1.0, closed_low=False, closed_high=True)
+
+
+@wp.struct
+class FireParams:
+    dt0: wp.float64
+    dt_max: wp.float64
+    dt_min: wp.float64
+    n_delay: int
+    f_inc: wp.float64
+    f_dec: wp.float64
+    alpha0: wp.float64
+    f_alpha: wp.float64
+    mass_load: wp.float64
+
+
+@wp.struct
+class RelaxState:
+    """The batch's state and FIRE's bookkeeping, one rod per thread."""
+
+    q: wp.array(dtype=wp.vec3d)  # strains [B N]
+    v: wp.array(dtype=wp.vec3d)  # their pseudo-velocities
+    g: wp.array(dtype=wp.vec3d)  # generalized forces at q
+    mass: wp.array(dtype=wp.vec3d)  # fictitious masses
+    work: RodWork
+    dt: wp.array(dtype=wp.float64)  # per rod [B]
+    alpha: wp.array(dtype=wp.float64)
+    n_pos: wp.array(dtype=int)
+    status: wp.array(dtype=int)
+    iters: wp.array(dtype=int)
+    stage: wp.array(dtype=int)
+    residual: wp.array(dtype=wp.float64)
+    floor: wp.array(dtype=wp.float64)
+    root_force: wp.array(dtype=wp.vec3d)
+    root_moment: wp.array(dtype=wp.vec3d)
+
+
+@wp.func
+def _evaluate(ar: RodArrays, b: int, st: RelaxState, lf: wp.float64):
+    r, fl, S, M = rod_forces(ar, b, b, st.q, st.work, st.g, lf)
+    st.residual[b] = r
+    st.floor[b] = fl
+    st.root_force[b] = S
+    st.root_moment[b] = M
+    return r
+
+
+@wp.func
+def _start_stage(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, lf: wp.float64):
+    """Masses at this load, velocities zero, FIRE reset, forces evaluated; returns the residual."""
+    n = ar.n
+    h = ar.h
+    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    for i in range(n):
+        k = b * n + i
+        l = h
+        if i == 0:
+            l = wp.float64(0.5) * h
+        bound = lf * fp.mass_load * ar.load_bound[k]
+        ei = ar.stiffness[k]
+        st.mass[k] = wp.vec3d(ei[0] + bound, ei[1] + bound, ei[2] + bound) * l
+        st.v[k] = zero
+    st.dt[b] = fp.dt0
+    st.alpha[b] = fp.alpha0
+    st.n_pos[b] = 0
+    return _evaluate(ar, b, st, lf)
+
+
+@wp.kernel
+def _prepare_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, stages: int):
+    b = wp.tid()
+    st.stage[b] = 1
+    st.iters[b] = 0
+    st.status[b] = 0
+    _start_stage(ar, b, st, fp, wp.float64(1.0) / wp.float64(stages))
+
+
+@wp.kernel
+def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol: wp.float64,
+                  stage_tol: wp.float64, stages: int, max_iter: int):
+    """Up to ``steps`` FIRE steps of each rod that is still running."""
+    b = wp.tid()
+    if st.status[b] != 0:
+        return
+    n = ar.n
+    h = ar.h
+    half = wp.float64(0.5)
+    stage = st.stage[b]
+    lf = wp.float64(stage) / wp.float64(stages)
+    dt = st.dt[b]
+    alpha = st.alpha[b]
+    n_pos = st.n_pos[b]
+    iters = st.iters[b]
+    status = int(0)
+    res = st.residual[b]
+    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
+    for step in range(steps):
+        if not wp.isfinite(res):
+            status = 4
+            break
+        target = tol
+        if stage < stages:
+            target = stage_tol
+        if res < wp.max(target, st.floor[b]):
+            if stage < stages:
+                stage = stage + 1
+                lf = wp.float64(stage) / wp.float64(stages)
+                res = _start_stage(ar, b, st, fp, lf)
+                dt = fp.dt0
+                alpha = fp.alpha0
+                n_pos = 0
+                continue
+            status = 1
+            if res >= tol:
+                status = 2
+            break
+        if iters >= max_iter:
+            status = 3
+            break
+        power = wp.float64(0.0)
+        for i in range(n):
+            power = power + wp.dot(st.g[b * n + i], st.v[b * n + i])
+        if power > wp.float64(0.0):
+            n_pos = n_pos + 1
+            if n_pos > fp.n_delay:
+                dt = wp.min(dt * fp.f_inc, fp.dt_max)
+                alpha = alpha * fp.f_alpha
+        else:
+            # FIRE 2.0: uphill, so take back half the last step, stop, and shorten the step.
+            n_pos = 0
+            dt = wp.max(dt * fp.f_dec, fp.dt_min)
+            alpha = fp.alpha0
+            for i in range(n):
+                k = b * n + i
+                st.q[k] = st.q[k] - st.v[k] * (half * dt)
+                st.v[k] = zero
+        # Semi-implicit Euler, then FIRE's mixing of the velocity toward the force (mass metric).
+        vv = wp.float64(0.0)
+        ff = wp.float64(0.0)
+        for i in range(n):
+            k = b * n + i
+            m = st.mass[k]
+            gk = st.g[k]
+            a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
+            vk = st.v[k] + a * dt
+            st.v[k] = vk
+            vv = vv + m[0] * vk[0] * vk[0] + m[1] * vk[1] * vk[1] + m[2] * vk[2] * vk[2]
+            ff = ff + gk[0] * a[0] + gk[1] * a[1] + gk[2] * a[2]
+        mix = wp.float64(0.0)
+        if ff > wp.float64(0.0):
+            mix = alpha * wp.sqrt(vv / ff)
+        blown = int(0)
+        for i in range(n):
+            k = b * n + i
+            m = st.mass[k]
+            gk = st.g[k]
+            a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
+            vk = st.v[k] * (wp.float64(1.0) - alpha) + a * mix
+            st.v[k] = vk
+            qk = st.q[k] + vk * dt
+            st.q[k] = qk
+            l = h
+            if i == 0:
+                l = half * h
+            if l * wp.sqrt(qk[0] * qk[0] + qk[1] * qk[1]) > turn_limit:
+                blown = 1
+        iters = iters + 1
+        if blown != 0:
+            status = 4
+            break
+        res = _evaluate(ar, b, st, lf)
+    st.dt[b] = dt
+    st.alpha[b] = alpha
+    st.n_pos[b] = n_pos
+    st.iters[b] = iters
+    st.stage[b] = stage
+    st.status[b] = status
+
+
+@dataclass
+class RelaxRun:
+    """What one relaxation of a batch returns: the final strains and each rod's bookkeeping."""
+
+    q: np.ndarray  # (B, N, 3)
+    status: np.ndarray  # (B,) RUNNING..DIVERGED
+    iterations: np.ndarray  # (B,) pseudo-time steps
+    residual: np.ndarray  # (B,)
+    floor: np.ndarray  # (B,) the residual's estimated float64 floor
+    root_force: np.ndarray  # (B, 3)
+    root_moment: np.ndarray  # (B, 3)
+
+
+def _fire_params(opts: RelaxOptions) -> FireParams:
+    fp = FireParams()
+    fp.dt0 = opts.dt0
+    fp.dt_max = opts.dt_max
+    fp.dt_min = 1e-3 * opts.dt_max
+    fp.n_delay = opts.n_delay
+    fp.f_inc = opts.f_inc
+    fp.f_dec = opts.f_dec
+    fp.alpha0 = opts.alpha0
+    fp.f_alpha = opts.f_alpha
+    fp.mass_load = opts.mass_load
+    return fp
+
+
+def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, progress=None) -> RelaxRun:
+    """Relax every rod of ``model`` from the strains ``q0 (B, N, 3)``."""
+    B, n = model.count, model.n
+    dev = model.device
+    q0 = np.ascontiguousarray(q0, dtype=float).reshape(B * n, 3)
+    st = RelaxState()
+    st.q = wp.array(q0, dtype=wp.vec3d, device=dev)
+    for name in ("v", "g", "mass"):
+        setattr(st, name, wp.zeros(B * n, dtype=wp.vec3d, device=dev))
+    st.work = work_arrays(B, n, dev)
+    for name in ("dt", "alpha", "residual", "floor"):
+        setattr(st, name, wp.zeros(B, dtype=wp.float64, device=dev))
+    for name in ("n_pos", "status", "iters", "stage"):
+        setattr(st, name, wp.zeros(B, dtype=int, device=dev))
+    st.root_force = wp.zeros(B, dtype=wp.vec3d, device=dev)
+    st.root_moment = wp.zeros(B, dtype=wp.vec3d, device=dev)
+    fp = _fire_params(options)
+    wp.launch(_prepare_kernel, dim=B, device=dev, inputs=[model.arrays, st, fp, options.continuation])
+    while True:
+        wp.launch(_relax_kernel, dim=B, device=dev,
+                  inputs=[model.arrays, st, fp, options.chunk, options.tol, options.stage_tol, options.continuation,
+                          options.max_iter])
+        status = st.status.numpy()
+        if progress is not None:
+            progress(int(np.count_nonzero(status)), B)
+        if np.all(status != RUNNING):
+            break
+    return RelaxRun(q=st.q.numpy().reshape(B, n, 3), status=status, iterations=st.iters.numpy(),
+                    residual=st.residual.numpy(), floor=st.floor.numpy(), root_force=st.root_force.numpy(),
+                    root_moment=st.root_moment.numpy())
