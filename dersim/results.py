@@ -1,21 +1,84 @@
-"""The result type shared by the relaxation and the BVP, and the quantities the paper reports."""
+"""What every solver returns: the equilibrium, its status, and the quantities the paper reports."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+import enum
+from dataclasses import dataclass, field, fields
 
 import numpy as np
-from scipy.signal import find_peaks
 
-__all__ = ["Result", "curvature_nodes", "bending_moment"]
+__all__ = ["Status", "Stability", "Stage", "Result", "curvature_nodes", "bending_moment", "jsonable"]
 
 # A local maximum of k_t counts as a curvature node when it stands out from its surroundings by
-# this fraction of the largest k_t (scipy's peak prominence); smaller wiggles are not nodes.
+# this fraction of the largest k_t (its prominence); smaller wiggles are not nodes.
 NODE_PROMINENCE = 0.05
 
 
+class Status(enum.Enum):
+    """Why a solver stopped."""
+
+    CONVERGED = "converged"  # the residual fell below the tolerance
+    FLOOR = "floor"  # the residual reached its float64 floor, above the tolerance asked: exact to round-off
+    MAX_ITER = "max_iter"  # the iteration cap came first
+    DIVERGED = "diverged"  # the state blew up (non-finite, or a vertex turning by more than a resolved rod can)
+    FAILED = "failed"  # the method could not go on (Newton's continuation stalled, the BVP's own status)
+
+    @property
+    def converged(self) -> bool:
+        return self in (Status.CONVERGED, Status.FLOOR)
+
+
+@dataclass
+class Stability:
+    """The stability of an equilibrium, from the low end of its stiffness spectrum.
+
+    Attributes
+    ----------
+    stable : bool
+        No unstable mode.
+    unstable_modes : int
+        Eigenvalues of the stiffness ``K = -dG/dq`` with negative real part (for a symmetric
+        ``K``: its negative eigenvalues, by Sylvester's law of inertia).
+    lowest_eigenvalue : float
+        The lowest eigenvalue (real part, algebraically) of the mass-scaled stiffness
+        ``M^-1/2 K M^-1/2``, with ``M`` the relaxation's masses (so it is comparable across N:
+        the stable spectrum lies in ``(0, ~1]``).
+    method : str
+        How it was found (docs/solvers.md, "Stability").
+    exact : bool
+        Whether ``unstable_modes`` is an exact count (an inertia) rather than the count of converged
+        Ritz values.
+    mode : ndarray, shape (N, 3), optional
+        The eigenvector of the lowest eigenvalue, in strains.
+    """
+
+    stable: bool
+    unstable_modes: int
+    lowest_eigenvalue: float
+    method: str
+    exact: bool
+    mode: np.ndarray | None = None
+
+    def to_dict(self) -> dict:
+        return {"stable": self.stable, "unstable_modes": self.unstable_modes,
+                "lowest_stiffness_eigenvalue": self.lowest_eigenvalue, "stability_method": self.method,
+                "unstable_modes_exact": self.exact}
+
+
+@dataclass
+class Stage:
+    """One stage of a solve (a relaxation, a Newton solve at one N, a stability check...)."""
+
+    name: str
+    wall_time_s: float
+    iterations: int = 0
+
+    def to_dict(self) -> dict:
+        return {"stage": self.name, "wall_time_s": self.wall_time_s, "iterations": self.iterations}
+
+
 def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE_PROMINENCE) -> np.ndarray:
-    """Arclengths of the curvature nodes: local maxima of ``k_t(s)`` (``physics.md`` section 5).
+    """Arclengths of the curvature nodes: local maxima of ``k_t(s)`` (docs/physics.md, "Outputs").
 
     An end counts when ``k_t`` falls away from it (the root often; the tip only when a terminal
     moment holds curvature there). A maximum counts only if its prominence exceeds
@@ -29,7 +92,6 @@ def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE
     if kmax <= 0.0:
         return np.zeros(0)
     threshold = prominence * kmax
-    # Candidates: interior local maxima, and an end that k_t falls away from.
     candidates = [i for i in range(1, k.size - 1) if k[i] > k[i - 1] and k[i] >= k[i + 1]]
     if k[0] > k[1]:
         candidates.insert(0, 0)
@@ -43,8 +105,8 @@ def _prominence(k: np.ndarray, i: int) -> float:
     """How far ``k_t`` must fall from ``k[i]`` before rising above it again.
 
     Each side is followed to the first higher value; a side that reaches the end of the rod
-    first does not bound the peak (the end is no lower ground to measure against), so a peak
-    beside the free end counts by its inward side. A global maximum counts by its larger drop.
+    first does not bound the peak, so a peak beside the free end counts by its inward side. A
+    global maximum counts by its larger drop.
     """
     drops, bounded = [], []
     for side in (k[:i][::-1], k[i + 1:]):
@@ -63,29 +125,56 @@ def bending_moment(root_moment: np.ndarray, clamp_frame: np.ndarray) -> float:
     return float(np.hypot(m @ clamp_frame[0], m @ clamp_frame[1]))
 
 
+def jsonable(v):
+    """``v`` with numpy values, enums and dataclasses turned into JSON types (non-finite floats: None)."""
+    if hasattr(v, "to_dict"):
+        return jsonable(v.to_dict())
+    if isinstance(v, dict):
+        return {str(k): jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [jsonable(x) for x in v]
+    if isinstance(v, np.ndarray):
+        return jsonable(v.tolist())
+    if isinstance(v, enum.Enum):
+        return v.value
+    if isinstance(v, (bool, np.bool_)):
+        return bool(v)
+    if isinstance(v, (int, np.integer)):
+        return int(v)
+    if isinstance(v, (float, np.floating)):
+        v = float(v)
+        return v if np.isfinite(v) else None
+    return v
+
+
 @dataclass
 class Result:
-    """A static equilibrium (or the best state a solver reached) and its reported quantities.
+    """A static equilibrium (or the last state a solver reached) and its reported quantities.
 
     Arrays are numpy; ``s`` is the arclength (``L = 1``) where each field lives.
 
     Attributes
     ----------
     method : str
-        ``"dr"`` (dynamic relaxation of the discrete rod) or ``"bvp"``.
-    converged : bool
-        Whether the stopping criterion was met. A result with ``converged = False`` is the last
-        state reached, never a solution.
+        ``"dr"``, ``"newton"`` or ``"bvp"``.
+    status : Status
+        Why the solver stopped; ``converged`` is ``status.converged``. A result that did not
+        converge is the last state reached, never a solution.
     reason : str
-        Why the solver stopped, in words.
+        The same in words, with what the solver did on the way (fallbacks, escapes).
     iterations : int
-        Pseudo-time steps (DR) or Newton iterations summed over continuation (BVP).
+        Pseudo-time steps plus Newton steps (BVP: Newton iterations over its continuation).
     residual : float
-        DR: the largest nodal force or moment imbalance over the load scale per node.
-        BVP: the largest relative residual of the collocation.
+        The discrete rod's largest moment imbalance per unit length over the load scale
+        (``rod.forces``); the BVP's largest relative collocation residual.
+    floor : float
+        The residual's estimated float64 floor (discrete rod; 0 for the BVP).
+    tol : float
+        The tolerance asked.
     wall_time_s : float
+        Every stage of the solve, escapes and stability checks included (``stages``).
     n : int
-        DR: number of edges. BVP: number of mesh nodes.
+        Edges of the discrete rod; mesh nodes of the BVP.
     s_nodes, positions : (P,), (P, 3)
         Centreline points.
     s_frames, frames : (Q,), (Q, 3, 3)
@@ -105,14 +194,29 @@ class Result:
     curvature_nodes : (J,)
         Arclengths of the local maxima of ``k_t``.
     max_strain : float
-        Largest edge strain (DR; zero for the inextensible BVP).
+        Largest axial strain of an edge (round-off: the discrete rod is inextensible; 0 for the BVP).
+    scene : Scene
+        What was solved.
+    state : RodState, optional
+        The discrete rod's strains (a warm start for another solve).
+    stability : Stability, optional
+        From the low end of the stiffness spectrum (discrete rod).
+    error_estimate : float, optional
+        A Richardson estimate of the relative error in ``Mbar`` and ``D`` (accuracy mode).
+    stages : list of Stage
+    notes : list of str
+        What happened on the way, for a reader (escapes from unstable equilibria, refinements).
+    unstable_equilibrium : dict, optional
+        The unstable equilibrium found first, when the one returned was relaxed from it.
     """
 
     method: str
-    converged: bool
+    status: Status
     reason: str
     iterations: int
     residual: float
+    floor: float
+    tol: float
     wall_time_s: float
     n: int
     s_nodes: np.ndarray
@@ -132,32 +236,57 @@ class Result:
     tip: np.ndarray
     curvature_nodes: np.ndarray
     max_strain: float
-    extra: dict = field(default_factory=dict)
+    scene: object = None
+    state: object = None
+    stability: Stability | None = None
+    error_estimate: float | None = None
+    stages: list = field(default_factory=list)
+    notes: list = field(default_factory=list)
+    unstable_equilibrium: dict | None = None
+    bvp: object = None  # the BVP's own solution object (method "bvp")
+
+    @property
+    def converged(self) -> bool:
+        return self.status.converged
+
+    @property
+    def stable(self) -> bool | None:
+        return None if self.stability is None else self.stability.stable
+
+    def add_stage(self, name: str, seconds: float, iterations: int = 0) -> None:
+        self.stages.append(Stage(name, float(seconds), int(iterations)))
+        self.wall_time_s += float(seconds)
 
     def to_dict(self) -> dict:
-        """JSON-ready: arrays become lists (``extra``, the solvers' internal state, is left out)."""
+        """JSON-ready: every field (arrays as lists), the stability keys at the top level, the
+        scene that was solved, the per-stage times. The state and the BVP object are left out."""
         out = {}
-        for name in self.__dataclass_fields__:
-            if name == "extra":
+        for f in fields(self):
+            if f.name in ("state", "bvp", "stability"):
                 continue
-            value = getattr(self, name)
-            if isinstance(value, np.ndarray):
-                value = value.tolist()
-            elif isinstance(value, (np.floating, np.integer, np.bool_)):
-                value = value.item()
-            out[name] = value
-        out["kappa_t"] = out.pop("kappa_t")
+            out[f.name] = jsonable(getattr(self, f.name))
+        out["converged"] = self.converged
+        if self.stability is not None:
+            out.update(jsonable(self.stability.to_dict()))
+        else:
+            out.update(stable=None, unstable_modes=None, lowest_stiffness_eigenvalue=None)
         return out
 
     def summary(self) -> str:
         status = "converged" if self.converged else "NOT converged"
         nodes = ", ".join(f"{v:.3f}" for v in self.curvature_nodes) or "none"
-        return (
+        lines = [
             f"{self.method} n={self.n}: {status} ({self.reason}) after {self.iterations} iterations, "
-            f"residual {self.residual:.2e}, {self.wall_time_s:.3f} s\n"
-            f"  root bending moment Mbar = {self.root_bending_moment:.6f}\n"
-            f"  drag D = {self.drag:.6f}\n"
-            f"  tip = ({self.tip[0]:.6f}, {self.tip[1]:.6f}, {self.tip[2]:.6f})\n"
-            f"  curvature nodes at s = {nodes}\n"
-            f"  largest strain = {self.max_strain:.2e}"
-        )
+            f"residual {self.residual:.2e}, {self.wall_time_s:.3f} s",
+            f"  root bending moment Mbar = {self.root_bending_moment:.6f}",
+            f"  drag D = {self.drag:.6f}",
+            f"  tip = ({self.tip[0]:.6f}, {self.tip[1]:.6f}, {self.tip[2]:.6f})",
+            f"  curvature nodes at s = {nodes}",
+        ]
+        if self.stability is not None:
+            st = self.stability
+            word = "stable" if st.stable else f"UNSTABLE ({st.unstable_modes} unstable mode{'s' if st.unstable_modes != 1 else ''})"
+            lines.append(f"  {word}; lowest scaled stiffness eigenvalue {st.lowest_eigenvalue:.4g} ({st.method})")
+        if self.error_estimate is not None:
+            lines.append(f"  estimated relative error in Mbar and D: {self.error_estimate:.1e}")
+        return "\n".join(lines)

@@ -22,9 +22,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim.loads import AeroLaw, LoadAero, LoadBody
-from dersim.params import Case, RodParams, Scene, check_finite
-from dersim.rod import rotate_state
+from dersim.cases import Case
+from dersim.scene import Scene
+from threadpoolctl import threadpool_limits
+
+from dersim.solvers.accuracy import ACCURACY_MARGIN, next_resolution, richardson, solve_to_accuracy
+from dersim.solvers.ladder import nested
+from dersim.solvers.solve import solve_batch
+from dersim.validate import check_finite, check_in
 
 COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "n", "method", "accuracy", "Mbar", "D", "error_estimate",
            "tip_x", "tip_y", "tip_z", "converged", "residual", "iterations", "reason"]
@@ -72,13 +77,7 @@ class SweepPoint:
 
 def scene_for(case: Case, point: SweepPoint) -> Scene:
     """The case's rod at the point's twist, its weight, and flow only when ``cauchy > 0``."""
-    rod = RodParams(lam=case.lam, eta=case.eta, twist_deg=point.twist_deg, section=case.section)
-    loads = []
-    if case.W != 0.0:
-        loads.append(LoadBody.weight(case.W))
-    if point.cauchy > 0.0:
-        loads.append(LoadAero(point.cauchy, AeroLaw.for_section(case.section)))
-    return Scene(rod, point.psi0_deg, tuple(loads))
+    return case.scene(twist_deg=point.twist_deg, psi0_deg=point.psi0_deg, cauchy=point.cauchy)
 
 
 def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: float,
@@ -95,8 +94,6 @@ def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: 
 
     ``results``, a dict given in the same process, receives each point's ``Result`` (its state).
     """
-    from threadpoolctl import threadpool_limits
-
     # One BLAS thread: the chunks are the parallelism. Several worker processes each running
     # OpenBLAS's default pool fight over the cores (measured: the cattail sweep at N = 128 on 2
     # workers took 22 s with it, 9.5 s without; one process alone is not slower).
@@ -105,8 +102,6 @@ def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: 
 
 
 def _solve_chunk(case, points, n, method, tol, device, accuracy, keep):
-    from dersim.solve import solve_batch
-
     lines: dict[tuple, list[SweepPoint]] = {}
     for p in points:
         lines.setdefault((p.twist_deg, p.cauchy), []).append(p)
@@ -117,15 +112,8 @@ def _solve_chunk(case, points, n, method, tol, device, accuracy, keep):
     for k in range(depth):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
         scenes = [scene_for(case, p) for _, p in batch]
-        # The neighbour in incidence, turned about e_Z onto the new clamp (rod.rotate_state).
-        initial = [None if key not in previous else
-                   rotate_state(previous[key][0].extra["dr_state"], p.psi0_deg - previous[key][1])
-                   for key, p in batch]
-        if all(i is None for i in initial):
-            initial = None
-        elif any(i is None for i in initial):
-            # Mixed warm and cold starts: cold ones start from a straight rod.
-            pass  # solve_batch starts the None entries cold
+        # The neighbour in incidence: its strains are the same rod turned about e_Z onto the new clamp.
+        initial = [previous[key][0].state if key in previous else None for key, p in batch]
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device)
         for (key, p), r in zip(batch, results):
             if r.converged:
@@ -135,7 +123,7 @@ def _solve_chunk(case, points, n, method, tol, device, accuracy, keep):
         for (key, p), r in zip(batch, results):
             if keep is not None:
                 keep[p] = r
-            est = r.extra.get("error_estimate")
+            est = r.error_estimate
             rows[p] = {
                 "case": case.name, "twist_deg": f"{p.twist_deg:g}", "psi0_deg": f"{p.psi0_deg:g}",
                 "cauchy": f"{p.cauchy:g}", "W": f"{case.W:g}", "n": str(r.n), "method": method,
@@ -150,24 +138,21 @@ def _solve_chunk(case, points, n, method, tol, device, accuracy, keep):
 
 
 def _with_error(scenes, results, n, accuracy, *, method, tol, device):
-    """Each result with ``extra["error_estimate"]``; those that miss ``accuracy`` solved again finer."""
-    from dersim.solve import ACCURACY_MARGIN, relative_change, solve_batch, solve_to_accuracy
-
+    """Each result with its ``error_estimate``; those that miss ``accuracy`` solved again finer."""
     ok = [k for k, r in enumerate(results) if r.converged]
     coarse = {}
     if ok:
-        # From the fine equilibria themselves, restricted: Newton needs a step or two.
+        # From the fine equilibria themselves, resampled: a few steps each.
         got = solve_batch([scenes[k] for k in ok], n // COMPANION, method=method, tol=tol, device=device,
-                          initial=[results[k].extra["dr_state"] for k in ok], check_stability=False)
+                          initial=[results[k].state for k in ok], check_stability=False)
         coarse = dict(zip(ok, got))
     out = []
-    ratio = COMPANION**2 - 1.0
     for k, r in enumerate(results):
         c = coarse.get(k)
         if c is not None and c.converged:
-            r.extra["error_estimate"] = max(relative_change(r.root_bending_moment, c.root_bending_moment),
-                                            relative_change(r.drag, c.drag)) / ratio
-        if r.converged and r.extra.get("error_estimate", float("inf")) > accuracy / ACCURACY_MARGIN:
+            r.error_estimate = richardson(r, c, COMPANION)
+        estimate = r.error_estimate if r.error_estimate is not None else float("inf")
+        if r.converged and estimate > accuracy / ACCURACY_MARGIN:
             r = _refine(scenes[k], r, n, accuracy, method=method, tol=tol, device=device)
         out.append(r)
     return out
@@ -176,18 +161,14 @@ def _with_error(scenes, results, n, accuracy, *, method, tol, device):
 def _refine(scene, r, n, accuracy, *, method, tol, device):
     """A row past what N resolves: once more at the N its estimate asks for, from its own
     equilibrium, the pair (N, N') giving the estimate; failing that, ``solve_to_accuracy``."""
-    from dersim.solve import (ACCURACY_MARGIN, ACCURACY_SAFETY, _nested, relative_change, solve_batch,
-                              solve_to_accuracy)
-
-    est = r.extra.get("error_estimate")
+    est = r.error_estimate
     note = f"; refined from n = {n} (estimate there {float('nan') if est is None else est:.1e})"
     if est is not None and np.isfinite(est):
-        m = _nested(int(np.ceil(n * np.sqrt(est * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY)))
-        fine = solve_batch([scene], m, method=method, tol=tol, device=device, initial=[r.extra["dr_state"]])[0]
+        m = next_resolution(n, est, accuracy)
+        fine = solve_batch([scene], m, method=method, tol=tol, device=device, initial=[r.state])[0]
         if fine.converged:
-            fine.extra["error_estimate"] = max(relative_change(fine.root_bending_moment, r.root_bending_moment),
-                                               relative_change(fine.drag, r.drag)) / ((m / n) ** 2 - 1.0)
-            if fine.extra["error_estimate"] <= accuracy / ACCURACY_MARGIN:
+            fine.error_estimate = richardson(fine, r, m / n)
+            if fine.error_estimate <= accuracy / ACCURACY_MARGIN:
                 fine.reason += note
                 fine.iterations += r.iterations
                 return fine
@@ -197,13 +178,11 @@ def _refine(scene, r, n, accuracy, *, method, tol, device):
     return again
 
 
-def pick_resolution(case: Case, twists, psi0s, cauchys, accuracy: float, *, method: str = "newton",
+def pick_resolution(case: Case, twists, psi0s, cauchys, accuracy: float, *, method: str = "dr",
                     executor=None, device=None) -> int:
     """The N a sweep at ``accuracy`` runs at: the largest that ``solve_to_accuracy`` needs at the
     corners of the grid (first and last twist, first, middle and last incidence, the fastest
     flow), made even so that the rows' companion solves at N / 2 are on the ladder."""
-    from dersim.solve import _nested
-
     t = sorted(set(twists))
     p = sorted(set(psi0s))
     probes = [SweepPoint(case.name, float(tw), float(ps), float(max(cauchys)))
@@ -213,17 +192,14 @@ def pick_resolution(case: Case, twists, psi0s, cauchys, accuracy: float, *, meth
         needed = [_probe(*a) for a in args]
     else:
         needed = list(executor.map(_probe, *zip(*args)))
-    n = _nested(max(needed))
+    n = nested(max(needed))
     return n + n % 2
 
 
 def _probe(case, point, accuracy, method, device):
-    from dersim.solve import solve_to_accuracy
-    from threadpoolctl import threadpool_limits
-
     with threadpool_limits(limits=1, user_api="blas"):
         r = solve_to_accuracy(scene_for(case, point), accuracy, method=method, device=device)
-    return r.n if r.converged else max(r.extra.get("resolutions", [24]))
+    return r.n
 
 
 def _read_done(path: str) -> set:
@@ -278,11 +254,10 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, metho
     if (n is None) == (accuracy is None):
         raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
     if accuracy is not None:
-        accuracy = check_finite("accuracy", accuracy)
-        if not 1e-7 <= accuracy < 1.0:
-            raise ValueError(f"accuracy must be in [1e-7, 1), got {accuracy!r}")
+        accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
         if method == "bvp":
-            raise ValueError("accuracy applies to the discrete rod (method dr or newton), not to bvp")
+            raise ValueError("a sweep's accuracy mode picks N for the discrete rod (method dr or newton); "
+                             "the BVP sweeps at its own collocation tolerance (--tol)")
     points = [SweepPoint(case.name, float(t), float(p), float(c)) for c in cauchys for t in twists for p in psi0s]
     done = _read_done(out)
     todo = [p for p in points if p.key(n, method, accuracy) not in done]

@@ -147,9 +147,9 @@ def write_json(path, obj) -> Path:
 
 
 def stability(r) -> str:
-    """What the solver found of the equilibrium's stability (``extra["stable"]``, from the lowest
-    eigenvalue of the discrete stiffness), or "" where it did not say."""
-    s = r.extra.get("stable")
+    """The solver's stability verdict (``Result.stability``, from the low end of the stiffness
+    spectrum), or "" where it gave none."""
+    s = r.stable
     return "" if s is None else ("stable" if s else "unstable")
 
 
@@ -203,15 +203,14 @@ def progress_bar(total: int, desc: str):
 
 
 def solve_all(scenes, n, *, desc: str, chunk: int = 16, tol: float = 1e-6, retry: bool = True):
-    """Equilibria of ``scenes`` by ``solve_batch(method="newton")`` from the straight rod, in chunks.
+    """Equilibria of ``scenes`` by ``solve_batch`` (the relaxation) from the straight rod, in chunks.
 
     Each chunk is one batch (shared launches); a tqdm bar counts finished equilibria. Every point
-    starts from the unloaded straight rod (see ``docs/scenes.md`` on why sweeps do not warm-start
-    from their neighbours by default). With ``retry``, a point Newton cannot finish (its own FIRE
-    fallback included) is relaxed again by plain dynamic relaxation (``method="dr"``), slow but
-    robust; ``result.extra["scene_retry"]`` then says so, and a line is printed.
+    starts from the unloaded straight rod: the symmetric, path-free choice (docs/scenes.md). With
+    ``retry``, a point the relaxation cannot finish is solved again by Newton on the same equations
+    (``method="newton"``); ``RETRIED`` then names it, and a line is printed.
     """
-    from dersim.solve import solve_batch
+    from dersim.solvers import solve_batch
 
     scenes = list(scenes)
     out = []
@@ -224,50 +223,54 @@ def solve_all(scenes, n, *, desc: str, chunk: int = 16, tol: float = 1e-6, retry
                 bar.n = base + done
                 bar.refresh()
 
-            out.extend(solve_batch(part, n, method="newton", tol=tol, progress=tick))
+            out.extend(solve_batch(part, n, tol=tol, progress=tick))
             bar.n = len(out)
             bar.refresh()
     return retry_unconverged(scenes, out, n, tol=tol) if retry else out
 
 
+RETRIED: dict = {}  # id(result) -> why it was solved again
+
+
+def retried(r) -> str:
+    return RETRIED.get(id(r), "")
+
+
 def retry_unconverged(scenes, results, n, *, tol: float = 1e-6):
-    """Relax again by plain dynamic relaxation (``method="dr"``, from the straight rod) the points
-    Newton could not finish; marks them in ``result.extra["scene_retry"]`` and prints a line each."""
-    from dersim.solve import solve_batch
+    """Solve again by Newton (``method="newton"``, the same discrete equations) the points the
+    relaxation could not finish; records them in ``RETRIED`` and prints a line each."""
+    from dersim.solvers import solve_batch
 
     out = list(results)
     failed = [k for k, r in enumerate(out) if not r.converged]
     if failed:
-        print(f"[retry] {len(failed)} point(s) Newton could not finish; relaxing them by method='dr'")
-        again = solve_batch([scenes[k] for k in failed], n, method="dr", tol=tol)
+        print(f"[retry] {len(failed)} point(s) the relaxation could not finish; solving them by method='newton'")
+        again = solve_batch([scenes[k] for k in failed], n, method="newton", tol=tol)
         for k, r in zip(failed, again):
             sc = scenes[k]
-            print(f"[retry] tau0 = {sc.rod.twist_deg:g}, psi0 = {sc.psi0_deg:g}: Newton: {out[k].reason}; "
-                  f"dr: {'converged' if r.converged else 'NOT converged: ' + r.reason}")
-            r.extra["scene_retry"] = f"dr after newton: {out[k].reason}"
+            print(f"[retry] tau0 = {sc.rod.twist_deg:g}, psi0 = {sc.psi0_deg:g}: dr: {out[k].reason}; "
+                  f"newton: {'converged' if r.converged else 'NOT converged: ' + r.reason}")
+            RETRIED[id(r)] = f"newton after dr: {out[k].reason}"
             out[k] = r
     return out
 
 
-def probe_stability(scene, result, n: int, *, amplitude: float = 1e-3, tol: float = 1e-6):
-    """Relax from ``result`` pushed sideways, then polish by Newton; returns where it settles.
+def probe_stability(scene, result, n: int, *, amplitude: float = 2e-3, tol: float = 1e-6):
+    """Relax from ``result`` pushed sideways; returns where it settles.
 
-    A solve from the straight rod can end on an unstable equilibrium: a mirror-symmetric scene
-    (no twist, the load in a plane of symmetry of the rod) never leaves that plane, and a Newton
-    polish can converge onto a nearby saddle (``physics.md`` section 8). Pushing the centreline
-    sideways (``amplitude s^2`` along ``e_Y``, in rod lengths) and letting damped dynamics
-    (``method="dr"``, to a residual of 1e-4) settle tells a stable state (it comes back) from an
-    unstable one (it leaves for another state). Compare the returned result with ``result``.
+    An independent check of the solver's stability verdict: a mirror-symmetric scene (no twist,
+    the load in a plane of symmetry of the rod) never leaves that plane by itself (docs/physics.md,
+    "More than one equilibrium"). Bending every vertex a little about both of its axes
+    (``amplitude`` per unit length) and letting damped dynamics settle tells a stable state (it
+    comes back) from an unstable one (it leaves for another state). Compare the returned result
+    with ``result``.
     """
-    from dersim.solve import solve_batch
+    from dersim.rod.state import RodState
+    from dersim.solvers import solve
 
-    state = result.extra["dr_state"].copy()
-    z = state.x[:, 2]
-    state.x[:, 1] += amplitude * z * z
-    relaxed = solve_batch([scene], n, method="dr", tol=max(tol, 1e-4), initial=[state])[0]
-    if not relaxed.converged:
-        return relaxed
-    return solve_batch([scene], n, method="newton", tol=tol, initial=[relaxed])[0]
+    q = result.state.q.copy()
+    q[:, :2] += amplitude
+    return solve(scene, n, tol=tol, initial=RodState(q))
 
 
 def same_state(a, b, rel: float = 1e-3) -> bool:

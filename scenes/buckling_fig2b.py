@@ -78,9 +78,9 @@ def main(argv=None):
     lams = LAMS_QUICK if args.quick else LAMS_FULL
     taus = TAUS_QUICK if args.quick else TAUS_FULL
 
-    from dersim.bvp import critical_weight_bvp
     from dersim.buckling import GREENHILL, convergence_study, critical_weight, post_buckling
     from dersim.params import RodParams
+    from dersim.solvers.bvp import critical_weight_bvp
 
     # ---- L_r against tau0 -----------------------------------------------------------------
     t0 = time.perf_counter()
@@ -103,11 +103,10 @@ def main(argv=None):
         rows.append((lam, 1.0, tw, n, r.converged, r.W_cr, r.W_cr0, r.L_r, r.L_r_greenhill, wb, lr_b,
                      (r.W_cr - wb) / wb if np.isfinite(wb) else math.nan,
                      (r.L_r - lr_b) / lr_b if np.isfinite(wb) else math.nan, fast_twist_limit(lam),
-                     r.iterations, r.evaluations, r.wall_time_s))
+                     r.critical_weights[1] if len(r.critical_weights) > 1 else math.nan, r.wall_time_s))
     write_csv(data / "buckling_fig2b.csv",
               ["lam", "eta", "tau0_deg", "n", "converged", "W_cr", "W_cr0", "L_r", "L_r_greenhill", "W_cr_bvp",
-               "L_r_bvp", "rel_diff_W", "rel_diff_L_r", "L_r_fast_twist_limit", "brent_iterations", "stiffness_builds",
-               "wall_s"], rows)
+               "L_r_bvp", "rel_diff_W", "rel_diff_L_r", "L_r_fast_twist_limit", "W_cr_second_mode", "wall_s"], rows)
     print(f"Fig. 2b: N = {n}, {len(table)} critical weights in {t_sweep:.1f} s "
           f"({t_sweep / len(table) * 1e3:.0f} ms each), {len(bvp)} continuum points in {t_bvp:.1f} s")
     print("  L_r (discrete, W_cr0 = the same discrete rod untwisted):")
@@ -125,7 +124,7 @@ def main(argv=None):
     for lam in eta_lams:
         ws = {}
         for eta in (0.675, 1.0, 5.0):
-            ws[eta] = critical_weight(RodParams(lam=lam, eta=eta, twist_deg=360.0), n, rtol=1e-12, reference=False)
+            ws[eta] = critical_weight(RodParams(lam=lam, eta=eta, twist_deg=360.0), n, reference=False)
         spread = (max(w.W_cr for w in ws.values()) - min(w.W_cr for w in ws.values())) / ws[1.0].W_cr
         for eta, w in ws.items():
             eta_rows.append((lam, eta, 360.0, n, w.W_cr, spread))
@@ -144,9 +143,9 @@ def main(argv=None):
     t_post = time.perf_counter() - t0
     # The continuum's bent state at the same |W| / |W_cr| (its own W_cr), solve_bvp started from
     # the discrete bent state (from the straight state it would stay on the straight branch).
-    from dersim.bvp import solve_bvp
     from dersim.loads import LoadBody
-    from dersim.params import Scene
+    from dersim.scene import Scene
+    from dersim.solvers.bvp import solve_bvp
 
     bvp_ratios = (1.1,) if args.quick else (1.02, 1.1, 1.3)
     t0 = time.perf_counter()

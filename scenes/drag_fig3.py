@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from _common import (Checks, edges, mirror_symmetric, out_dirs, parse_args, probe_keys, pyplot, rigid_drag,
+from _common import (Checks, edges, mirror_symmetric, out_dirs, parse_args, probe_keys, pyplot, retried, rigid_drag,
                      solve_all, stability, stable_extremum, write_csv, write_json)
 
 
@@ -114,7 +114,7 @@ def main(argv=None):
             for p, d, dr, rg in zip(psis, D, Dr, rig):
                 r = res[(f, tw, p)]
                 rows.append((f, tw, p, r.converged, d, dr, rg, r.root_bending_moment, r.tip[0], r.tip[1], r.tip[2],
-                             status.get((f, tw, p), ""), stability(r), r.extra.get("scene_retry", "")))
+                             status.get((f, tw, p), ""), stability(r), retried(r)))
             kmax, kmin = extremes[(f, tw)]
             dmax, dmin = res[kmax].drag / d0, res[kmin].drag / d0
             spread = float(dmax - dmin)

@@ -55,7 +55,7 @@ def main(argv=None):
 
     from dersim import AeroLaw, get_case
     from dersim.export import write_pvd
-    from dersim.solve import solve_batch
+    from dersim.solvers import solve_batch
 
     rows, records = [], {}
     bar = tqdm(total=len(SPECIMENS) * (steps + 1), desc="hanging plants", unit="eq")
@@ -65,12 +65,12 @@ def main(argv=None):
         path, prev = [], None
         cys = np.linspace(0.0, cy_max, steps)
         for cy in cys:
-            r = solve_batch([scene(spec, cy, spec.W)], n, method="newton",
+            r = solve_batch([scene(spec, cy, spec.W)], n,
                             initial=None if prev is None else [prev])[0]
             path.append(r)
             prev = r
             bar.update()
-        dry = solve_batch([scene(spec, cy_max, 0.0)], n, method="newton")[0]
+        dry = solve_batch([scene(spec, cy_max, 0.0)], n)[0]
         bar.update()
         check.converged(path + [dry], [f"{name} C_Y={cy:g}" for cy in cys] + [f"{name} weightless"])
 

@@ -41,7 +41,7 @@ from __future__ import annotations
 import numpy as np
 
 from _common import (Checks, edges, mirror_symmetric, out_dirs, parse_args, probe_keys, progress_bar,
-                     pyplot, retry_unconverged, solve_all, stability, stable_extremum, write_csv,
+                     pyplot, retried, retry_unconverged, solve_all, stability, stable_extremum, write_csv,
                      write_json)
 
 CASES = ("flexible-ribbon", "eelgrass", "cattail", "weightless-rod", "daffodil")
@@ -67,14 +67,14 @@ def extra_args(parser):
 
 def solve_warm(jobs, psis, n):
     """Along each psi0 sweep, each point warm-started from the previous one."""
-    from dersim.solve import solve_batch
+    from dersim.solvers import solve_batch
 
     out = []
     with progress_bar(len(jobs), "Fig. 5 (warm)") as bar:
         prev = None
         for k, (cname, tw, p) in enumerate(jobs):
             first = p == psis[0]
-            r = solve_batch([scene(cname, tw, p)], n, method="newton",
+            r = solve_batch([scene(cname, tw, p)], n,
                             initial=None if first or prev is None or not prev.converged else [prev])[0]
             out.append(r)
             prev = r
@@ -144,7 +144,7 @@ def main(argv=None):
         r = results[k]
         rows.append((*k, int(k in refined), r.converged, r.root_bending_moment, r.drag, r.tip[0], r.tip[1],
                      r.tip[2], len(r.curvature_nodes), status.get(k, ""), stability(r),
-                     r.extra.get("scene_retry", "")))
+                     retried(r)))
     write_csv(data / "fig5_root_moment.csv",
               ["case", "tau0_deg", "psi0_deg", "refined", "converged", "Mbar", "D", "tip_x", "tip_y", "tip_z",
                "node_count", "probe", "solver_stability", "retry"], rows)
@@ -177,7 +177,7 @@ def main(argv=None):
         print(f"  {tw:4g} " + "".join(f"{cell:>22s}" for cell in cells))
     if flagged:
         print(f"  * {flagged} maxima hold under the sideways push but the solver's stiffness-eigenvalue test calls "
-              "them unstable (extra['stable'] = False); see docs/scenes.md")
+              "them unstable (Result.stable is False); see docs/scenes.md")
     for c in CASES:
         vals = np.array([mmax[c][tw] for tw in taus])
         i = int(np.nanargmax(vals))

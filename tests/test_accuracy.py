@@ -4,11 +4,12 @@
 (docs/convergence.md); here it is judged on the other Table 2 cases and an oblique ribbon.
 """
 
+import numpy as np
 import pytest
 
 from dersim import AeroLaw, LoadAero, LoadBody, RodParams, Scene, get_case
-from dersim.bvp import solve_bvp
-from dersim.solve import solve_to_accuracy
+from dersim.solvers.bvp import solve_bvp
+from dersim.solvers import solve_to_accuracy
 
 CASES = {
     "cattail, tau0 = 380 deg": Scene(get_case("cattail").rod(twist_deg=380), 0.0,
@@ -27,7 +28,7 @@ def test_accuracy_promise_is_kept(name):
     r = solve_to_accuracy(scene, accuracy)
     ref = solve_bvp(scene, tol=1e-9)
     assert r.converged and ref.converged
-    assert r.extra["error_estimate"] <= accuracy / 2
+    assert r.error_estimate <= accuracy / 2
     assert abs(r.root_bending_moment / ref.root_bending_moment - 1) < accuracy
     assert abs(r.drag / ref.drag - 1) < accuracy
 
@@ -41,14 +42,15 @@ def test_accuracy_past_buckling_is_measured_on_the_bent_branch():
     # W = -20 > Greenhill's 7.84: the straight rod is an exact (unstable) equilibrium at every N.
     # Compared with itself it gave an estimate of 0 for the bent state that replaced it; now each
     # resolution is stable, and the estimate must match the bent rod's own convergence.
-    from dersim.solve import relative_change, solve
+    from dersim.solvers import solve
+    from dersim.solvers.accuracy import relative_change
 
     scene = Scene(RodParams(lam=1.0, eta=1.0), 0.0, (LoadBody.weight(-20.0),))
     accuracy = 1e-3
     r = solve_to_accuracy(scene, accuracy)
-    assert r.converged and r.extra["stable"] and abs(r.tip[0]) > 0.5
-    est = r.extra["error_estimate"]
+    assert r.converged and r.stable and np.hypot(*r.tip[:2]) > 0.5  # bent (the isotropic rod in any direction)
+    est = r.error_estimate
     assert 0.0 < est <= accuracy / 2
-    fine = solve(scene, 4 * r.n, method="newton", tol=1e-9, initial=r)
+    fine = solve(scene, 4 * r.n, tol=1e-9, initial=r)
     actual = relative_change(r.root_bending_moment, fine.root_bending_moment) / (1.0 - 1.0 / 16.0)
     assert 0.5 * est < actual < 2.0 * est  # the Richardson estimate of a second-order error

@@ -1,5 +1,5 @@
 """Self-weight buckling of the upright discrete rod (dersim.buckling) against Greenhill, the
-continuum eigenproblem (dersim.bvp.critical_weight_bvp) and an independent shooting check."""
+continuum eigenproblem (dersim.solvers.bvp.critical_weight_bvp) and an independent shooting check."""
 
 import json
 import math
@@ -9,22 +9,14 @@ import pytest
 import scipy.integrate
 import scipy.optimize
 
-from dersim.buckling import (
-    GREENHILL,
-    critical_weight,
-    lowest_eigenvalue,
-    post_buckling,
-    stiffness_matrix,
-    straight_equilibrium,
-)
+from dersim.buckling import GREENHILL, critical_weight, post_buckling, stiffness_eigenvalues, straight_stiffness
 from dersim.params import RodParams
+from dersim.solvers.bvp import critical_weight_bvp, solve_bvp
 
-GREENHILL_PUBLISHED = 7.837  # physics.md section 9
+GREENHILL_PUBLISHED = 7.837  # docs/physics.md, "Verification"
 
 
 def _bvp(rod):
-    from dersim.bvp import critical_weight_bvp
-
     return critical_weight_bvp(rod)
 
 
@@ -79,8 +71,7 @@ def test_untwisted_rod_buckles_at_greenhill():
     assert abs(r.W_cr - GREENHILL) / GREENHILL < 2e-3
     assert abs(r.W_cr - GREENHILL_PUBLISHED) / GREENHILL_PUBLISHED < 2e-3
     assert r.L_r == 1.0  # the untwisted rod is its own reference
-    assert r.lowest_eigenvalue_W0 > 0.0  # clamped: no rigid or zero mode
-    assert r.max_residual < 1e-6  # the compressed straight state is an exact equilibrium
+    assert stiffness_eigenvalues(RodParams(lam=0.16), 0.0, 100)[0] == pytest.approx(1.0)  # K(0) = D
     assert r.max_asymmetry < 1e-7  # conservative load: K symmetric to round-off
     # The mode bends about the easy axis e_y: at psi0 = 0 the centreline moves along e_x = e_X.
     d = r.mode_displacement
@@ -93,8 +84,7 @@ def test_untwisted_rod_buckles_at_greenhill():
 
 
 def test_second_order_convergence():
-    errs = [critical_weight(RodParams(lam=0.16), n, rtol=1e-11, reference=False).W_cr - GREENHILL
-            for n in (25, 50, 100)]
+    errs = [critical_weight(RodParams(lam=0.16), n, reference=False).W_cr - GREENHILL for n in (25, 50, 100)]
     orders = [math.log(abs(errs[k] / errs[k + 1])) / math.log(2.0) for k in range(2)]
     assert all(1.8 < p < 2.2 for p in orders), orders
 
@@ -137,40 +127,36 @@ def test_shooting_agrees_with_discrete_and_bvp(sweep):
 
 
 def test_eta_leaves_wcr_unchanged():
-    """eta changes only the torsion block of K.
+    """eta changes only the twist block of the elastic part D.
 
-    At the straight state the bending-twist coupling of the energy is proportional to the
-    curvature (zero) and the reference twist moves only at second order, so K has no
-    lateral-angle block: GJ sets the torsion eigenvalues, which do not move with W. Checked on
-    the matrix itself and on W_cr. (Exception, not tested here: when GJ is the largest rigidity,
-    lambda > eta, the stretching penalty EA = max rigidity / h^2 depends on eta and W_cr moves
-    by O(W/EA) = O(h^2).)
+    At the straight state a twist of any vertex turns everything beyond it about e_Z, along which
+    every load acts, so the load part A has no twist rows or columns: GJ sets eigenvalues that do
+    not move with W. Checked on the matrix itself and on W_cr.
     """
     for lam in (0.0022, 0.16):
-        a = critical_weight(RodParams(lam=lam, eta=0.675, twist_deg=360), 100, rtol=1e-12, reference=False)
-        b = critical_weight(RodParams(lam=lam, eta=5.0, twist_deg=360), 100, rtol=1e-12, reference=False)
-        assert abs(a.W_cr - b.W_cr) / b.W_cr < 1e-6, (lam, a.W_cr, b.W_cr)
-    S = stiffness_matrix(RodParams(lam=0.0022, eta=0.675, twist_deg=360), 11.0, 40)
-    idx = np.arange(S.shape[0])
-    lateral, angle = idx[idx % 4 < 3], idx[idx % 4 == 3]
-    assert np.abs(S[np.ix_(lateral, angle)]).max() < 1e-10 * np.abs(S).max()
+        a = critical_weight(RodParams(lam=lam, eta=0.675, twist_deg=360), 100, reference=False)
+        b = critical_weight(RodParams(lam=lam, eta=5.0, twist_deg=360), 100, reference=False)
+        assert abs(a.W_cr - b.W_cr) / b.W_cr < 1e-9, (lam, a.W_cr, b.W_cr)
+    D, A, _ = straight_stiffness(RodParams(lam=0.0022, eta=0.675, twist_deg=360), 40)
+    twist = np.arange(A.shape[0]) % 3 == 2
+    # Zero up to the differencing round-off of the elastic part, ~eps |D q| / FD_STEP ~ 1e-10 max D.
+    assert np.abs(A[twist]).max() < 1e-9 * D.max()
 
 
 def test_psi0_is_a_rigid_rotation():
     rod = RodParams(lam=0.0022, twist_deg=180)
-    a = critical_weight(rod, 50, rtol=1e-11, reference=False)
-    b = critical_weight(rod, 50, psi0_deg=30.0, rtol=1e-11, reference=False)
-    assert b.W_cr == pytest.approx(a.W_cr, rel=1e-7)
+    a = critical_weight(rod, 50, reference=False)
+    b = critical_weight(rod, 50, psi0_deg=30.0, reference=False)
+    assert b.W_cr == pytest.approx(a.W_cr, rel=1e-9)
 
 
 def test_stability_changes_sign_at_wcr():
+    # K(W) = D - W A exactly (the inextensible straight state does not change with W), so the
+    # lowest eigenvalue relative to D is 1 - W / W_cr.
     rod = RodParams(lam=0.0022, twist_deg=360)
     r = critical_weight(rod, 40)
-    assert lowest_eigenvalue(rod, 0.99 * r.W_cr, 40) > 0.0
-    assert lowest_eigenvalue(rod, 1.01 * r.W_cr, 40) < 0.0
-    st = straight_equilibrium(rod, r.W_cr, 40)
-    assert np.allclose(st.x[:, :2], 0.0)
-    assert st.x[-1, 2] < 1.0  # compressed by its weight
+    assert stiffness_eigenvalues(rod, 0.99 * r.W_cr, 40)[0] == pytest.approx(0.01, rel=1e-6)
+    assert stiffness_eigenvalues(rod, 1.01 * r.W_cr, 40)[0] == pytest.approx(-0.01, rel=1e-6)
 
 
 @pytest.mark.parametrize("rod", [RodParams(lam=0.16), RodParams(lam=0.0022, eta=0.675, twist_deg=360)],
@@ -197,9 +183,9 @@ def test_post_buckled_tip_matches_the_continuum():
     """The discrete bent state converges to the continuum's: solve_bvp, started from the discrete
     state at the same |W| / |W_cr| (its own W_cr), lands within ~1e-3 of its tip at N = 50
     (second order: 4x closer at N = 100)."""
-    from dersim.bvp import solve_bvp
+    from dersim.solvers.bvp import solve_bvp
     from dersim.loads import LoadBody
-    from dersim.params import Scene
+    from dersim.scene import Scene
 
     rod = RodParams(lam=0.16)
     n = 50
@@ -212,17 +198,19 @@ def test_post_buckled_tip_matches_the_continuum():
     assert abs(p.tip_deflection - tip_bvp) / tip_bvp < 1e-2
 
 
-def test_post_buckling_by_relaxation():
+def test_post_buckling_by_newton_agrees():
+    # Newton from the pushed straight state may fall back onto it (Newton does not care about
+    # stability); the stability check then leaves it along its unstable mode, to the same bent state.
     rod = RodParams(lam=0.16)
     n = 30
     b = critical_weight(rod, n)
-    pb = post_buckling(rod, [0.95 * b.W_cr, 1.1 * b.W_cr], n=n, method="dr", buckling=b)
+    pb = post_buckling(rod, [0.95 * b.W_cr, 1.1 * b.W_cr], n=n, method="newton", buckling=b)
     below, above = pb.points
     assert below.converged and above.converged
     assert below.tip_deflection < 1e-6
     assert above.tip_deflection > 0.05 and above.stable
-    newton = post_buckling(rod, [1.1 * b.W_cr], n=n, buckling=b).points[0]
-    assert above.tip_deflection == pytest.approx(newton.tip_deflection, rel=1e-5)
+    relaxed = post_buckling(rod, [1.1 * b.W_cr], n=n, buckling=b).points[0]
+    assert above.tip_deflection == pytest.approx(relaxed.tip_deflection, rel=1e-5)
 
 
 def test_no_buckling_below_w_max():
@@ -232,7 +220,7 @@ def test_no_buckling_below_w_max():
     assert math.isnan(r.W_cr)
 
 
-@pytest.mark.parametrize("kwargs", [dict(n=3), dict(n=20.5), dict(rtol=0.0), dict(rtol=0.5), dict(w_max=-1.0)])
+@pytest.mark.parametrize("kwargs", [dict(n=3), dict(n=20.5), dict(w_max=-1.0), dict(count=0)])
 def test_bad_arguments(kwargs):
     n = kwargs.pop("n", 20)
     with pytest.raises(ValueError):

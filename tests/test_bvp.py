@@ -1,6 +1,7 @@
 """The continuum reference (``dersim.bvp``): closed forms, independent references, identities,
 failure reporting and the self-weight buckling load. ``physics.md`` sections 3-5 and 9."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -11,7 +12,7 @@ import scipy.special
 
 from dersim import (AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene,
                     Section)
-from dersim.bvp import (N_STATE, _RodBVP, _unloaded_state, critical_weight_bvp, solution_spline,
+from dersim.solvers.bvp import (N_STATE, _RodBVP, _unloaded_state, critical_weight_bvp, solution_spline,
                         solve_bvp)
 
 RIBBON = dict(lam=0.0022, eta=0.675)
@@ -154,7 +155,7 @@ def test_upright_ribbon_root_reactions_satisfy_the_integral_identities(ribbon360
     root_moment = integrate(res, scene, lambda y, f, fa: np.cross(y[0:3].T, f))
     np.testing.assert_allclose(res.root_moment, root_moment, atol=1e-6)
     assert np.abs(res.root_moment - root_moment).max() < 1e-9  # what it actually reaches
-    # D = int f_aero . e_X ds (physics.md s. 5): the ODE's extra component against quadrature.
+    # D = int f_aero . e_X ds (docs/physics.md, "Outputs"): the ODE's extra component against quadrature.
     drag = integrate(res, scene, lambda y, f, fa: fa[:, 0])
     assert res.drag == pytest.approx(drag, rel=1e-10)
     # The clamp reaction's X part is the whole drag (the weight is along Z).
@@ -168,7 +169,7 @@ def test_frames_stay_orthonormal_on_a_twisted_bent_rod(ribbon360):
     E = res.frames
     err_grid = np.abs(np.einsum("kij,klj->kil", E, E) - np.eye(3)).max()
     assert err_grid < 1e-6
-    assert res.extra["frame_error"] < 1e-9
+    assert res.bvp.frame_error < 1e-9
     # The rows are right-handed: e_x x e_y = e_z.
     np.testing.assert_allclose(np.cross(E[:, 0], E[:, 1]), E[:, 2], atol=1e-6)
     # And e_z = r' (unshearable), between the mesh nodes too: the derivative of the interpolated
@@ -188,7 +189,7 @@ def test_upright_ribbon_has_the_papers_two_curvature_nodes(ribbon360):
     c11, c21 = res.frames[:, 0, 0], res.frames[:, 1, 0]
     np.testing.assert_allclose(res.psi, np.arctan2(-c21, c11))
     np.testing.assert_allclose(res.tip, res.positions[-1], atol=1e-14)
-    assert res.n == res.extra["bvp_s"].size and res.method == "bvp" and res.max_strain == 0.0
+    assert res.n == res.bvp.s.size and res.method == "bvp" and res.max_strain == 0.0
 
 
 def test_tolerance_study_shows_the_reference_accuracy():
@@ -233,14 +234,14 @@ def test_warm_start_reproduces_the_cold_solution(ribbon360):
     scene = upright_ribbon(360.0, psi0_deg=5.0)
     cold = solve_bvp(scene)
     warm = solve_bvp(scene, initial=ribbon360)
-    stripped = ribbon360.__class__(**{**ribbon360.__dict__, "extra": {}})
+    stripped = dataclasses.replace(ribbon360, bvp=None)
     geometric = solve_bvp(scene, initial=stripped)
     for res in (cold, warm, geometric):
         assert res.converged, res.reason
         assert res.root_bending_moment == pytest.approx(cold.root_bending_moment, rel=1e-9)
         assert res.drag == pytest.approx(cold.drag, rel=1e-9)
     # The warm start went straight to the full load.
-    assert len(warm.extra["steps"]) == 1
+    assert len(warm.bvp.steps) == 1
 
 
 def test_ramped_continuation_reaches_the_same_equilibrium():
@@ -249,7 +250,7 @@ def test_ramped_continuation_reaches_the_same_equilibrium():
     direct = solve_bvp(scene)
     ramped = solve_bvp(scene, continuation=3)
     assert direct.converged and ramped.converged
-    factors = [st["factor"] for st in ramped.extra["steps"]]
+    factors = [st["factor"] for st in ramped.bvp.steps]
     np.testing.assert_allclose(factors, [1 / 3, 2 / 3, 1.0], rtol=1e-12)
     # Same equilibrium to the solver's accuracy (tol 1e-8 gives ~1e-12 here).
     np.testing.assert_allclose(ramped.root_moment, direct.root_moment, atol=1e-9)
@@ -263,7 +264,7 @@ def test_failure_is_reported_with_scipys_message():
     res = solve_bvp(scene, max_nodes=5)
     assert res.converged is False
     assert "The maximum number of mesh nodes is exceeded." in res.reason
-    assert res.extra["status"] == 1
+    assert res.bvp.status == 1
     # An impossible tolerance (scipy raises 1e-15 to 100 eps = 2.2e-14) needs more nodes than
     # allowed; the solver stops without a pointless load ramp, and still says why.
     with pytest.warns(UserWarning, match="too low"):
@@ -271,7 +272,7 @@ def test_failure_is_reported_with_scipys_message():
     assert res.converged is False
     assert "solve_bvp status 1" in res.reason and "mesh nodes is exceeded" in res.reason
     assert res.residual > 2.2e-14
-    assert len(res.extra["steps"]) == 1
+    assert len(res.bvp.steps) == 1
 
 
 def test_bad_arguments_raise():

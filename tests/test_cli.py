@@ -6,9 +6,9 @@ import sys
 
 import pytest
 
-KEYS = ["converged", "reason", "iterations", "residual", "wall_time_s", "n", "method", "s", "kappa_t",
-        "positions", "root_force", "root_moment", "root_bending_moment", "drag", "tip", "curvature_nodes",
-        "max_strain"]
+KEYS = ["converged", "status", "reason", "iterations", "residual", "floor", "wall_time_s", "stages", "n", "method",
+        "s", "kappa_t", "positions", "root_force", "root_moment", "root_bending_moment", "drag", "tip",
+        "curvature_nodes", "max_strain", "stable", "unstable_modes", "lowest_stiffness_eigenvalue", "scene", "versions"]
 
 
 def run(*args):
@@ -16,17 +16,21 @@ def run(*args):
 
 
 def test_solve_upright_chiral_ribbon_json():
-    # The scene at N = 20 (the relaxation of N = 100 takes minutes; docs/benchmarks.md).
+    # The paper's upright ribbon (Fig. 4d) at N = 100, the default method.
     out = run("solve", "--section", "ribbon", "--lam", "0.0022", "--eta", "0.675", "--twist-deg", "360",
-              "--W", "-1.93", "--cauchy", "30", "--n", "20", "--tol", "1e-6", "--json")
+              "--W", "-1.93", "--cauchy", "30", "--n", "100", "--tol", "1e-6", "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
     for key in KEYS:
         assert key in data
-    assert data["converged"] is True and data["residual"] < 1e-6
-    assert data["method"] == "dr" and data["n"] == 20
-    assert len(data["s"]) == len(data["kappa_t"]) == 20
-    assert len(data["positions"]) == 21
+    assert data["converged"] is True and data["residual"] < 1e-6 and data["stable"] is True
+    assert data["unstable_modes"] == 0
+    assert data["method"] == "dr" and data["n"] == 100
+    assert len(data["s"]) == len(data["kappa_t"]) == 100
+    assert len(data["positions"]) == 101
+    # wall_time_s is the sum of the stages.
+    assert data["wall_time_s"] == pytest.approx(sum(s["wall_time_s"] for s in data["stages"]), rel=1e-9)
+    assert data["scene"]["rod"]["twist_deg"] == 360.0 and data["versions"]["warp-lang"]
     # The global balance: the weight has no X part, so the root force's X part is the drag.
     assert data["root_force"][0] == pytest.approx(data["drag"], rel=1e-12)
     # The paper's Fig. 4d: curvature nodes of the 360 deg ribbon at s ~ 0 and s ~ 0.4.
@@ -62,7 +66,7 @@ def test_bad_input_is_one_line_and_exit_2(args, word):
 
 
 def test_buckling_command():
-    # Greenhill: the untwisted upright rod buckles at |W| = 7.837 (physics.md section 9).
+    # Greenhill: the untwisted upright rod buckles at |W| = 7.837 (docs/physics.md, "Verification").
     out = run("buckling", "--lam", "0.16", "--eta", "1.25", "--twist-deg", "0", "--n", "60", "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
@@ -78,3 +82,34 @@ def test_compare_command():
     m_rod, m_bvp, diff = data["differences"]["root_bending_moment"]
     # Second order: the N = 40 rod is within ~1e-3 of the continuum (docs/convergence.md).
     assert abs(diff) < 2e-3 * m_bvp
+
+
+def test_explicit_load_options_replace_the_default_loads():
+    # Without --case, the default scene's weight and flow apply only when no load option is given:
+    # --moment alone makes a weightless rod in still air under that moment (the old CLI added W).
+    out = run("solve", "--lam", "1", "--twist-deg", "0", "--moment", "0", "1.2", "0", "--n", "40", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert [load["load"] for load in data["scene"]["loads"]] == ["tip_moment"]
+    assert data["root_force"] == pytest.approx([0.0, 0.0, 0.0], abs=1e-14)
+    assert data["root_bending_moment"] == pytest.approx(1.2, abs=1e-9)
+    # --body-force 0 0 0 with --cauchy 0 and a moment: still exactly the moment.
+    out = run("solve", "--body-force", "0", "0", "0", "--cauchy", "0", "--moment", "0", "1.2", "0", "--n", "40",
+              "--twist-deg", "0", "--lam", "1", "--json")
+    data = json.loads(out.stdout)
+    assert [load["load"] for load in data["scene"]["loads"]] == ["tip_moment"]
+    # No load option: the default scene's two loads.
+    out = run("solve", "--n", "24", "--json")
+    data = json.loads(out.stdout)
+    assert sorted(load["load"] for load in data["scene"]["loads"]) == ["aero", "body"]
+    # With --case, the case's weight stays and --cauchy replaces its flow.
+    out = run("solve", "--case", "cattail", "--cauchy", "10", "--n", "48", "--json")
+    data = json.loads(out.stdout)
+    loads = {load["load"]: load for load in data["scene"]["loads"]}
+    assert loads["body"]["force"] == [0.0, 0.0, -6.6] and loads["aero"]["cauchy"] == 10.0
+
+
+def test_text_output_names_the_scene_and_stability():
+    out = run("solve", "--n", "24")
+    assert out.returncode == 0, out.stderr
+    assert "scene: ribbon, lambda = 0.0022" in out.stdout and "stable" in out.stdout and "stages:" in out.stdout

@@ -2,7 +2,7 @@
 
 A fast subset of benchmarks/convergence.py (docs/convergence.md has the full table to N = 400).
 The order is the least-squares slope of log(error) against log(N) over N = 25, 50, 100; second
-order is the design target (physics.md section 7), and the errors at N = 100 are the issue's
+order is the design target (docs/physics.md, "The discrete rod"), and the errors at N = 100 are the issue's
 acceptance level (1e-3 relative in Mbar and D for the upright ribbon).
 """
 
@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from dersim import AeroLaw, LoadAero, LoadBody, RodParams, Scene, get_case
-from dersim.bvp import solve_bvp
-from dersim.solve import solve
+from dersim.solvers.bvp import solve_bvp
+from dersim.solvers import solve
 
 NS = np.array([25, 50, 100])
 
@@ -25,7 +25,7 @@ def errors(scene):
     assert ref.converged, ref.reason
     out = {"Mbar": [], "D": [], "tip": []}
     for n in NS:
-        r = solve(scene, int(n), method="newton", tol=1e-8)
+        r = solve(scene, int(n), tol=1e-9)
         assert r.converged, r.reason
         out["Mbar"].append(abs(r.root_bending_moment / ref.root_bending_moment - 1))
         if ref.drag:

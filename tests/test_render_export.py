@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from dersim.export import node_fields, node_frames, result_to_polydata, write_pvd, write_vtk
-from dersim.results import Result, curvature_nodes
+from dersim.results import Result, Status, curvature_nodes
 
 pv = pytest.importorskip("pyvista")
 meshio = pytest.importorskip("meshio")
@@ -41,7 +41,7 @@ def _frames(s):
     """Material frames (rows e_x, e_y, e_z): the curve's Frenet-like frame twisted by ``TWIST s``.
 
     Unturned, ``a1 = (cos th, 0, -sin th)``, ``a2 = e_Y``, ``t = (sin th, 0, cos th)``; then
-    ``e_x``, ``e_y`` turn about ``t`` by ``phi = TWIST s`` (right-handed, ``physics.md`` s. 2).
+    ``e_x``, ``e_y`` turn about ``t`` by ``phi = TWIST s`` (right-handed, docs/physics.md, "Frames").
     """
     th, phi = _theta(s), TWIST * s
     a1 = np.column_stack([np.cos(th), np.zeros_like(th), -np.sin(th)])
@@ -65,8 +65,8 @@ def make_result(n: int = 60, layout: str = "dr") -> Result:
     positions = _centreline(s_nodes)
     psi = np.arctan2(-frames[:, 1, 0], frames[:, 0, 0])
     return Result(
-        method=layout, converged=True, reason="synthetic", iterations=0, residual=0.0,
-        wall_time_s=0.0, n=n, s_nodes=s_nodes, positions=positions, s_frames=s_frames,
+        method=layout, status=Status.CONVERGED, reason="synthetic", iterations=0, residual=0.0, floor=0.0,
+        tol=1e-8, wall_time_s=0.0, n=n, s_nodes=s_nodes, positions=positions, s_frames=s_frames,
         frames=frames, s=s, kx=kx, ky=ky, twist=np.full_like(s, TWIST), kappa_t=kappa_t, psi=psi,
         root_force=np.zeros(3), root_moment=np.zeros(3), root_bending_moment=0.0, drag=0.0,
         tip=positions[-1].copy(), curvature_nodes=curvature_nodes(s, kappa_t), max_strain=0.0,

@@ -6,8 +6,8 @@ import math
 import pytest
 
 from dersim import AeroLaw, LoadAero, LoadBody, LoadTipMoment, RodParams, Scene, dimensionless, get_case
-from dersim.relax import RelaxOptions
-from dersim.solve import solve
+from dersim.solvers.relax import RelaxOptions
+from dersim.solvers import solve
 
 
 @pytest.mark.parametrize("make, words", [

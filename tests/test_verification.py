@@ -1,17 +1,19 @@
-"""The relaxed discrete rod against exact and planar-elastica solutions (physics.md section 9).
+"""The discrete rod against exact and planar-elastica solutions (docs/physics.md, "Verification").
 
 Each test states its reference in a comment. Tolerances come from the discretisation: the rod is
-second order in h = 1/N (docs/convergence.md), with an error constant measured below 0.2, so at
-N = 100 the fields are good to ~2e-5 and at N = 50 to ~1e-4.
+second order in h = 1/N (docs/convergence.md), with an error constant measured below 0.3, so at
+N = 100 the fields are good to ~3e-5 and at N = 400 to ~2e-6. The default method (the relaxation)
+runs at N = 100 and 400; Newton, which solves the same equations, at N = 100.
 """
 
 import numpy as np
 import pytest
 from scipy.integrate import solve_bvp
 
-from dersim import LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene
-from dersim.relax import RelaxOptions, relax
-from dersim.solve import solve
+from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene
+from dersim.cases import CASES
+from dersim.solvers import solve
+from dersim.solvers.relax import RelaxOptions
 
 TOL = 1e-7
 
@@ -37,85 +39,116 @@ def planar_cantilever(load, n_mesh=400):
     return x, z
 
 
-@pytest.mark.parametrize("method", ["dr", "newton"])
-def test_terminal_moment_gives_a_circular_arc(method):
+
+CASES_N = [("dr", 100), ("dr", 400), ("newton", 100)]
+
+
+@pytest.mark.parametrize("method, n", CASES_N)
+def test_terminal_moment_gives_a_circular_arc(method, n):
     # m = M_Y e_Y on an untwisted rod with e_y(0) = e_Y: ky = M_Y everywhere and kx = 0, so the
     # rod is a circle of radius 1/1.2 in the X-Z plane; e_z' = ky e_x bends it toward +X and the
-    # tip is at ((1 - cos 1.2)/1.2, 0, sin(1.2)/1.2).
+    # tip is at ((1 - cos 1.2)/1.2, 0, sin(1.2)/1.2). The discrete arc's turn per vertex is
+    # 2 atan(l ky / 2), which makes ky = 1.2 (1 - (0.6 h)^2 + ...): second order.
     scene = Scene(RodParams(lam=1.0, eta=0.675), loads=(LoadTipMoment((0.0, 1.2, 0.0)),))
-    r = solve(scene, 100, method=method, tol=TOL)
+    r = solve(scene, n, method=method, tol=TOL)
     assert r.converged and r.residual < TOL
-    assert np.max(np.abs(r.kappa_t - 1.2)) < 1e-3
+    h = 1.0 / n
+    assert np.max(np.abs(r.kappa_t - 1.2)) < 0.5 * h**2 * 1.2 + 1e-7
     exact = np.array([(1 - np.cos(1.2)) / 1.2, 0.0, np.sin(1.2) / 1.2])
-    assert np.max(np.abs(r.tip - exact)) < 5e-5
+    assert np.max(np.abs(r.tip - exact)) < 0.3 * h**2
     # The root holds the applied moment exactly (global balance).
     assert r.root_bending_moment == pytest.approx(1.2, abs=1e-9)
     assert len(r.curvature_nodes) == 0  # a uniform arc has no concentrated curvature
+    assert r.stable
 
 
-@pytest.mark.parametrize("method", ["dr", "newton"])
-def test_tip_force_cantilever_matches_planar_elastica(method):
+@pytest.mark.parametrize("method, n", CASES_N)
+def test_tip_force_cantilever_matches_planar_elastica(method, n):
     # P = e_X at the tip, P L^2/EI = 1: n = P, theta'' = -cos(theta). Bisshopp & Drucker (1945):
     # tip deflection ~0.302 across and ~0.056 along.
     scene = Scene(RodParams(lam=1.0, eta=1.0), loads=(LoadTipForce((1.0, 0.0, 0.0)),))
-    r = solve(scene, 50, method=method, tol=TOL)
+    r = solve(scene, n, method=method, tol=TOL)
     assert r.converged and r.residual < TOL
     x, z = planar_cantilever(lambda s, th: -np.cos(th))
     assert x == pytest.approx(0.3017, abs=5e-4)
-    assert r.tip[0] == pytest.approx(x, rel=5e-3)
-    shortening = 1 - r.tip[2]
-    assert shortening == pytest.approx(1 - z, rel=5e-3)
+    h = 1.0 / n
+    assert abs(r.tip[0] - x) < 0.3 * h**2
+    assert abs(r.tip[2] - z) < 0.3 * h**2
     assert abs(r.tip[1]) < 1e-9
+    assert r.stable
 
 
-@pytest.mark.parametrize("method", ["dr", "newton"])
-def test_horizontal_cantilever_under_its_own_weight(method):
+@pytest.mark.parametrize("method, n", CASES_N)
+def test_horizontal_cantilever_under_its_own_weight(method, n):
     # Body force W (-e_X), W = 3, perpendicular to the rest tangent. n(s) = -W (1 - s) e_X, so
     # theta'' = -(t x n).e_Y = W (1 - s) cos(theta), bending toward -X.
     W = 3.0
     scene = Scene(RodParams(lam=0.5, eta=1.25, section="circular"), loads=(LoadBody((-W, 0.0, 0.0)),))
-    r = solve(scene, 50, method=method, tol=TOL)
+    r = solve(scene, n, method=method, tol=TOL)
     assert r.converged and r.residual < TOL
     x, z = planar_cantilever(lambda s, th: W * (1 - s) * np.cos(th))
-    assert r.tip[0] == pytest.approx(x, rel=5e-3)
-    assert r.tip[2] == pytest.approx(z, rel=5e-3)
-    # Root force is the whole weight; root moment the weight's moment about the clamp.
-    assert np.allclose(r.root_force, [-W, 0.0, 0.0], atol=1e-9)
-    # The stretching penalty EA = max(EI)/h^2 leaves a strain of at most T h^2/max(EI), with
-    # the tension T at most W at the root.
-    assert r.max_strain < 1.05 * W / (50**2 * 2.0)
+    h = 1.0 / n
+    assert abs(r.tip[0] - x) < 0.3 * h**2
+    assert abs(r.tip[2] - z) < 0.3 * h**2
+    # Root force is the whole weight (global balance, exact).
+    assert np.allclose(r.root_force, [-W, 0.0, 0.0], atol=1e-12)
+    # The rod is inextensible: its edges keep their length to round-off.
+    assert r.max_strain < 1e-12
 
 
 def test_result_reports_failure_honestly():
     # Ten steps cannot relax a bent rod: the result must say so, with its residual and reason.
     scene = Scene(RodParams(lam=1.0), loads=(LoadTipForce((1.0, 0.0, 0.0)),))
-    r = relax(scene, 20, options=RelaxOptions(tol=TOL, max_iter=10))
+    r = solve(scene, 20, tol=TOL, max_iter=10, check_stability=False)
     assert not r.converged
     assert r.iterations == 10
     assert r.residual > TOL
     assert "iteration cap" in r.reason
 
 
-def test_newton_and_relaxation_reach_the_same_discrete_equilibrium():
-    # Both solve the same discrete equations (the fused force kernel): at a residual of 1e-8
-    # their root moment, drag and shape agree far below the discretisation error.
-    from dersim import AeroLaw, LoadAero
+def _must_show_scenes():
+    out = {"default": Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), 0.0,
+                            (LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon())))}
+    out.update({name: c.scene() for name, c in CASES.items()})
+    out["arc-0"] = Scene(RodParams(lam=0.0022, eta=0.675), loads=(LoadTipMoment((0.0, 1.2, 0.0)),))
+    out["arc-360"] = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), loads=(LoadTipMoment((0.0, 1.2, 0.0)),))
+    out["elastica"] = Scene(RodParams(lam=1.0, eta=1.0), loads=(LoadTipForce((1.0, 0.0, 0.0)),))
+    out["cantilever"] = Scene(RodParams(lam=0.5, eta=1.25, section="circular"), loads=(LoadBody((-3.0, 0.0, 0.0)),))
+    return out
 
-    scene = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0),
-                  loads=(LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon())))
-    a = solve(scene, 24, method="dr", tol=1e-8)
-    b = solve(scene, 24, method="newton", tol=1e-8)
+
+MUST_SHOW = _must_show_scenes()
+
+
+@pytest.mark.parametrize("name", list(MUST_SHOW))
+def test_newton_and_relaxation_reach_the_same_discrete_equilibrium(name):
+    # Both solve G(q) = 0 of one force kernel: at residuals of 1e-11 their root moment, drag and
+    # tip agree to 1e-8 relative, far below the discretisation error (~1e-4 at N = 50).
+    scene = MUST_SHOW[name]
+    a = solve(scene, 50, method="dr", tol=1e-11)
+    b = solve(scene, 50, method="newton", tol=1e-11)
     assert a.converged and b.converged
-    assert b.root_bending_moment == pytest.approx(a.root_bending_moment, rel=1e-6)
-    assert b.drag == pytest.approx(a.drag, rel=1e-6)
-    assert np.max(np.abs(a.positions - b.positions)) < 1e-6
+    scale = max(1.0, abs(a.root_bending_moment))
+    assert abs(a.root_bending_moment - b.root_bending_moment) < 1e-8 * scale
+    assert abs(a.drag - b.drag) < 1e-8 * max(1.0, abs(a.drag))
+    assert np.max(np.abs(a.tip - b.tip)) < 1e-8
 
 
-def test_divergence_is_detected_and_recovered():
-    # A pseudo-time step 40 times the stable one blows the relaxation up; the solver must see
-    # it (a node far beyond the rod's reach) and restart with a smaller step, not report junk.
+@pytest.mark.parametrize("n", [50, 1000])
+@pytest.mark.parametrize("name", ["default", "eelgrass", "arc-360", "cantilever"])
+def test_relaxation_steps_do_not_grow_with_n(name, n):
+    # In strain coordinates the mass-scaled stiffness has a condition number independent of N
+    # (docs/solvers.md): every scene of the table relaxes to 1e-6 in at most 1,000 steps, at
+    # N = 50 as at N = 1000 (measured 70-160).
+    r = solve(MUST_SHOW[name], n, tol=1e-6, check_stability=False)
+    assert r.converged and r.iterations <= 1000
+
+
+def test_blow_up_is_detected_and_recovered():
+    # A pseudo-time step 13 times the largest stable one blows the relaxation up; the solver must see
+    # it (a vertex turning by more than 2 rad) and restart with a smaller step, not report junk.
     scene = Scene(RodParams(lam=1.0, eta=1.0), loads=(LoadTipForce((1.0, 0.0, 0.0)),))
-    r = relax(scene, 20, options=RelaxOptions(tol=1e-7, dt_max=40.0, dt0=40.0))
-    assert r.converged and "after divergence" in r.reason
+    r = solve(scene, 20, tol=1e-7, relax_options=RelaxOptions(dt_max=20.0, dt0=20.0))
+    assert r.converged and "after a blow-up" in r.reason
     x, z = planar_cantilever(lambda s, th: -np.cos(th))
-    assert r.tip[0] == pytest.approx(x, rel=5e-3)
+    assert abs(r.tip[0] - x) < 0.3 / 20**2

@@ -21,6 +21,7 @@ length needs no other code.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -233,6 +234,16 @@ class RodModel:
         symmetric &= np.array([sc.load(LoadTipMoment) is None for sc in scenes])
         return cls(scenes, n, dev, arrays, stiffness, rest, bound, symmetric)
 
+    @classmethod
+    def cached(cls, scenes, n: int, *, device=None) -> "RodModel":
+        """``build``, remembered: the same scenes at the same ``N`` share one model (scenes are frozen)."""
+        scenes = tuple(scenes)
+        try:
+            hash(scenes)
+        except TypeError:  # a custom law built from unhashable callables
+            return cls.build(scenes, n, device=device)
+        return _cached(scenes, int(n), str(wp.get_device(device)))
+
     @property
     def count(self) -> int:
         return len(self.scenes)
@@ -243,6 +254,11 @@ class RodModel:
         lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,))
         l = vertex_lengths(self.n)[None, :, None]
         return l * (self.stiffness + (lf[:, None] * self.load_bound)[:, :, None])
+
+
+@functools.lru_cache(maxsize=128)
+def _cached(scenes: tuple, n: int, device: str) -> RodModel:
+    return RodModel.build(scenes, n, device=device)
 
 
 def _law_tables(scenes, device):

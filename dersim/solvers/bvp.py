@@ -38,11 +38,35 @@ import scipy.integrate
 import scipy.optimize
 from scipy.interpolate import CubicHermiteSpline
 
-from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
-from dersim.params import RodParams, Scene
-from dersim.results import Result, bending_moment, curvature_nodes
+from dataclasses import dataclass, field
 
-__all__ = ["solve_bvp", "critical_weight_bvp", "solution_spline", "N_STATE"]
+from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
+from dersim.params import RodParams
+from dersim.results import Result, Status, bending_moment, curvature_nodes
+from dersim.scene import Scene
+
+__all__ = ["solve_bvp", "critical_weight_bvp", "solution_spline", "BvpSolution", "N_STATE"]
+
+
+@dataclass
+class BvpSolution:
+    """The collocation solution behind a BVP ``Result`` (``Result.bvp``).
+
+    ``s, y, yp``: the final mesh, the 19-component state and its derivative there (see
+    ``solution_spline``); ``corners``: the mesh nodes pinned on the drag law's corners;
+    ``load_factor``: the last converged factor; ``steps``: one dict per load factor tried;
+    ``frame_error``: the largest ``|E E^T - I|`` on the mesh; scipy's ``status`` and ``message``.
+    """
+
+    s: np.ndarray
+    y: np.ndarray
+    yp: np.ndarray
+    frame_error: float
+    corners: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    load_factor: float = 0.0
+    steps: list = field(default_factory=list)
+    status: int = 0
+    message: str = ""
 
 N_STATE = 19
 _R, _EX, _EY, _EZ, _N, _M = (slice(3 * k, 3 * k + 3) for k in range(6))
@@ -226,12 +250,8 @@ def _unloaded_state(scene: Scene, s: np.ndarray) -> np.ndarray:
 def _state_from_result(result: Result, model: _RodBVP) -> tuple[np.ndarray, np.ndarray]:
     """A 19-component guess from any ``Result``: its own BVP state when it has one, otherwise
     its positions and frames, with ``n`` and ``m`` integrated from the tip under the loads."""
-    extra = result.extra or {}
-    if "bvp_y" in extra and "bvp_s" in extra:
-        y = np.array(extra["bvp_y"], dtype=float)
-        s = np.array(extra["bvp_s"], dtype=float)
-        if y.shape == (N_STATE, s.size):
-            return s, y
+    if result.bvp is not None:
+        return result.bvp.s.copy(), result.bvp.y.copy()
     s_nodes = np.asarray(result.s_nodes, float)
     s_frames = np.asarray(result.s_frames, float)
     s = np.unique(np.concatenate([[0.0, 1.0], s_nodes]))
@@ -266,11 +286,11 @@ def solution_spline(result: Result) -> CubicHermiteSpline:
     """The BVP solution as a callable ``s -> y(s)`` of shape ``(19, len(s))``.
 
     It is the same C1 cubic Hermite interpolant that ``scipy.integrate.solve_bvp`` returns as
-    ``sol.sol``, rebuilt from ``result.extra['bvp_s'], ['bvp_y'], ['bvp_yp']``, so a result stays a
-    plain data object while any field can still be read anywhere along the rod.
+    ``sol.sol``, rebuilt from ``result.bvp`` (``BvpSolution``), so a result stays a plain data
+    object while any field can still be read anywhere along the rod.
     """
-    ex = result.extra
-    return CubicHermiteSpline(ex["bvp_s"], ex["bvp_y"], ex["bvp_yp"], axis=1)
+    b = result.bvp
+    return CubicHermiteSpline(b.s, b.y, b.yp, axis=1)
 
 
 def _has_corners(model: _RodBVP) -> bool:
@@ -409,7 +429,7 @@ def solve_bvp(
         Either way the ramp gives up below a step of ``MIN_STEP``.
     initial : Result, optional
         Guess for the first solve when that solve is at full load (``continuation`` ``None`` or
-        1), e.g. the equilibrium of a neighbouring scene. Its ``extra['bvp_y']`` is used when
+        1), e.g. the equilibrium of a neighbouring scene. Its BVP solution (``result.bvp``) is used when
         present; otherwise its positions and frames, with ``n`` and ``m`` integrated from the tip.
         Default: the unloaded rod (straight and naturally twisted).
 
@@ -422,12 +442,9 @@ def solve_bvp(
         ``root_force, root_moment`` are ``n(0), m(0)``; ``drag`` is ``D(1)`` from the extra ODE
         component; ``residual`` the largest relative rms residual of the final solve;
         ``iterations`` the number of Newton solves (``solve_bvp``'s ``niter``) over all meshes
-        and load factors, failed ones included. ``extra`` holds ``bvp_s, bvp_y, bvp_yp`` (the
-        final mesh, the 19-component state and its derivative there; see ``solution_spline``),
-        ``corners`` (the mesh nodes pinned on the drag law's corners), ``load_factor`` (the last
-        converged factor), ``steps`` (one dict per load factor tried), ``frame_error`` (largest
-        ``|E E^T - I|`` on the mesh) and the scipy ``status`` and ``message``. ``converged`` is
-        true only when the solve at load factor 1 ended with scipy's status 0.
+        and load factors, failed ones included. ``bvp`` holds the collocation solution
+        (``BvpSolution``). ``converged`` is true only when the solve at load factor 1 ended with
+        scipy's status 0.
     """
     t_start = time.perf_counter()
     n_mesh = int(n_mesh)
@@ -491,15 +508,15 @@ def solve_bvp(
     else:
         reason = (f"solve_bvp status {status}: {sol.message} (at load factor "
                   f"{steps[-1]['factor']:.6g}; last converged load factor {factor:.6g})")
-    res = _make_result(scene, model, sol, n_mesh, converged, reason, iterations)
-    res.extra.update(corners=corners, load_factor=factor, steps=steps, status=status,
-                     message=sol.message, tol=tol)
-    res.wall_time_s = time.perf_counter() - t_start
+    res = _make_result(scene, model, sol, n_mesh, converged, reason, iterations, tol)
+    res.bvp.corners, res.bvp.load_factor, res.bvp.steps = corners, factor, steps
+    res.bvp.status, res.bvp.message = status, sol.message
+    res.add_stage("bvp", time.perf_counter() - t_start, iterations)
     return res
 
 
 def _make_result(scene: Scene, model: _RodBVP, sol, n_mesh: int, converged: bool, reason: str,
-                 iterations: int) -> Result:
+                 iterations: int, tol: float) -> Result:
     s = np.linspace(0.0, 1.0, n_mesh)
     y = sol.sol(s)
     frames = np.stack([y[_EX].T, y[_EY].T, y[_EZ].T], axis=1)  # (K, 3, 3), rows e_x, e_y, e_z
@@ -511,10 +528,12 @@ def _make_result(scene: Scene, model: _RodBVP, sol, n_mesh: int, converged: bool
     root_moment = sol.y[_M, 0].copy()
     return Result(
         method="bvp",
-        converged=bool(converged),
+        status=Status.CONVERGED if converged else Status.FAILED,
         reason=reason,
         iterations=int(iterations),
         residual=float(np.max(sol.rms_residuals)),
+        floor=0.0,
+        tol=float(tol),
         wall_time_s=0.0,
         n=int(sol.x.size),
         s_nodes=s,
@@ -534,8 +553,8 @@ def _make_result(scene: Scene, model: _RodBVP, sol, n_mesh: int, converged: bool
         tip=sol.y[_R, -1].copy(),
         curvature_nodes=curvature_nodes(s, kappa_t),
         max_strain=0.0,
-        extra=dict(bvp_s=sol.x.copy(), bvp_y=sol.y.copy(), bvp_yp=sol.yp.copy(),
-                   frame_error=float(np.max(np.abs(gram)))),
+        scene=scene,
+        bvp=BvpSolution(sol.x.copy(), sol.y.copy(), sol.yp.copy(), float(np.max(np.abs(gram)))),
     )
 
 

@@ -1,0 +1,60 @@
+"""From a discrete rod's strains to the quantities the paper reports (a ``Result``).
+
+The root reactions come from the rod's own balance of the loads (``rod.forces``): the force and
+moment carried across the clamp vertex, ``n(0) = S_0`` and ``m(0) = M_0``, which are the sums
+``n(0) = n(L) + sum F`` and ``m(0) = m(L) + sum x x F`` of docs/physics.md, "Equilibrium", exact
+for the discrete rod's own loads.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dersim.loads import LoadAero
+from dersim.results import Result, Status, bending_moment, curvature_nodes
+from dersim.rod.forces import Evaluator
+from dersim.rod.kinematics import geometry
+from dersim.rod.model import RodModel, edge_arclength, vertex_arclength
+from dersim.rod.state import RodState
+
+__all__ = ["measure"]
+
+
+def measure(model: RodModel, q, *, method: str, status, reason, iterations, residual=None, floor=None, tol: float,
+            wall_time_s=0.0, load_factor=1.0) -> list[Result]:
+    """Results of every rod of ``model`` at strains ``q (B, N, 3)``; one geometry and one force launch.
+
+    ``status``, ``reason``, ``iterations`` (and ``residual``, ``floor`` when the solver has them)
+    are per rod; the residual is evaluated here otherwise.
+    """
+    q = np.asarray(q, dtype=float)
+    B, n = model.count, model.n
+    x, frames = geometry(model, q)
+    _, res, fl, root_force, root_moment = Evaluator(model)(q, load_factor=load_factor)
+    residual = res if residual is None else np.asarray(residual)
+    floor = fl if floor is None else np.asarray(floor)
+    s_v = vertex_arclength(n)
+    out = []
+    per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
+    for b, scene in enumerate(model.scenes):
+        d1, d2, t = frames[b, :, 0], frames[b, :, 1], frames[b, :, 2]
+        kx, ky, tw = q[b, :, 0], q[b, :, 1], q[b, :, 2]
+        kappa_t = np.hypot(kx, ky)
+        aero = scene.load(LoadAero)
+        drag = 0.0
+        if aero is not None and aero.cauchy > 0.0:
+            drag = float(np.sum(aero.per_length(t, d1, d2)[:, 0]) / n) * float(per(load_factor, b))
+        lengths = np.linalg.norm(np.diff(x[b], axis=0), axis=1)
+        st = per(status, b)
+        out.append(Result(
+            method=method, status=st if isinstance(st, Status) else Status(st), reason=per(reason, b),
+            iterations=int(per(iterations, b)), residual=float(residual[b]), floor=float(floor[b]), tol=float(tol),
+            wall_time_s=float(per(wall_time_s, b)), n=n,
+            s_nodes=np.arange(n + 1) / n, positions=x[b], s_frames=edge_arclength(n), frames=frames[b],
+            s=s_v, kx=kx.copy(), ky=ky.copy(), twist=tw.copy(), kappa_t=kappa_t,
+            psi=np.arctan2(-d2[:, 0], d1[:, 0]), root_force=root_force[b], root_moment=root_moment[b],
+            root_bending_moment=bending_moment(root_moment[b], scene.clamp_frame()), drag=drag, tip=x[b, -1].copy(),
+            curvature_nodes=curvature_nodes(s_v, kappa_t), max_strain=float(np.max(np.abs(lengths * n - 1.0))),
+            scene=scene, state=RodState(q[b].copy()),
+        ))
+    return out

@@ -1,0 +1,125 @@
+"""The accuracy knob: the cheapest solve whose root moment and drag meet a relative accuracy.
+
+The discrete rod converges at second order in ``h = 1/N`` (docs/convergence.md), so two
+resolutions give Richardson's estimate of the finer one's error,
+``e(N) ~ |q(N) - q(N')| / ((N/N')^2 - 1)`` for ``q = Mbar, D``. The BVP is adaptive: its error
+follows its collocation tolerance, and two tolerances a decade apart give the estimate.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from dersim.results import Result, Status
+from dersim.scene import Scene
+from dersim.solvers.bvp import solve_bvp
+from dersim.solvers.solve import solve
+from dersim.solvers.guards import min_edges
+from dersim.solvers.ladder import nested
+from dersim.validate import check_choice, check_in, check_int
+
+__all__ = ["solve_to_accuracy", "relative_change", "richardson", "ACCURACY_N0", "ACCURACY_MARGIN", "ACCURACY_SAFETY",
+           "accuracy_tol"]
+
+ACCURACY_N0 = 24  # the first pair of resolutions is (N0, 2 N0)
+ACCURACY_MARGIN = 2.0  # the estimate must be below accuracy / MARGIN: it is itself only ~30 % accurate
+ACCURACY_SAFETY = 1.2  # the next resolution aims 1.2^2 below that
+BVP_TOL_RATIO = 10.0  # the BVP's two tolerances, accuracy / 10 and accuracy / 100
+BVP_TOL_MIN = 1e-10
+
+
+def relative_change(a: float, b: float) -> float:
+    """``|a - b|`` relative to the larger of the two (0 when both are 0)."""
+    scale = max(abs(a), abs(b))
+    return abs(a - b) / scale if scale > 0 else 0.0
+
+
+def richardson(fine: Result, coarse: Result, ratio: float) -> float:
+    """The estimated relative error of ``fine`` in ``Mbar`` and ``D`` from a coarser second-order
+    solve, ``ratio = N_fine / N_coarse``."""
+    return max(relative_change(fine.root_bending_moment, coarse.root_bending_moment),
+               relative_change(fine.drag, coarse.drag)) / (ratio**2 - 1.0)
+
+
+def accuracy_tol(accuracy: float) -> float:
+    """The residual tolerance of the solves behind an accuracy: far below the error to resolve."""
+    return min(1e-6, accuracy / 100.0)
+
+
+def next_resolution(n: int, estimate: float, accuracy: float) -> int:
+    """The resolution whose second-order error should be ``accuracy / MARGIN / SAFETY^2``."""
+    return nested(int(np.ceil(n * np.sqrt(estimate * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY)))
+
+
+def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_max: int = 4096, device=None) -> Result:
+    """The discrete rod at the least ``N`` (or the BVP at the loosest tolerance) whose root moment
+    and drag meet ``accuracy``, relative.
+
+    Starting from ``(24, 48)`` edges (or the fewest that resolve the natural twist), ``N`` grows to
+    ``1.2 N sqrt(2 e / accuracy)`` until the estimate for the last pair is below ``accuracy / 2``
+    (the estimate is itself rough on coarse rods). Each finer rod starts from the coarser
+    equilibrium. Every resolution gets a stability verdict, so that the pair compared is on the
+    stable branch: the straight rod past buckling is an exact equilibrium at every ``N`` and,
+    compared with itself, would claim no error for the bent state that replaces it.
+
+    The result reports ``error_estimate`` and, in ``notes``, the resolutions tried; a target not
+    reached by ``n_max`` makes it not converged.
+    """
+    accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
+    check_choice("method", method, ("dr", "newton", "bvp"))
+    if method == "bvp":
+        return _bvp_to_accuracy(scene, accuracy)
+    n_max = check_int("n_max", n_max, 8)
+    tol = accuracy_tol(accuracy)
+    n_prev = nested(max(ACCURACY_N0, min_edges(scene)))
+    prev = solve(scene, n_prev, method=method, tol=tol, device=device)
+    n = 2 * n_prev
+    tried = [n_prev]
+    spent = prev.wall_time_s
+    while True:
+        cur = solve(scene, n, method=method, tol=tol, device=device, initial=prev if prev.converged else None)
+        if not cur.converged and prev.converged:
+            cur = solve(scene, n, method=method, tol=tol, device=device)
+        tried.append(n)
+        spent += cur.wall_time_s
+        if not (cur.converged and prev.converged):
+            cur.error_estimate = float("nan")
+            cur.notes.append(f"resolutions tried: {tried}")
+            cur.reason += "; accuracy not established (a solve on the way did not converge)"
+            if cur.converged:
+                cur.status = Status.FAILED
+            cur.wall_time_s = spent
+            return cur
+        est = richardson(cur, prev, n / n_prev)
+        if est <= accuracy / ACCURACY_MARGIN or n >= n_max:
+            break
+        n_prev, prev = n, cur
+        n = min(max(next_resolution(n, est, accuracy), n + 2), n_max)
+    cur.error_estimate = float(est)
+    cur.notes.append(f"resolutions tried: {tried}")
+    cur.wall_time_s = spent
+    if est > accuracy / ACCURACY_MARGIN:
+        cur.status = Status.FAILED
+        cur.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
+    return cur
+
+
+def _bvp_to_accuracy(scene: Scene, accuracy: float) -> Result:
+    loose = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO, BVP_TOL_MIN))
+    tight = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO**2, BVP_TOL_MIN), initial=loose if loose.converged else None)
+    tight.wall_time_s += loose.wall_time_s
+    if not (loose.converged and tight.converged):
+        tight.error_estimate = float("nan")
+        if tight.converged:
+            tight.status = Status.FAILED
+        tight.reason += "; accuracy not established (a solve on the way did not converge)"
+        return tight
+    # The tighter solve's error is at most about the difference of the two (its own is ~10x smaller).
+    est = max(relative_change(tight.root_bending_moment, loose.root_bending_moment),
+              relative_change(tight.drag, loose.drag)) / BVP_TOL_RATIO
+    tight.error_estimate = float(est)
+    tight.notes.append(f"collocation tolerances {accuracy / BVP_TOL_RATIO:g} and {accuracy / BVP_TOL_RATIO**2:g}")
+    if est > accuracy / ACCURACY_MARGIN:
+        tight.status = Status.FAILED
+        tight.reason += f"; accuracy {accuracy:g} not reached (estimate {est:.1e})"
+    return tight

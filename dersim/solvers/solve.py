@@ -1,0 +1,234 @@
+"""One entry point for every method: ``solve(scene, n, method=...)`` and ``solve_batch``.
+
+Methods
+-------
+``"dr"`` (default)
+    Dynamic relaxation of the discrete rod in its own coordinates (``solvers.relax``): FIRE
+    pseudo-time steps on the vertex strains, a few hundred whatever ``N``.
+``"newton"``
+    Newton's method on the same discrete equations (``solvers.newton``), coarse to fine
+    (``solvers.ladder``): the yardstick; it agrees with ``"dr"`` to the tolerances.
+``"bvp"``
+    The continuum Kirchhoff rod with ``scipy.integrate.solve_bvp`` (``solvers.bvp``), the reference.
+
+Every discrete equilibrium gets a stability verdict (``solvers.stability``); an unstable one (the
+straight upright rod past its buckling weight) is left along its unstable mode by the relaxation,
+which settles on a stable state, and the result says so. Every result carries the time of each
+stage (``Result.stages``) and ``wall_time_s`` is their sum.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from dersim.loads import LoadAero
+from dersim.measure import measure
+from dersim.results import Result
+from dersim.rod.model import RodModel
+from dersim.rod.state import RodState
+from dersim.scene import Scene
+from dersim.solvers import ladder, stability
+from dersim.solvers.guards import check_size, check_resolution
+from dersim.solvers.relax import RelaxOptions
+from dersim.validate import check_choice, check_int, check_tol
+
+__all__ = ["solve", "solve_batch", "METHODS", "ESCAPE_TRIES"]
+
+METHODS = ("dr", "newton", "bvp")
+ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported unstable
+
+
+def _start_state(initial, n):
+    if initial is None:
+        return None
+    if isinstance(initial, Result):
+        initial = initial.state
+    if initial is None:
+        return None
+    if not isinstance(initial, RodState):
+        raise ValueError(f"initial must be a Result, a RodState or None, got {type(initial).__name__}")
+    return initial.resampled(n)
+
+
+def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
+                continuation: int = 1, initial=None, device=None, check_stability: bool = True, progress=None,
+                relax_options: RelaxOptions | None = None) -> list[Result]:
+    """The equilibria of several scenes, solved together (shared launches); see ``solve``."""
+    scenes = list(scenes)
+    check_choice("method", method, METHODS)
+    tol = check_tol("tol", tol)
+    for sc in scenes:
+        if not isinstance(sc, Scene):
+            raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
+    if not scenes:
+        return []
+    initial = [None] * len(scenes) if initial is None else list(initial)
+    if len(initial) != len(scenes):
+        raise ValueError(f"initial must hold one start per scene ({len(scenes)}), got {len(initial)}")
+    if method == "bvp":
+        return _solve_bvp(scenes, tol, initial, progress)
+    n = check_int("n", n, 2)
+    check_int("continuation", continuation, 1)
+    if max_iter is not None:
+        check_int("max_iter", max_iter, 1)
+    for sc in scenes:
+        check_resolution(sc, n)
+    check_size(method, n, len(scenes), check_stability=check_stability)
+    # A batch shares one tabulated drag law: scenes with different custom laws are solved apart.
+    groups: dict = {}
+    for k, sc in enumerate(scenes):
+        law = getattr(sc.load(LoadAero), "law", None)
+        key = law if law is not None and law.is_table else None
+        groups.setdefault(key, []).append(k)
+    out: list[Result | None] = [None] * len(scenes)
+    for idx in groups.values():
+        sub = [scenes[k] for k in idx]
+        got = _solve_rods(sub, n, method=method, tol=tol, max_iter=max_iter, continuation=continuation,
+                          starts=[_start_state(initial[k], n) for k in idx], device=device,
+                          check_stability=check_stability, progress=progress, relax_options=relax_options)
+        for k, r in zip(idx, got):
+            out[k] = r
+    return out
+
+
+def _relax_options(relax_options, tol, max_iter, continuation):
+    opts = relax_options or RelaxOptions()
+    changes = {"tol": tol, "continuation": continuation}
+    if max_iter is not None:
+        changes["max_iter"] = max_iter
+    return replace(opts, **changes)
+
+
+def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, device, check_stability, progress,
+                relax_options):
+    B = len(scenes)
+    opts = _relax_options(relax_options, tol, max_iter, continuation)
+    t0 = time.perf_counter()
+    model = RodModel.cached(scenes, n, device=device)
+    t_model = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    if method == "dr":
+        q0 = np.stack([st.q if st is not None else RodState.straight(sc, n).q for st, sc in zip(starts, scenes)])
+        outcomes = ladder.relax_rods(model, q0, opts, progress=progress)
+    else:
+        outcomes = ladder.newton_rods(scenes, n, starts, tol=tol, max_iter=max_iter, device=device,
+                                      relax_options=opts, model=model)
+    t_solve = time.perf_counter() - t0
+    results = measure(model, np.stack([o.q for o in outcomes]), method=method, status=[o.status for o in outcomes],
+                      reason=[o.reason for o in outcomes], iterations=[o.iterations for o in outcomes],
+                      residual=[o.residual for o in outcomes], floor=[o.floor for o in outcomes], tol=tol)
+    for r, o in zip(results, outcomes):
+        r.add_stage("model", t_model / B)
+        if o.relax_steps:
+            r.add_stage("relaxation", t_solve / B * (1.0 if not o.newton_steps else 0.5), o.relax_steps)
+        if o.newton_steps:
+            r.add_stage("newton", t_solve / B * (1.0 if not o.relax_steps else 0.5), o.newton_steps)
+        if not o.relax_steps and not o.newton_steps:
+            r.add_stage(method, t_solve / B)
+    if check_stability:
+        results = _stabilise(model, results, opts)
+    return results
+
+
+def _stabilise(model, results, opts):
+    """A verdict for every converged result; unstable ones are left along their unstable mode."""
+    todo = [b for b, r in enumerate(results) if r.converged]
+    for attempt in range(ESCAPE_TRIES + 1):
+        if not todo:
+            break
+        t0 = time.perf_counter()
+        sub = model if len(todo) == model.count else RodModel.cached([model.scenes[b] for b in todo], model.n,
+                                                                      device=model.device)
+        verdicts = stability.assess(sub, np.stack([results[b].state.q for b in todo]))
+        dt = (time.perf_counter() - t0) / len(todo)
+        unstable = []
+        for b, v in zip(todo, verdicts):
+            results[b].stability = v
+            results[b].add_stage("stability", dt)
+            if not v.stable:
+                unstable.append(b)
+        if not unstable or attempt == ESCAPE_TRIES:
+            for b in unstable:
+                results[b].reason += (f"; UNSTABLE ({results[b].stability.unstable_modes} unstable modes) after "
+                                      f"{ESCAPE_TRIES} pushes along its unstable mode")
+            break
+        # Damped motion from the state pushed along its unstable mode settles on a stable state.
+        t0 = time.perf_counter()
+        sub = RodModel.cached([model.scenes[b] for b in unstable], model.n, device=model.device)
+        kicked = np.stack([stability.kick(results[b].state.q, results[b].stability.mode) for b in unstable])
+        outcomes = ladder.relax_rods(sub, kicked, opts)
+        again = measure(sub, np.stack([o.q for o in outcomes]), method=results[unstable[0]].method,
+                        status=[o.status for o in outcomes], reason=[o.reason for o in outcomes],
+                        iterations=[o.iterations for o in outcomes], residual=[o.residual for o in outcomes],
+                        floor=[o.floor for o in outcomes], tol=opts.tol)
+        dt = (time.perf_counter() - t0) / len(unstable)
+        todo = []
+        for b, r in zip(unstable, again):
+            old = results[b]
+            note = (f"the equilibrium found first was unstable ({old.stability.unstable_modes} unstable modes, lowest "
+                    f"scaled stiffness eigenvalue {old.stability.lowest_eigenvalue:.3g}); relaxed from it pushed "
+                    f"along its unstable mode")
+            r.unstable_equilibrium = old.unstable_equilibrium or {
+                "unstable_modes": old.stability.unstable_modes,
+                "lowest_stiffness_eigenvalue": old.stability.lowest_eigenvalue,
+                "root_bending_moment": old.root_bending_moment, "tip": old.tip.tolist()}
+            r.stages = old.stages + [s for s in r.stages]
+            r.wall_time_s = old.wall_time_s
+            r.add_stage("escape", dt, r.iterations)
+            r.iterations += old.iterations
+            r.notes = old.notes + [note]
+            r.reason = f"{r.reason}; {note}"
+            results[b] = r
+            if r.converged:
+                todo.append(b)
+    return results
+
+
+def _solve_bvp(scenes, tol, initial, progress):
+    from dersim.solvers.bvp import solve_bvp
+
+    out = []
+    for k, sc in enumerate(scenes):
+        init = initial[k] if isinstance(initial[k], Result) and initial[k].method == "bvp" else None
+        out.append(solve_bvp(sc, tol=min(tol, 1e-6), initial=init))
+        if progress is not None:
+            progress(k + 1, len(scenes))
+    return out
+
+
+def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
+          continuation: int = 1, initial=None, device=None, check_stability: bool = True,
+          relax_options: RelaxOptions | None = None) -> Result:
+    """The static equilibrium of ``scene``.
+
+    Parameters
+    ----------
+    scene : Scene
+    n : int
+        Edges of the discrete rod (``"dr"``, ``"newton"``); ignored by ``"bvp"``.
+    method : {"dr", "newton", "bvp"}
+        See the module docstring.
+    tol : float
+        Residual tolerance in (0, 1): the largest moment imbalance per unit length over the load
+        scale (``"dr"``, ``"newton"``; a tolerance below the residual's float64 floor ends at the
+        floor, and the result says so); the collocation tolerance for ``"bvp"`` (at most 1e-6).
+    max_iter : int, optional
+        Cap on pseudo-time steps (``"dr"``) or Newton steps per resolution (``"newton"``).
+    continuation : int
+        Load stages of the relaxation.
+    initial : Result or RodState, optional
+        A warm start (any resolution: its strains are resampled).
+    device : str, optional
+        Warp device (``"cpu"``, ``"cuda:0"``); Warp's default when ``None``.
+    check_stability : bool
+        Give the equilibrium a stability verdict (``Result.stability``); an unstable one is
+        replaced by the stable state the relaxation reaches from it along its unstable mode.
+    relax_options : RelaxOptions, optional
+        The relaxation's constants (FIRE's, the masses'), for studies.
+    """
+    return solve_batch([scene], n, method=method, tol=tol, max_iter=max_iter, continuation=continuation,
+                       initial=[initial], device=device, check_stability=check_stability,
+                       relax_options=relax_options)[0]

@@ -1,0 +1,175 @@
+"""The discrete rod in its own coordinates: the strain map, the generalized forces, the state.
+
+The generalized forces are the truth of every solver, so they are checked against derivatives
+of independent quantities: ``G = -dPi/dq`` (the total potential) for conservative loads, and the
+virtual work of the loads on finite-difference displacements for the flow and the tip moment.
+"""
+
+import numpy as np
+import pytest
+
+from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene
+from dersim.cases import CASES
+from dersim.results import Status
+from dersim.rod.forces import Evaluator
+from dersim.rod.kinematics import geometry, strains_from_frames
+from dersim.rod.model import RodModel, vertex_lengths
+from dersim.rod.state import RodState
+from dersim.solvers import solve
+
+RNG = np.random.default_rng(11)
+
+
+def _random_state(n, scale=2.0):
+    return RNG.normal(0.0, scale, (n, 3))
+
+
+def test_strains_frames_strains_is_the_identity():
+    # The rebuild is the exact inverse of the discrete strain definitions (curvature binormal in
+    # the vertex frame halfway between its edges'), not an approximation of them.
+    sc = Scene(RodParams(lam=0.0022, twist_deg=360), 30.0)
+    n = 40
+    q = _random_state(n, 3.0)
+    x, frames = geometry(RodModel.build([sc], n), q[None])
+    back = strains_from_frames(frames[0, :, 2], frames[0, :, 0], sc.clamp_frame(), q[:, 2])
+    assert np.max(np.abs(back - q)) < 1e-11
+    # Edges keep their length and frames stay orthonormal.
+    assert np.max(np.abs(np.linalg.norm(np.diff(x[0], axis=0), axis=1) * n - 1.0)) < 1e-13
+    gram = np.einsum("kij,klj->kil", frames[0], frames[0]) - np.eye(3)
+    assert np.max(np.abs(gram)) < 1e-13
+
+
+def test_straight_twisted_rod_is_rebuilt_exactly():
+    # q = (0, 0, tau0): nodes at (0, 0, s) and e_x turned by psi0 + tau0 s at each edge's far end
+    # (the vertex frames lie halfway, so edge j's frame is turned by tau0 s_{j+1/2}... from the clamp).
+    sc = Scene(RodParams(twist_deg=720), 20.0)
+    n = 24
+    x, frames = geometry(RodModel.build([sc], n), RodState.straight(sc, n).q[None])
+    assert np.max(np.abs(x[0, :, :2])) < 1e-15
+    assert np.max(np.abs(x[0, :, 2] - np.arange(n + 1) / n)) < 1e-14
+    angle = np.radians(20.0) + sc.rod.tau0 * (np.arange(n) + 0.5) / n
+    assert np.max(np.abs(frames[0, :, 0, 0] - np.cos(angle))) < 1e-13
+    assert np.max(np.abs(frames[0, :, 0, 1] - np.sin(angle))) < 1e-13
+
+
+def _conservative_scene():
+    return Scene(RodParams(lam=0.3, eta=0.7, twist_deg=200, kx0=0.3, ky0=-0.2), 30.0,
+                 (LoadBody((0.3, -1.0, -2.0)), LoadTipForce((0.5, 0.2, -0.4))))
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_generalized_forces_are_minus_the_potential_gradient(seed):
+    # Weight and a dead tip force: Pi = E - sum_j h f . c_j - P . x_N, E the diagonal elastic energy.
+    rng = np.random.default_rng(seed)
+    sc = _conservative_scene()
+    n = 12
+    model = RodModel.build([sc], n)
+    q = rng.normal(0.0, 2.0, (n, 3))
+    l = vertex_lengths(n)
+    f = np.array([0.3, -1.0, -2.0])
+    P = np.array([0.5, 0.2, -0.4])
+
+    def potential(qq):
+        x, _ = geometry(model, qq[None])
+        E = 0.5 * np.sum(l[:, None] * model.stiffness[0] * (qq - model.rest[0]) ** 2)
+        mid = 0.5 * (x[0, 1:] + x[0, :-1])
+        return E - np.sum(mid @ f) / n - x[0, -1] @ P
+
+    G, *_ = Evaluator(model)(q[None])
+    eps = 1e-6
+    fd = np.zeros((n, 3))
+    for i in range(n):
+        for k in range(3):
+            up, down = q.copy(), q.copy()
+            up[i, k] += eps
+            down[i, k] -= eps
+            fd[i, k] = -(potential(up) - potential(down)) / (2 * eps)
+    assert np.max(np.abs(G[0] - fd)) < 1e-7 * np.max(np.abs(fd))
+
+
+def test_generalized_forces_are_the_virtual_work_of_flow_and_tip_moment():
+    # Non-conservative loads: G_i = sum_j F_j . dc_j/dq_i + M . dphi_tip/dq_i - dE/dq_i, with the
+    # loads F_j held at their values (the aero law evaluated on the edges' frames, as the kernel
+    # does) and the displacements by central differences of the rebuild.
+    sc = Scene(RodParams(lam=0.01, eta=0.8, twist_deg=300), 40.0,
+               (LoadAero(20.0, AeroLaw.ribbon()), LoadTipMoment((0.3, -0.7, 0.4))))
+    n = 10
+    model = RodModel.build([sc], n)
+    q = _random_state(n, 1.5)
+    x, frames = geometry(model, q[None])
+    F = sc.load(LoadAero).per_length(frames[0, :, 2], frames[0, :, 0], frames[0, :, 1]) / n
+    M = np.array([0.3, -0.7, 0.4])
+    l = vertex_lengths(n)
+    elastic = l[:, None] * model.stiffness[0] * (q - model.rest[0])
+    eps = 1e-6
+    expected = np.zeros((n, 3))
+    for i in range(n):
+        for k in range(3):
+            up, down = q.copy(), q.copy()
+            up[i, k] += eps
+            down[i, k] -= eps
+            xu, fu = geometry(model, up[None])
+            xd, fd = geometry(model, down[None])
+            dc = 0.5 * ((xu[0, 1:] + xu[0, :-1]) - (xd[0, 1:] + xd[0, :-1])) / (2 * eps)
+            dR = (fu[0, -1].T - fd[0, -1].T) / (2 * eps)  # columns e_x, e_y, e_z of the tip edge
+            W = dR @ frames[0, -1]  # skew: the tip frame's angular velocity
+            dphi = np.array([W[2, 1], W[0, 2], W[1, 0]])
+            expected[i, k] = np.sum(F * dc) + M @ dphi - elastic[i, k]
+    G, *_ = Evaluator(model)(q[None])
+    assert np.max(np.abs(G[0] - expected)) < 1e-7 * np.max(np.abs(expected))
+
+
+def test_root_reactions_balance_the_loads():
+    # n(0) = P + sum_j h f_j and m(0) = M + x_N x P + sum_j c_j x h f_j, exactly.
+    sc = Scene(RodParams(lam=0.1, twist_deg=90), 10.0,
+               (LoadBody((0.0, 0.5, -3.0)), LoadTipForce((1.0, 0.0, 0.5)), LoadTipMoment((0.0, 0.4, 0.0))))
+    n = 16
+    model = RodModel.build([sc], n)
+    q = _random_state(n, 1.0)
+    _, _, _, S, Mroot = Evaluator(model)(q[None])
+    x, _ = geometry(model, q[None])
+    mid = 0.5 * (x[0, 1:] + x[0, :-1])
+    f = np.array([0.0, 0.5, -3.0]) / n
+    P, M = np.array([1.0, 0.0, 0.5]), np.array([0.0, 0.4, 0.0])
+    assert np.allclose(S[0], P + n * f, atol=1e-14)
+    assert np.allclose(Mroot[0], M + np.cross(x[0, -1], P) + np.cross(mid, f).sum(axis=0), atol=1e-13)
+
+
+def test_resampled_state_is_a_close_start():
+    # Strains resampled by a cubic spline: to 2N and back moves them by the interpolation error
+    # (fourth order in h for smooth strains), and the equilibrium at N is a warm start that the
+    # relaxation at 2N finishes in fewer steps than from straight.
+    sc = CASES["flexible-ribbon"].scene(twist_deg=360.0, psi0_deg=45.0)
+    r = solve(sc, 48, tol=1e-9, check_stability=False)
+    back = r.state.resampled(96).resampled(48)
+    assert np.max(np.abs(back.q - r.state.q)) < 1e-2 * np.max(np.abs(r.state.q))
+    assert r.state.resampled(48).q == pytest.approx(r.state.q, abs=0)
+    cold = solve(sc, 96, tol=1e-9, check_stability=False)
+    warm = solve(sc, 96, tol=1e-9, initial=r, check_stability=False)
+    assert warm.converged and cold.converged
+    assert warm.iterations < cold.iterations
+    assert warm.root_bending_moment == pytest.approx(cold.root_bending_moment, rel=1e-8)
+
+
+@pytest.mark.parametrize("n", [32, 64])
+def test_thin_twisted_ribbon_climbs_the_ladder_by_newton(n):
+    # The flexible ribbon at tau0 = 480 deg, psi0 = 30 deg lost its branch on the nodal Newton
+    # ladder; in strains each level is a few Newton steps, without a relaxation to help.
+    sc = CASES["flexible-ribbon"].scene(twist_deg=480.0, psi0_deg=30.0)
+    r = solve(sc, n, method="newton", check_stability=False)
+    assert r.converged
+    assert "relaxed first" not in r.reason
+    assert r.iterations < 40
+
+
+def test_a_tolerance_below_the_float64_floor_ends_at_the_floor_and_says_so():
+    # The residual's floor is estimated from the moments and the number of vertices; asked for
+    # less, the relaxation stops there with status FLOOR and a reason naming both.
+    sc = CASES["eelgrass"].scene(twist_deg=180.0, psi0_deg=30.0)
+    r = solve(sc, 200, tol=1e-17, check_stability=False)
+    assert r.status is Status.FLOOR and r.converged
+    assert "floor" in r.reason and "tol = 1e-17" in r.reason
+    assert 1e-17 < r.floor < 1e-12
+    assert r.residual <= r.floor
+    ok = solve(sc, 200, tol=1e-10, check_stability=False)
+    assert ok.status is Status.CONVERGED and ok.residual < 1e-10
