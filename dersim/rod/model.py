@@ -248,12 +248,14 @@ class RodModel:
     def count(self) -> int:
         return len(self.scenes)
 
-    def masses(self, load_factor=1.0) -> np.ndarray:
-        """The relaxation's fictitious masses ``(B, N, 3)``: each vertex's elastic stiffness
-        ``l_i (EI)_k`` plus the loads' bound, so that one pseudo-time step of ``dt = 1`` is stable."""
+    def masses(self, load_factor=1.0, load_weight: float = 1.0) -> np.ndarray:
+        """Per-DOF masses ``(B, N, 3)``: each vertex's elastic stiffness ``l_i (EI)_k`` plus
+        ``load_weight`` times the loads' bound. With ``load_weight = 1`` (a Gershgorin bound) the
+        mass-scaled stiffness has its spectrum in ``(0, 1]``; the relaxation uses a much smaller
+        weight (``RelaxOptions.mass_load``, measured in docs/solvers.md)."""
         lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,))
         l = vertex_lengths(self.n)[None, :, None]
-        return l * (self.stiffness + (lf[:, None] * self.load_bound)[:, :, None])
+        return l * (self.stiffness + (load_weight * lf[:, None] * self.load_bound)[:, :, None])
 
 
 @functools.lru_cache(maxsize=128)

@@ -64,7 +64,7 @@ def newton_model(model: RodModel, q0: np.ndarray, *, tol: float, max_iter: int =
     last_step = np.full(B, np.inf)
 
     def merit(G, b_idx, lf):
-        mass = model.masses(1.0)[b_idx]
+        mass = model.masses(1.0)[b_idx]  # the Gershgorin-scaled metric
         return np.sqrt(np.sum(G**2 / mass, axis=(1, 2)))
 
     while True:

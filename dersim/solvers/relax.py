@@ -8,9 +8,11 @@ motion ``M q'' = G(q) - damping`` in pseudo-time until the residual vanishes:
   coordinates the elastic stiffness is diagonal, ``l_i (EI)_k``, whatever ``N`` and ``lambda``.
 * Fictitious masses per degree of freedom (Underwood's mass scaling): that diagonal plus a
   Gershgorin bound of the loads' stiffness (``rod.model.load_stiffness_bound``) times
-  ``RelaxOptions.mass_load``, so that the mass-scaled stiffness has its spectrum in ``(0, ~1]``
-  and a step ``dt ~ 1`` is stable. Its condition number, and so the number of steps, does not
-  grow with ``N`` (docs/solvers.md).
+  ``RelaxOptions.mass_load``. The bound is safe but pessimistic: weighted by 1 it makes a step
+  ``dt = 1`` stable for every mode, but the steps taken grow with the load (5,800 at ``C_Y = 1000``);
+  weighted by 0.001 FIRE's own step control keeps the motion stable and every measured scene takes
+  40-200 steps (docs/solvers.md). Either way the mass-scaled condition number, and so the number
+  of steps, does not grow with ``N``.
 * FIRE 2.0 as the damping (Bitzek et al., PRL 97, 170201, 2006; Guenole et al., Comput. Mater. Sci.
   173, 109584, 2020): the velocity is steered toward the force and zeroed, half a step back, when
   the power ``G.v`` turns negative; the step grows while the motion goes downhill. It needs no
@@ -49,6 +51,8 @@ FLOOR = 2
 MAX_ITER = 3
 DIVERGED = 4
 
+DAMPING = {"fire": 0, "kinetic": 1, "viscous": 2}
+
 # A vertex that turns by more than this (radians) between its edges means the motion has blown up:
 # no resolved rod bends by 2 rad over one edge.
 BLOWUP_TURN = 2.0
@@ -80,6 +84,12 @@ class RelaxOptions:
         FIRE's first mixing weight and its decay per step downhill.
     mass_load : float
         Multiple of the loads' stiffness bound in the masses.
+    damping : {"fire", "kinetic", "viscous"}
+        FIRE 2.0 (the default); kinetic damping (undamped steps, the velocities zeroed at each peak
+        of the kinetic energy: Cundall 1976, Barnes 1988); or viscous damping ``v' = a - c v`` with
+        the constant ``viscous_c`` (critical for the slowest mode at ``c = 2 sqrt(lambda_min)`` of the
+        mass-scaled stiffness). Compared in docs/solvers.md.
+    viscous_c : float
     """
 
     tol: float = 1.0e-6
@@ -94,9 +104,14 @@ class RelaxOptions:
     f_dec: float = 0.5
     alpha0: float = 0.25
     f_alpha: float = 0.99
-    mass_load: float = 0.5
+    mass_load: float = 0.001
+    damping: str = "fire"
+    viscous_c: float = 0.2
 
     def __post_init__(self):
+        if self.damping not in DAMPING:
+            raise ValueError(f"damping must be one of {list(DAMPING)}, got {self.damping!r}")
+        check_positive("viscous_c", self.viscous_c)
         check_tol("tol", self.tol)
         check_tol("stage_tol", self.stage_tol)
         check_int("max_iter", self.max_iter, 1)
@@ -121,6 +136,8 @@ class FireParams:
     alpha0: wp.float64
     f_alpha: wp.float64
     mass_load: wp.float64
+    damping: int
+    viscous_c: wp.float64
 
 
 @wp.struct
@@ -134,6 +151,7 @@ class RelaxState:
     work: RodWork
     dt: wp.array(dtype=wp.float64)  # per rod [B]
     alpha: wp.array(dtype=wp.float64)
+    kinetic: wp.array(dtype=wp.float64)  # kinetic energy of the last step (kinetic damping)
     n_pos: wp.array(dtype=int)
     status: wp.array(dtype=int)
     iters: wp.array(dtype=int)
@@ -172,6 +190,7 @@ def _start_stage(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, lf: wp.f
     st.dt[b] = fp.dt0
     st.alpha[b] = fp.alpha0
     st.n_pos[b] = 0
+    st.kinetic[b] = wp.float64(0.0)
     return _evaluate(ar, b, st, lf)
 
 
@@ -184,16 +203,120 @@ def _prepare_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, stages: int):
     _start_stage(ar, b, st, fp, wp.float64(1.0) / wp.float64(stages))
 
 
-@wp.kernel
-def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol: wp.float64,
-                  stage_tol: wp.float64, stages: int, max_iter: int):
-    """Up to ``steps`` FIRE steps of each rod that is still running."""
-    b = wp.tid()
-    if st.status[b] != 0:
-        return
+@wp.func
+def _too_bent(l: wp.float64, qk: wp.vec3d, turn_limit: wp.float64):
+    return l * wp.sqrt(qk[0] * qk[0] + qk[1] * qk[1]) > turn_limit
+
+
+@wp.func
+def _fire_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, dt_in: wp.float64, alpha_in: wp.float64,
+               n_pos_in: int):
+    """One FIRE 2.0 step (semi-implicit Euler); returns the new ``dt, alpha, n_pos`` and a blow-up flag."""
     n = ar.n
     h = ar.h
     half = wp.float64(0.5)
+    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
+    dt = dt_in
+    alpha = alpha_in
+    n_pos = n_pos_in
+    power = wp.float64(0.0)
+    for i in range(n):
+        power = power + wp.dot(st.g[b * n + i], st.v[b * n + i])
+    if power > wp.float64(0.0):
+        n_pos = n_pos + 1
+        if n_pos > fp.n_delay:
+            dt = wp.min(dt * fp.f_inc, fp.dt_max)
+            alpha = alpha * fp.f_alpha
+    else:
+        # Uphill: take back half the last step, stop, and shorten the step.
+        n_pos = 0
+        dt = wp.max(dt * fp.f_dec, fp.dt_min)
+        alpha = fp.alpha0
+        for i in range(n):
+            k = b * n + i
+            st.q[k] = st.q[k] - st.v[k] * (half * dt)
+            st.v[k] = zero
+    # Semi-implicit Euler, then FIRE's mixing of the velocity toward the force (mass metric).
+    vv = wp.float64(0.0)
+    ff = wp.float64(0.0)
+    for i in range(n):
+        k = b * n + i
+        m = st.mass[k]
+        gk = st.g[k]
+        a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
+        vk = st.v[k] + a * dt
+        st.v[k] = vk
+        vv = vv + m[0] * vk[0] * vk[0] + m[1] * vk[1] * vk[1] + m[2] * vk[2] * vk[2]
+        ff = ff + gk[0] * a[0] + gk[1] * a[1] + gk[2] * a[2]
+    mix = wp.float64(0.0)
+    if ff > wp.float64(0.0):
+        mix = alpha * wp.sqrt(vv / ff)
+    blown = int(0)
+    for i in range(n):
+        k = b * n + i
+        m = st.mass[k]
+        gk = st.g[k]
+        a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
+        vk = st.v[k] * (wp.float64(1.0) - alpha) + a * mix
+        st.v[k] = vk
+        qk = st.q[k] + vk * dt
+        st.q[k] = qk
+        l = h
+        if i == 0:
+            l = half * h
+        if _too_bent(l, qk, turn_limit):
+            blown = 1
+    return dt, alpha, n_pos, blown
+
+
+@wp.func
+def _damped_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams):
+    """One step of kinetic damping (velocities zeroed at each peak of the kinetic energy) or of
+    viscous damping ``v' = a - c v`` at the largest step ``dt_max``; returns a blow-up flag."""
+    n = ar.n
+    h = ar.h
+    half = wp.float64(0.5)
+    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
+    dt = fp.dt_max
+    keep = wp.float64(1.0)
+    if fp.damping == 2:
+        keep = wp.float64(1.0) - fp.viscous_c * dt
+    energy = wp.float64(0.0)
+    for i in range(n):
+        k = b * n + i
+        m = st.mass[k]
+        gk = st.g[k]
+        vk = st.v[k] * keep + wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2]) * dt
+        st.v[k] = vk
+        energy = energy + m[0] * vk[0] * vk[0] + m[1] * vk[1] * vk[1] + m[2] * vk[2] * vk[2]
+    if fp.damping == 1 and energy < st.kinetic[b]:
+        # Past a peak of the kinetic energy: the state is near the energy's minimum along the path.
+        for i in range(n):
+            st.v[b * n + i] = zero
+        energy = wp.float64(0.0)
+    st.kinetic[b] = energy
+    blown = int(0)
+    for i in range(n):
+        k = b * n + i
+        qk = st.q[k] + st.v[k] * dt
+        st.q[k] = qk
+        l = h
+        if i == 0:
+            l = half * h
+        if _too_bent(l, qk, turn_limit):
+            blown = 1
+    return blown
+
+
+@wp.kernel
+def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol: wp.float64,
+                  stage_tol: wp.float64, stages: int, max_iter: int):
+    """Up to ``steps`` pseudo-time steps of each rod that is still running."""
+    b = wp.tid()
+    if st.status[b] != 0:
+        return
     stage = st.stage[b]
     lf = wp.float64(stage) / wp.float64(stages)
     dt = st.dt[b]
@@ -202,8 +325,6 @@ def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol
     iters = st.iters[b]
     status = int(0)
     res = st.residual[b]
-    zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
     for step in range(steps):
         if not wp.isfinite(res):
             status = 4
@@ -227,53 +348,11 @@ def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol
         if iters >= max_iter:
             status = 3
             break
-        power = wp.float64(0.0)
-        for i in range(n):
-            power = power + wp.dot(st.g[b * n + i], st.v[b * n + i])
-        if power > wp.float64(0.0):
-            n_pos = n_pos + 1
-            if n_pos > fp.n_delay:
-                dt = wp.min(dt * fp.f_inc, fp.dt_max)
-                alpha = alpha * fp.f_alpha
-        else:
-            # FIRE 2.0: uphill, so take back half the last step, stop, and shorten the step.
-            n_pos = 0
-            dt = wp.max(dt * fp.f_dec, fp.dt_min)
-            alpha = fp.alpha0
-            for i in range(n):
-                k = b * n + i
-                st.q[k] = st.q[k] - st.v[k] * (half * dt)
-                st.v[k] = zero
-        # Semi-implicit Euler, then FIRE's mixing of the velocity toward the force (mass metric).
-        vv = wp.float64(0.0)
-        ff = wp.float64(0.0)
-        for i in range(n):
-            k = b * n + i
-            m = st.mass[k]
-            gk = st.g[k]
-            a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
-            vk = st.v[k] + a * dt
-            st.v[k] = vk
-            vv = vv + m[0] * vk[0] * vk[0] + m[1] * vk[1] * vk[1] + m[2] * vk[2] * vk[2]
-            ff = ff + gk[0] * a[0] + gk[1] * a[1] + gk[2] * a[2]
-        mix = wp.float64(0.0)
-        if ff > wp.float64(0.0):
-            mix = alpha * wp.sqrt(vv / ff)
         blown = int(0)
-        for i in range(n):
-            k = b * n + i
-            m = st.mass[k]
-            gk = st.g[k]
-            a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
-            vk = st.v[k] * (wp.float64(1.0) - alpha) + a * mix
-            st.v[k] = vk
-            qk = st.q[k] + vk * dt
-            st.q[k] = qk
-            l = h
-            if i == 0:
-                l = half * h
-            if l * wp.sqrt(qk[0] * qk[0] + qk[1] * qk[1]) > turn_limit:
-                blown = 1
+        if fp.damping == 0:
+            dt, alpha, n_pos, blown = _fire_step(ar, b, st, fp, dt, alpha, n_pos)
+        else:
+            blown = _damped_step(ar, b, st, fp)
         iters = iters + 1
         if blown != 0:
             status = 4
@@ -311,6 +390,8 @@ def _fire_params(opts: RelaxOptions) -> FireParams:
     fp.alpha0 = opts.alpha0
     fp.f_alpha = opts.f_alpha
     fp.mass_load = opts.mass_load
+    fp.damping = DAMPING[opts.damping]
+    fp.viscous_c = opts.viscous_c
     return fp
 
 
@@ -324,7 +405,7 @@ def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, progr
     for name in ("v", "g", "mass"):
         setattr(st, name, wp.zeros(B * n, dtype=wp.vec3d, device=dev))
     st.work = work_arrays(B, n, dev)
-    for name in ("dt", "alpha", "residual", "floor"):
+    for name in ("dt", "alpha", "kinetic", "residual", "floor"):
         setattr(st, name, wp.zeros(B, dtype=wp.float64, device=dev))
     for name in ("n_pos", "status", "iters", "stage"):
         setattr(st, name, wp.zeros(B, dtype=int, device=dev))
