@@ -41,8 +41,9 @@ class Stability:
         ``K``: its negative eigenvalues, by Sylvester's law of inertia).
     lowest_eigenvalue : float
         The lowest eigenvalue (real part, algebraically) of the mass-scaled stiffness
-        ``M^-1/2 K M^-1/2``, with ``M`` the relaxation's masses (so it is comparable across N:
-        the stable spectrum lies in ``(0, ~1]``).
+        ``M^-1/2 K M^-1/2``, with ``M`` the relaxation's masses (mostly the elastic diagonal
+        ``l (EI)_k``), so that it does not depend on N: 1 for an unloaded rod, below 1 as the
+        loads soften it, negative past a loss of stability.
     method : str
         How it was found (docs/solvers.md, "Stability").
     exact : bool

@@ -52,6 +52,8 @@ MAX_ITER = 3
 DIVERGED = 4
 
 DAMPING = {"fire": 0, "kinetic": 1, "viscous": 2}
+# The share of the loads' stiffness bound in the masses (docs/solvers.md: a scan from 1e-4 to 1).
+MASS_LOAD = 0.001
 
 # A vertex that turns by more than this (radians) between its edges means the motion has blown up:
 # no resolved rod bends by 2 rad over one edge.
@@ -104,7 +106,7 @@ class RelaxOptions:
     f_dec: float = 0.5
     alpha0: float = 0.25
     f_alpha: float = 0.99
-    mass_load: float = 0.001
+    mass_load: float = MASS_LOAD
     damping: str = "fire"
     viscous_c: float = 0.2
 

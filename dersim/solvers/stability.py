@@ -1,23 +1,29 @@
 """Stability of discrete equilibria from the low end of the stiffness spectrum.
 
-An equilibrium is stable (to divergence) when the stiffness ``K = -dG/dq`` has no eigenvalue
-with negative real part. The check uses the mass-scaled ``A = M^-1/2 K M^-1/2`` (``M`` the
-relaxation's masses), whose stable spectrum lies in ``(0, ~1]`` (``solvers.stiffness``), and counts
-the eigenvalues below ``-NEUTRAL``: an isotropic rod's bent state can turn about ``e_Z`` freely, a
-zero mode that the finite differences leave at about 1e-8 either side of zero.
+An equilibrium is stable (to divergence) when the stiffness ``K = -dG/dq`` has no eigenvalue with
+negative real part. The check works on the mass-scaled ``A = M^-1/2 K M^-1/2`` with the
+relaxation's masses ``M`` (the elastic diagonal and a small share of the loads' bound,
+``solvers.relax.MASS_LOAD``): its low end is then well separated (measured: 0.11 against 0.67 for
+the next eigenvalue of a cattail leaf in wind, 0.24 against 0.81 for eelgrass), so a Krylov
+iteration resolves it in a few tens of steps. Eigenvalues above ``-NEUTRAL`` count as neutral, not
+unstable: an isotropic rod's bent state can turn about ``e_Z`` freely, a zero mode that the finite
+differences leave at about 1e-9 either side of zero.
 
 * Conservative loads (weight, a dead tip force; ``RodModel.symmetric``), up to ``DENSE_DOF``
-  unknowns: ``K`` is formed and the number of unstable modes is the inertia of ``K + NEUTRAL M``
-  (``LDL^T``, Sylvester's law): exact. The lowest eigenvalue and its mode come from ``eigh``.
-* Otherwise (the flow makes ``K`` non-symmetric, or the rod is long), an Arnoldi iteration
-  (Lanczos where symmetric) gives the Ritz values of smallest real part, every rod of a batch at
-  once, without forming ``K``. A verdict stands when the lowest Ritz value is farther from zero
-  than its residual; otherwise (near a bifurcation) the rod is checked densely when it is small
-  enough, and the verdict is marked not exact when it is not.
+  unknowns: ``K`` is formed (``solvers.stiffness.jacobian``) and the number of unstable modes is
+  the inertia of ``K + NEUTRAL M`` (``LDL^T``, Sylvester's law of inertia): exact. The lowest
+  eigenvalue and its mode come from ``eigh``.
+* Otherwise, an Arnoldi iteration (Lanczos where symmetric) on ``A``, without forming ``K``, every
+  rod of a batch at once, ``KRYLOV_STEPS`` steps: the Ritz values of smallest real part and their
+  residuals. A rod whose lowest Ritz value is positive beyond its residual is stable. One whose
+  lowest Ritz value is negative, or within its residual of zero, is checked densely (all
+  eigenvalues of ``A``) when it has at most ``DENSE_DOF`` unknowns: a follower load (the flow, a
+  tip moment of fixed direction) makes ``K`` non-normal, and then a Ritz value with a small
+  residual can lie below every eigenvalue (measured: 0.94 for a terminal-moment arc whose lowest
+  eigenvalue is 0.98). Larger rods keep the Krylov verdict, marked not exact.
 
-``escape`` leaves an unstable equilibrium the way damped motion would: from the state pushed
-along its unstable mode, the relaxation settles on a stable state (docs/physics.md, "More than one
-equilibrium").
+``kick`` pushes an unstable equilibrium along its unstable mode; the relaxation from there settles
+on a stable state the way damped motion would (docs/physics.md, "More than one equilibrium").
 """
 
 from __future__ import annotations
@@ -27,13 +33,14 @@ import numpy as np
 from dersim.results import Stability
 from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel
+from dersim.solvers.relax import MASS_LOAD
 from dersim.solvers.stiffness import inertia, jacobian, lowest_dense, lowest_krylov
 
 __all__ = ["assess", "NEUTRAL", "DENSE_DOF", "KRYLOV_STEPS", "kick"]
 
 NEUTRAL = 1e-6  # scaled eigenvalues above -NEUTRAL count as neutral, not unstable
 DENSE_DOF = 1200  # K is formed (3N unknowns) up to this size: N <= 400
-KRYLOV_STEPS = 40
+KRYLOV_STEPS = 30
 KICK = 0.05  # largest change of curvature (per unit length) of the push along an unstable mode
 DEGENERATE = 1e-6  # eigenvalues this close (relative) span one mode for the push
 DEGENERATE_COUNT = 4
@@ -78,36 +85,34 @@ def assess(model: RodModel, q: np.ndarray, *, dense: bool | None = None) -> list
     q = np.asarray(q, dtype=float)
     B, n = model.count, model.n
     ev = Evaluator(model)
-    masses = model.masses()
+    masses = model.masses(load_weight=MASS_LOAD)
     small = 3 * n <= DENSE_DOF
     out: list[Stability | None] = [None] * B
-    if dense or (dense is None and small):
-        krylov_rods = [b for b in range(B) if not model.symmetric[b] and dense is None]
+    if dense is True or (dense is None and small):
         for b in range(B):
-            if b not in krylov_rods:
+            if dense is True or model.symmetric[b]:
                 out[b] = _dense(ev, model, b, q, masses)
-    else:
-        krylov_rods = list(range(B))
-    if krylov_rods:
-        idx = np.array(krylov_rods)
-        vals, res, mode = lowest_krylov(ev, q[idx], masses[idx], model.symmetric[idx], rods=idx,
-                                        steps=KRYLOV_STEPS)
-        for k, b in enumerate(krylov_rods):
-            theta, r = vals[k], res[k]
-            lowest = float(theta[0].real)
-            resolved = abs(lowest) > r[0] + NEUTRAL
-            if not resolved and small:
-                out[b] = _dense(ev, model, b, q, masses)
-                continue
-            count = int(np.sum(theta.real + r < -NEUTRAL))
-            if lowest < -NEUTRAL:
-                count = max(count, 1)
-            kind = "Lanczos" if model.symmetric[b] else "Arnoldi"
-            method = f"{kind}, {KRYLOV_STEPS} steps on the mass-scaled K (Ritz residual {r[0]:.1e})"
-            if not resolved:
-                method += "; not resolved: the lowest Ritz value is within its residual of zero"
-            out[b] = Stability(stable=lowest >= -NEUTRAL, unstable_modes=count, lowest_eigenvalue=lowest,
-                               method=method, exact=False, mode=mode[k].reshape(n, 3))
+    krylov_rods = [b for b in range(B) if out[b] is None]
+    if not krylov_rods:
+        return out
+    idx = np.array(krylov_rods)
+    vals, res, mode = lowest_krylov(ev, q[idx], masses[idx], model.symmetric[idx], rods=idx, steps=KRYLOV_STEPS)
+    for k, b in enumerate(krylov_rods):
+        theta, r = vals[k], res[k]
+        lowest = float(theta[0].real)
+        stable = lowest > r[0] + NEUTRAL
+        if not stable and small and dense is None:
+            out[b] = _dense(ev, model, b, q, masses)
+            continue
+        count = int(np.sum(theta.real + r < -NEUTRAL))
+        if lowest < -NEUTRAL:
+            count = max(count, 1)
+        kind = "Lanczos" if model.symmetric[b] else "Arnoldi"
+        method = f"{kind}, {KRYLOV_STEPS} steps on the mass-scaled K (Ritz residual {r[0]:.1e})"
+        if not stable and lowest >= -NEUTRAL:
+            method += "; not resolved: the lowest Ritz value is within its residual of zero"
+        out[b] = Stability(stable=lowest >= -NEUTRAL, unstable_modes=count, lowest_eigenvalue=lowest,
+                           method=method, exact=False, mode=mode[k].reshape(n, 3))
     return out
 
 

@@ -1,10 +1,10 @@
 """The stiffness of the discrete rod in its own coordinates, and its low end.
 
 ``K = -dG/dq`` (``rod.forces``), with ``q`` the vertex strains. It is dense (a change at one vertex
-turns everything beyond it) but dominated by its diagonal elastic part ``l_i (EI)_k``; with the
-relaxation's masses ``M`` (that diagonal plus a bound of the loads' part, ``rod.model``) the
-mass-scaled ``M^-1/2 K M^-1/2`` has its stable spectrum in ``(0, ~1]`` whatever ``N`` and
-``lambda``. For conservative loads (weight, a dead tip force) ``K`` is the Hessian of the total
+turns everything beyond it) but dominated by its diagonal elastic part ``l_i (EI)_k``: scaled by
+masses ``M`` from that diagonal (``RodModel.masses``), ``M^-1/2 K M^-1/2`` has a spectrum that does
+not depend on ``N`` or ``lambda`` (with the loads' full Gershgorin bound in ``M``, it lies in
+``(0, 1]``). For conservative loads (weight, a dead tip force) ``K`` is the Hessian of the total
 potential: symmetric.
 
 What this module gives (used by Newton, the stability check and buckling):
@@ -131,9 +131,9 @@ def lowest_krylov(evaluator: Evaluator, q: np.ndarray, masses: np.ndarray, symme
 
     ``A = -M^-1/2 (dG/dq) M^-1/2``, applied by ``jvp``: the states of a batch advance together, one
     launch per step. Lanczos (full reorthogonalisation) where ``symmetric``, Arnoldi otherwise;
-    the start vector is fixed (``seed``) so that results repeat. The stable spectrum lies in
-    ``(0, ~1]``, so the low end (an isolated negative eigenvalue, or the smallest positive) is the
-    extreme the iteration converges to first.
+    the start vector is fixed (``seed``) so that results repeat. With the relaxation's masses the
+    low end (an isolated negative eigenvalue, or the smallest positive) is well separated from the
+    rest, the extreme the iteration converges to first.
 
     Returns
     -------
