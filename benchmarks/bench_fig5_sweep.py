@@ -1,7 +1,8 @@
 """The Fig. 5 sweep as a user runs it: 5 cases x 25 twists x 13 incidences = 1,625 equilibria.
 
 Run: ``.venv/bin/python benchmarks/bench_fig5_sweep.py [--accuracy 1e-3] [--n 64 128] [--workers 2]``.
-Each case goes through ``dersim.sweep.run_sweep`` (chunks of twists, batched, on a process pool),
+Each case goes through ``dersim.sweep.run_sweep`` (chunks of twists, batched, on a process pool;
+the default method, the relaxation),
 once with ``accuracy`` (N picked per case, each row with its own Richardson error estimate) and
 once at each fixed N. The error is measured, not assumed: at four fixed sample points per case,
 and (accuracy mode) at the two rows whose estimate is largest, the rows are compared with the
@@ -19,10 +20,13 @@ from pathlib import Path
 
 from _docs import machine, write_doc
 
-from dersim.params import CASES
-from dersim.sweep import run_sweep
+from dersim.cases import CASES
+from dersim.solvers.accuracy import relative_change
+from dersim.solvers.bvp import solve_bvp
+from dersim.sweep import SweepPoint, run_sweep, scene_for, solve_chunk
 
 SAMPLES = [(0.0, 0.0), (150.0, 45.0), (360.0, 90.0), (720.0, 135.0)]
+METHOD = "dr"
 
 
 BRANCH = 1e-2  # tips this far apart are two equilibria, not one with a discretisation error
@@ -39,10 +43,6 @@ def true_error(case, row, n, accuracy=None) -> tuple[float, bool]:
     """
     import numpy as np
 
-    from dersim.bvp import solve_bvp
-    from dersim.solve import relative_change
-    from dersim.sweep import SweepPoint, scene_for, solve_chunk
-
     point = SweepPoint(case.name, float(row["twist_deg"]), float(row["psi0_deg"]), case.cauchy)
     scene = scene_for(case, point)
     ref = solve_bvp(scene, tol=1e-8)
@@ -54,7 +54,7 @@ def true_error(case, row, n, accuracy=None) -> tuple[float, bool]:
         chunk = sorted((SweepPoint(case.name, t, 15.0 * k, case.cauchy) for t in group for k in range(13)),
                        key=lambda p: (p.psi0_deg, p.twist_deg))
         kept = {}
-        solve_chunk(case, chunk, n, "newton", 1e-6, accuracy=accuracy, results=kept)
+        solve_chunk(case, chunk, n, METHOD, 1e-6, accuracy=accuracy, results=kept)
         ref = solve_bvp(scene, tol=1e-8, initial=kept[point])
         seeded = True
     if not ref.converged:
@@ -78,7 +78,7 @@ def run_case(case, pool, tmp, label, **kw):
     psis = [15.0 * k for k in range(13)]
     out = str(Path(tmp) / f"{case.name}-{label}.csv")
     t0 = time.perf_counter()
-    counts = run_sweep(case, twists, psis, [case.cauchy], method="newton", tol=1e-6, out=out, chunk_twists=5,
+    counts = run_sweep(case, twists, psis, [case.cauchy], method=METHOD, tol=1e-6, out=out, chunk_twists=5,
                        executor=pool, **kw)
     wall = time.perf_counter() - t0  # the sweep alone; the BVP checks are not timed
     with open(out) as fh:
@@ -163,7 +163,7 @@ def main(argv=None):
         "# The Fig. 5 sweep: 1,625 equilibria",
         "",
         f"Written by `benchmarks/bench_fig5_sweep.py` on {machine()}: the five Table 2 cases, tau0 = 0..720",
-        "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"newton\"`, chunks of 5 twists on "
+        "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"dr\"` (the default), chunks of 5 twists on "
         f"{args.workers} worker processes. Errors are relative, the larger of those of Mbar and D; the samples",
         "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135), and the BVP is seeded from the row's state",
         "where its own continuation finds another equilibrium (see below).",

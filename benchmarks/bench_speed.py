@@ -2,13 +2,15 @@
 
 Run: ``.venv/bin/python benchmarks/bench_speed.py [--quick]``. All in one run, on one machine:
 
-1. For each case, the discrete rod (Newton, and FIRE at small N) at N = 12 ... 400 and three
-   tolerances: wall time and relative error in Mbar and D against a converged BVP solution,
-   and the BVP's own time. The cheapest setting per error level is the Pareto front.
-2. ``solve_to_accuracy(default scene, 1e-4)`` against the BVP of the same scene, side by side.
-3. Newton steps per equilibrium along a psi0 sweep, with and without warm starts.
-4. FIRE: 16 rods relaxed in one batched launch against one at a time (ratio of wall times).
-5. The cost per equilibrium against N and its fitted exponent.
+1. For each case, the discrete rod (the relaxation, and Newton for comparison) at N = 12 ... 800
+   and three tolerances: wall time and relative error in Mbar and D against a converged BVP
+   solution, and the BVP's own time. The cheapest setting per error level is the Pareto front.
+2. ``solve_to_accuracy(default scene, 1e-4)`` with each method, against the BVP of the same scene.
+3. Steps per equilibrium along a psi0 sweep, with and without warm starts.
+4. The cost per equilibrium against N and its fitted exponent.
+5. The Fig. 5 sweep at ``accuracy = 1e-3`` (``bench_fig5_sweep.accuracy_table``).
+
+Batching is measured in ``benchmarks/bench_relaxation.py`` (docs/solvers.md).
 
 Writes ``docs/benchmarks.md`` (and ``docs/pareto.png`` when matplotlib is installed).
 """
@@ -23,11 +25,13 @@ import time
 import numpy as np
 from _docs import DOCS, machine, write_doc
 
-from dersim.bvp import solve_bvp
+from dersim.cases import get_case
 from dersim.loads import AeroLaw, LoadAero, LoadBody
-from dersim.params import RodParams, Scene, get_case
-from dersim.relax import RelaxOptions, relax_batch
-from dersim.solve import solve, solve_batch, solve_to_accuracy
+from dersim.params import RodParams
+from dersim.scene import Scene
+from dersim.solvers import solve, solve_to_accuracy
+from dersim.solvers.bvp import solve_bvp
+
 
 def cases():
     up = lambda tw: Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=tw), 0.0,  # noqa: E731
@@ -52,26 +56,25 @@ def rel(a, b):
 
 
 def trade_table(quick):
-    ns = (12, 24, 48, 96) if quick else (12, 24, 48, 96, 192, 400)
+    ns = (12, 24, 48, 96) if quick else (12, 24, 48, 96, 192, 400, 800)
     tols = (1e-4, 1e-8) if quick else (1e-4, 1e-6, 1e-8)
     rows, points, bvp_rows = [], [], []
     for name, scene in cases().items():
         ref, t_bvp = timed(lambda: solve_bvp(scene, tol=1e-9))
         bvp_rows.append(f"| {name} | {t_bvp:.2f} | {ref.n} | {'yes' if ref.converged else 'no'} |")
         for n in ns:
-            for tol in tols:
-                r, t = timed(lambda: solve(scene, n, method="newton", tol=tol, check_stability=False))
-                err = max(rel(r.root_bending_moment, ref.root_bending_moment), rel(r.drag, ref.drag))
-                rows.append(f"| {name} | newton | {n} | {tol:g} | {t:.3f} | {r.iterations} | "
-                            f"{'yes' if r.converged else 'no'} | {err:.1e} |")
-                points.append((name, "newton", n, tol, t, err))
-                print(rows[-1], flush=True)
-        for n in (12, 24):
-            r, t = timed(lambda: solve(scene, n, method="dr", tol=1e-6, check_stability=False))
-            err = max(rel(r.root_bending_moment, ref.root_bending_moment), rel(r.drag, ref.drag))
-            rows.append(f"| {name} | dr | {n} | 1e-06 | {t:.3f} | {r.iterations} | {'yes' if r.converged else 'no'} | {err:.1e} |")
-            points.append((name, "dr", n, 1e-6, t, err))
-            print(rows[-1], flush=True)
+            for method in ("dr", "newton"):
+                if method == "newton" and n > 192:
+                    continue  # dense Jacobian: O(N^2) work and O(N^3) solves
+                for tol in tols:
+                    if n < 2 * abs(scene.rod.twist_deg) / 45.0:
+                        continue
+                    r, t = timed(lambda: solve(scene, n, method=method, tol=tol, check_stability=False))
+                    err = max(rel(r.root_bending_moment, ref.root_bending_moment), rel(r.drag, ref.drag))
+                    rows.append(f"| {name} | {method} | {n} | {tol:g} | {1e3 * t:.1f} | {r.iterations} | "
+                                f"{'yes' if r.converged else 'no'} | {err:.1e} |")
+                    points.append((name, method, n, tol, t, err))
+                    print(rows[-1], flush=True)
     return rows, points, bvp_rows
 
 
@@ -84,7 +87,7 @@ def pareto(points):
             ok = [p for p in mine if p[5] <= target]
             if ok:
                 best = min(ok, key=lambda p: p[4])
-                out.append(f"| {name} | {target:g} | {best[1]} | {best[2]} | {best[3]:g} | {best[4]:.3f} | {best[5]:.1e} |")
+                out.append(f"| {name} | {target:g} | {best[1]} | {best[2]} | {best[3]:g} | {1e3 * best[4]:.1f} | {best[5]:.1e} |")
             else:
                 out.append(f"| {name} | {target:g} | not reached | | | | |")
     return out
@@ -92,68 +95,56 @@ def pareto(points):
 
 def knob_vs_bvp():
     scene = cases()["upright ribbon 360"]
-    ref, t_bvp = timed(lambda: solve_bvp(scene, tol=1e-8))
-    r, t = timed(lambda: solve_to_accuracy(scene, 1e-4))
-    err = rel(r.root_bending_moment, ref.root_bending_moment)
-    return [f"| solve_to_accuracy(1e-4), newton | {t:.3f} | N = {r.n} (tried {r.extra.get('resolutions')}) | "
-            f"estimate {r.extra.get('error_estimate', float('nan')):.1e}, true {err:.1e} |",
-            f"| BVP, solve_bvp tol 1e-8 | {t_bvp:.3f} | {ref.n} mesh nodes | reference |",
-            f"| ratio BVP / knob | {t_bvp / t:.2f} | | |"]
+    ref, t_bvp = timed(lambda: solve_bvp(scene, tol=1e-9))
+    out = []
+    times = {}
+    for method in ("dr", "newton", "bvp"):
+        r, t = timed(lambda: solve_to_accuracy(scene, 1e-4, method=method))
+        times[method] = t
+        err = max(rel(r.root_bending_moment, ref.root_bending_moment), rel(r.drag, ref.drag))
+        where = f"N = {r.n}" if method != "bvp" else f"{r.n} mesh nodes"
+        out.append(f"| solve_to_accuracy(1e-4), {method} | {1e3 * t:.1f} | {where} ({'; '.join(r.notes)}) | "
+                   f"estimate {r.error_estimate:.1e}, true {err:.1e} |")
+    out.append(f"| BVP alone, solve_bvp tol 1e-9 | {1e3 * t_bvp:.1f} | {ref.n} mesh nodes | the reference |")
+    out.append(f"| ratio BVP alone / knob with dr | {t_bvp / times['dr']:.1f} | | |")
+    return out
 
 
-def warm_vs_cold(n=24):
-    from dersim.rod import rotate_state
-
+def warm_vs_cold(n=48):
     rows = []
     for case in ("weightless-rod", "flexible-ribbon"):
         c = get_case(case)
         psis = np.arange(0.0, 181.0, 15.0)
-        scenes = [Scene(c.rod(twist_deg=180.0), p, ((LoadBody.weight(c.W),) if c.W else ()) +
-                        (LoadAero(c.cauchy, AeroLaw.for_section(c.section)),)) for p in psis]
-        cold, t_cold = timed(lambda: [solve(sc, n, method="newton", check_stability=False) for sc in scenes])
+        scenes = [c.scene(twist_deg=180.0, psi0_deg=p) for p in psis]
+        for method in ("dr", "newton"):
+            cold, t_cold = timed(lambda: [solve(sc, n, method=method, check_stability=False) for sc in scenes])
 
-        def warm_run():
-            out = [solve(scenes[0], n, method="newton", check_stability=False)]
-            for k in range(1, len(scenes)):
-                init = rotate_state(out[-1].extra["dr_state"], psis[k] - psis[k - 1])
-                out.append(solve_batch([scenes[k]], n, method="newton", initial=[init], check_stability=False)[0])
-            return out
+            def warm_run():
+                out = [solve(scenes[0], n, method=method, check_stability=False)]
+                for k in range(1, len(scenes)):
+                    out.append(solve(scenes[k], n, method=method, initial=out[-1], check_stability=False))
+                return out
 
-        warm, t_warm = timed(warm_run)
-        steps = lambda rs, key: np.mean([r.extra.get(key, 0) for r in rs[1:]])  # noqa: E731  (the first is cold in both)
-        rows.append(f"| {case}, tau0 = 180, psi0 0..180 by 15, N = {n} | {steps(cold, 'newton_steps'):.1f} + "
-                    f"{steps(cold, 'fire_steps'):.0f} | {steps(warm, 'newton_steps'):.1f} + {steps(warm, 'fire_steps'):.0f} | "
-                    f"{t_cold:.2f} | {t_warm:.2f} | {t_cold / t_warm:.2f} |")
-        print(rows[-1], flush=True)
+            warm, t_warm = timed(warm_run)
+            steps = lambda rs: np.mean([r.iterations for r in rs[1:]])  # noqa: E731  (the first is cold in both)
+            rows.append(f"| {case}, tau0 = 180, psi0 0..180 by 15, N = {n} | {method} | {steps(cold):.1f} | "
+                        f"{steps(warm):.1f} | {1e3 * t_cold:.1f} | {1e3 * t_warm:.1f} | {t_cold / t_warm:.2f} |")
+            print(rows[-1], flush=True)
     return rows
-
-
-def batching(n=24, count=16):
-    c = get_case("weightless-rod")
-    scenes = [Scene(c.rod(twist_deg=tw), 0.0, (LoadAero(30.0, AeroLaw.circular()),))
-              for tw in np.linspace(0.0, 720.0, count)]
-    opts = RelaxOptions(tol=1e-6)
-    relax_batch(scenes[:1], n, options=opts)  # compile
-    one, t_one = timed(lambda: [relax_batch([sc], n, options=opts)[0] for sc in scenes])
-    many, t_many = timed(lambda: relax_batch(scenes, n, options=opts))
-    same = max(abs(a.root_bending_moment - b.root_bending_moment) for a, b in zip(one, many))
-    newton_one, tn_one = timed(lambda: [solve(sc, n, method="newton", check_stability=False) for sc in scenes])
-    newton_many, tn_many = timed(lambda: solve_batch(scenes, n, method="newton", check_stability=False))
-    return [f"| FIRE, {count} rods (weightless rod, tau0 0..720), N = {n} | {t_one:.2f} | {t_many:.2f} | "
-            f"{t_one / t_many:.2f} | {same:.1e} |",
-            f"| Newton, same rods | {tn_one:.2f} | {tn_many:.2f} | {tn_one / tn_many:.2f} | "
-            f"{max(abs(a.root_bending_moment - b.root_bending_moment) for a, b in zip(newton_one, newton_many)):.1e} |"]
 
 
 def cost_exponent(points):
     rows = []
+    ns_all = []
     for name in dict.fromkeys(p[0] for p in points):
-        pts = [(p[2], p[4]) for p in points if p[0] == name and p[1] == "newton" and p[3] == 1e-8]
+        pts = [(p[2], p[4]) for p in points if p[0] == name and p[1] == "dr" and p[3] == 1e-8]
         ns, ts = np.array([p[0] for p in pts], float), np.array([p[1] for p in pts])
+        ns_all = ns_all or [int(v) for v in ns]
         big = ns >= 48
         slope = np.polyfit(np.log(ns[big]), np.log(ts[big]), 1)[0] if big.sum() >= 2 else float("nan")
-        rows.append(f"| {name} | " + " | ".join(f"{t:.3f}" for t in ts) + f" | {slope:.2f} |")
-    return rows, [int(p[2]) for p in points if p[0] == next(iter(cases())) and p[1] == "newton" and p[3] == 1e-8]
+        cells = {int(n_): f"{1e3 * t:.1f}" for n_, t in zip(ns, ts)}
+        rows.append(f"| {name} | " + " | ".join(cells.get(n_, "-") for n_ in ns_all) + f" | {slope:.2f} |")
+    return rows, ns_all
 
 
 def plot(points):
@@ -167,7 +158,7 @@ def plot(points):
         return False
     fig, ax = plt.subplots(figsize=(7, 5))
     for name in dict.fromkeys(p[0] for p in points):
-        mine = sorted((p for p in points if p[0] == name and p[1] == "newton"), key=lambda p: p[4])
+        mine = sorted((p for p in points if p[0] == name and p[1] == "dr"), key=lambda p: p[4])
         ax.loglog([p[4] for p in mine], [max(p[5], 1e-12) for p in mine], "o", ms=3, label=name)
     ax.set_xlabel("wall time per equilibrium [s]")
     ax.set_ylabel("relative error in Mbar, D (max) against the BVP")
@@ -201,11 +192,11 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
-    solve(cases()["C3 cantilever"], 12, method="newton")  # compile outside the timings
+    for method in ("dr", "newton"):
+        solve(cases()["C3 cantilever"], 12, method=method)  # compile outside the timings
     rows, points, bvp_rows = trade_table(args.quick)
     knob = knob_vs_bvp()
     warm = warm_vs_cold()
-    batch = batching()
     cost, ns = cost_exponent(points)
     has_plot = plot(points)
     fig5 = fig5_sweep(1e-3)
@@ -213,12 +204,13 @@ def main(argv=None):
         "# Speed against accuracy",
         "",
         f"Written by `benchmarks/bench_speed.py`{' --quick' if args.quick else ''} on {machine()}, in one run.",
-        "Times are wall seconds per equilibrium; errors are relative to a BVP solved at tol 1e-9,",
-        "the larger of the errors in Mbar and D.",
+        "Times are wall milliseconds per equilibrium (a whole `solve` from the straight rod, without the",
+        "stability check unless said); errors are relative to a BVP solved at tol 1e-9, the larger of the",
+        "errors in Mbar and D.",
         "",
         "## The accuracy knob against the BVP (default scene: upright ribbon, tau0 = 360 deg)",
         "",
-        "| solver | wall [s] | resolution | error |",
+        "| solver | wall [ms] | resolution | error |",
         "|---|---|---|---|",
         *knob,
         "",
@@ -234,7 +226,7 @@ def main(argv=None):
         "",
         "## Cheapest setting per error level (Pareto front)",
         "",
-        "| case | error <= | method | N | tol | wall [s] | error |",
+        "| case | error <= | method | N | tol | wall [ms] | error |",
         "|---|---|---|---|---|---|---|",
         *pareto(points),
         "",
@@ -242,22 +234,15 @@ def main(argv=None):
         "",
         "## Warm starts along a psi0 sweep",
         "",
-        "Steps per equilibrium after the first, all stages counted: Newton steps (each one Jacobian: 40 force",
-        "evaluations in one launch) + FIRE steps (one force evaluation each) of the coarse start. A cold",
-        "solve relaxes a coarse rod and climbs the ladder; a warm one starts at N from the neighbour turned",
-        "onto the new clamp.",
+        "Steps per equilibrium after the first (relaxation steps for `dr`; Newton steps of every level of the",
+        "ladder for `newton`, each one dense Jacobian). A cold solve starts from the straight rod; a warm one",
+        "from the neighbour's strains (the same strains are the neighbour turned onto the new clamp).",
         "",
-        "| sweep | steps cold: Newton + FIRE | warm: Newton + FIRE | wall cold [s] | warm [s] | speed-up |",
-        "|---|---|---|---|---|---|",
+        "| sweep | method | steps cold | warm | wall cold [ms] | warm [ms] | speed-up |",
+        "|---|---|---|---|---|---|---|",
         *warm,
         "",
-        "## Batching: many rods in one launch",
-        "",
-        "| run | one at a time [s] | batched [s] | speed-up | largest difference in Mbar |",
-        "|---|---|---|---|---|",
-        *batch,
-        "",
-        "## Cost against N (Newton, tol 1e-8)",
+        "## Cost against N (the relaxation, tol 1e-8; wall ms per equilibrium)",
         "",
         "| case | " + " | ".join(f"N = {n}" for n in ns) + " | exponent (N >= 48) |",
         "|---|" + "---|" * len(ns) + "---|",
@@ -265,7 +250,7 @@ def main(argv=None):
         "",
         "## All runs",
         "",
-        "| case | method | N | tol | wall [s] | iterations | converged | error |",
+        "| case | method | N | tol | wall [ms] | iterations | converged | error |",
         "|---|---|---|---|---|---|---|---|",
         *rows,
         "",

@@ -1,8 +1,8 @@
 """Convergence of the discrete rod to the continuum (the embedded BVP), with observed orders.
 
 Run: ``.venv/bin/python benchmarks/convergence.py [--quick]``. For each case of issue 3 and each
-N, solves the discrete rod (Newton on the relaxation's own equations; ``tests/test_verification``
-checks that it lands on the relaxation's equilibrium) and the BVP once, and prints the relative
+N, solves the discrete rod (the relaxation, the default method, to a residual of 1e-10) and the
+BVP once, and prints the relative
 errors in ``Mbar``, ``D``, the tip, and ``k_t(s)`` (largest difference at the discrete rod's
 vertices over the largest ``k_t``), with the order fitted between successive N. Writes
 ``docs/convergence.md``.
@@ -16,12 +16,14 @@ import time
 import numpy as np
 from _docs import machine, write_doc
 
-from dersim.bvp import solution_spline, solve_bvp
+from dersim.cases import get_case
 from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipMoment
-from dersim.params import RodParams, Scene, get_case
-from dersim.solve import solve
+from dersim.params import RodParams
+from dersim.scene import Scene
+from dersim.solvers import solve
+from dersim.solvers.bvp import solution_spline, solve_bvp
 
-NS = (25, 50, 100, 200, 400)
+NS = (25, 50, 100, 200, 400, 800)
 
 
 def cases():
@@ -54,14 +56,14 @@ def rel(a, b, scale):
 
 def study(name, scene, ns):
     t0 = time.perf_counter()
-    ref = solve_bvp(scene, tol=1e-8)
+    ref = solve_bvp(scene, tol=1e-9)
     t_bvp = time.perf_counter() - t0
     if not ref.converged:
         return [f"| {name} | BVP failed: {ref.reason} | | | | | | |"], None
     rows, errs = [], []
     for n in ns:
         t0 = time.perf_counter()
-        r = solve(scene, n, method="newton", tol=1e-8)
+        r = solve(scene, n, tol=1e-10)
         wall = time.perf_counter() - t0
         kt_ref = bvp_kappa_t(ref, r.s, scene.rod.lam)
         e = dict(
@@ -99,7 +101,7 @@ def main(argv=None):
         "# Convergence of the discrete rod to the BVP",
         "",
         "Written by `benchmarks/convergence.py`" + (" --quick" if args.quick else "") + f" on {machine()}.",
-        "Discrete rod: `method=\"newton\"` (the relaxation's own equations, residual 1e-8 or round-off).",
+        "Discrete rod: the relaxation (the default method) to a residual of 1e-10.",
         "Errors are relative to the BVP for `Mbar` and `D`, absolute (L = 1) for the tip, and the largest",
         "`|k_t - k_t,BVP|` at the rod's vertices over the largest `k_t`. Orders are `log2(e(N/2)/e(N))`",
         "for Mbar / D / tip / k_t. The terminal-moment case has `Mbar = 1.2` exactly (global balance) and",
@@ -109,7 +111,7 @@ def main(argv=None):
         "|---|---|---|---|---|---|---|---|---|",
         *table,
         "",
-        "The BVP references (`scipy.integrate.solve_bvp`, tol 1e-8) and their wall time per equilibrium:",
+        "The BVP references (`scipy.integrate.solve_bvp`, tol 1e-9) and their wall time per equilibrium:",
         "",
         "| case | Mbar | D | tip | BVP wall [s] | mesh nodes |",
         "|---|---|---|---|---|---|",

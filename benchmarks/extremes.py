@@ -2,8 +2,8 @@
 
 Run: ``.venv/bin/python benchmarks/extremes.py``. Around the default scene (upright ribbon,
 lambda = 0.0022, eta = 0.675, tau0 = 360 deg, W = -1.93, C_Y = 30, N = 100) each parameter in
-turn takes the values of issue 6, and a few corners combine the hardest ones. Every cell is
-solved by the discrete rod (``method="newton"``, with its stability check) and by the BVP;
+turn takes a range of values, and a few corners combine the hardest ones. Every cell is
+solved by the discrete rod (the relaxation, the default method, with its stability check) and by the BVP;
 the table gives convergence, residual, iterations, time, stability and the relative difference
 from the BVP where both converged. Writes ``docs/stability.md``.
 """
@@ -14,10 +14,11 @@ import time
 
 from _docs import machine, write_doc
 
-from dersim.bvp import solve_bvp
 from dersim.loads import AeroLaw, LoadAero, LoadBody
-from dersim.params import RodParams, Scene
-from dersim.solve import solve
+from dersim.params import RodParams
+from dersim.scene import Scene
+from dersim.solvers import solve
+from dersim.solvers.bvp import solve_bvp
 
 BASE = dict(cauchy=30.0, twist=360.0, lam=0.0022, eta=0.675, W=-1.93, n=100)
 AXES = {
@@ -47,13 +48,17 @@ def make_scene(p) -> Scene:
 
 def cell(p) -> str:
     scene = make_scene(p)
+    label = ", ".join(f"{k}={v:g}" for k, v in p.items() if BASE[k] != v) or "base"
     t0 = time.perf_counter()
-    r = solve(scene, int(p["n"]), method="newton", tol=1e-8)
+    try:
+        r = solve(scene, int(p["n"]), tol=1e-8)
+    except ValueError as exc:  # refused before solving: the rod cannot resolve the scene
+        return f"| {label} | refused: {exc} | | | | | | | | | | |"
     t_rod = time.perf_counter() - t0
     t0 = time.perf_counter()
     ref = solve_bvp(scene, tol=1e-8)
     t_bvp = time.perf_counter() - t0
-    stable = r.extra.get("stable")
+    stable = r.stable
     if r.converged and ref.converged:
         dm = abs(r.root_bending_moment - ref.root_bending_moment) / max(abs(ref.root_bending_moment), 1e-12)
         dd = abs(r.drag - ref.drag) / abs(ref.drag) if ref.drag else 0.0
@@ -62,7 +67,6 @@ def cell(p) -> str:
             diff += " (other branch?)" if "unstable" in r.reason else ""
     else:
         diff = "-"
-    label = ", ".join(f"{k}={v:g}" for k, v in p.items() if BASE[k] != v) or "base"
     reason = r.reason.replace("|", "/")
     bvp_state = "yes" if ref.converged else "no: " + ref.reason.replace("|", "/")[:60]
     return (f"| {label} | {'yes' if r.converged else 'NO'} | {r.residual:.1e} | {r.iterations} | {t_rod:.2f} | "
@@ -86,8 +90,8 @@ def main():
         "",
         f"Written by `benchmarks/extremes.py` on {machine()}. Base cell: upright ribbon, lambda = 0.0022,",
         "eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30, N = 100; each row changes what its",
-        "label says. Discrete rod: `method=\"newton\"`, tol 1e-8 (or its round-off stop), with the",
-        "stability check (`stable`: no clearly negative eigenvalue of the discrete stiffness). BVP:",
+        "label says. Discrete rod: the relaxation (the default method), tol 1e-8 (or its float64 floor), with",
+        "its stability check (`stable`: no eigenvalue of the stiffness below -1e-6, solvers.stability). BVP:",
         "`solve_bvp`, tol 1e-8. `diff`: relative difference in Mbar / D between the two where both converged.",
         "",
         "| cell | converged | residual | iterations | rod [s] | stable | Mbar | D | BVP converged | BVP [s] | diff Mbar / D | reason |",

@@ -92,6 +92,9 @@ class RelaxOptions:
         the constant ``viscous_c`` (critical for the slowest mode at ``c = 2 sqrt(lambda_min)`` of the
         mass-scaled stiffness). Compared in docs/solvers.md.
     viscous_c : float
+    floor_stop : bool
+        Stop when the residual falls below its estimated float64 floor (a study turns it off to
+        see where the residual really stalls).
     """
 
     tol: float = 1.0e-6
@@ -109,6 +112,7 @@ class RelaxOptions:
     mass_load: float = MASS_LOAD
     damping: str = "fire"
     viscous_c: float = 0.2
+    floor_stop: bool = True
 
     def __post_init__(self):
         if self.damping not in DAMPING:
@@ -140,6 +144,7 @@ class FireParams:
     mass_load: wp.float64
     damping: int
     viscous_c: wp.float64
+    floor_stop: int
 
 
 @wp.struct
@@ -284,7 +289,7 @@ def _damped_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams):
     dt = fp.dt_max
     keep = wp.float64(1.0)
     if fp.damping == 2:
-        keep = wp.float64(1.0) - fp.viscous_c * dt
+        keep = wp.exp(-fp.viscous_c * dt)  # the exact decay of v' = -c v over the step
     energy = wp.float64(0.0)
     for i in range(n):
         k = b * n + i
@@ -334,7 +339,10 @@ def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol
         target = tol
         if stage < stages:
             target = stage_tol
-        if res < wp.max(target, st.floor[b]):
+        floor = wp.float64(0.0)
+        if fp.floor_stop != 0:
+            floor = st.floor[b]
+        if res < wp.max(target, floor):
             if stage < stages:
                 stage = stage + 1
                 lf = wp.float64(stage) / wp.float64(stages)
@@ -394,6 +402,7 @@ def _fire_params(opts: RelaxOptions) -> FireParams:
     fp.mass_load = opts.mass_load
     fp.damping = DAMPING[opts.damping]
     fp.viscous_c = opts.viscous_c
+    fp.floor_stop = int(bool(opts.floor_stop))
     return fp
 
 
