@@ -1,6 +1,6 @@
 """The paper's study cases (Table 2) and wind-tunnel specimens (Table 1), and SI to dimensionless.
 
-``W`` and ``C_Y`` follow docs/physics.md, "Dimensionless groups": ``W = m g L^2/(EI)_y`` with its
+``W`` and ``C_Y`` follow docs/physics.md, "Dimensionless groups and outputs": ``W = m g L^2/(EI)_y`` with its
 sign giving the direction along ``e_Z`` (``W < 0`` upright under gravity, ``W > 0`` buoyant or
 hanging) and ``C_Y = rho U^2 L^3 d / (2 (EI)_y)``.
 """
@@ -31,7 +31,7 @@ def dimensionless(
     fluid_density: float = RHO_AIR,
     g: float = G,
 ) -> dict:
-    """Map SI specimen data to the dimensionless groups of ``physics.md`` section 5.
+    """Map SI specimen data to the dimensionless groups of docs/physics.md, "Dimensionless groups and outputs".
 
     Parameters
     ----------
@@ -71,7 +71,7 @@ def dimensionless(
 class Case:
     """A named case: the rod, its signed weight ``W`` along ``e_Z`` and its Cauchy number.
 
-    ``W < 0`` is upright under its own weight, ``W > 0`` buoyant or hanging (``physics.md`` s. 4).
+    ``W < 0`` is upright under its own weight, ``W > 0`` buoyant or hanging (docs/physics.md, "Loads").
     SI data are kept for reference (``length`` [m], ``width`` [m], ``ei_y`` [N m^2], ``mass`` [kg]).
     """
 

@@ -4,7 +4,7 @@ These are thin functions over the result's numpy arrays. The core package never 
 module, and pyvista/meshio are imported inside the functions that need them, so
 ``import dersim`` stays free of the visualisation stack.
 
-Fields live at different arclengths in a result (``physics.md`` section 7 and
+Fields live at different arclengths in a result (docs/physics.md, "The discrete rod" and
 :mod:`dersim.results`): positions at ``s_nodes``, frames and ``psi`` at ``s_frames``, curvatures
 at ``s``. Everything written here is brought to the nodes, the points of the polyline.
 """

@@ -1,7 +1,7 @@
 """The rod's parameters: its section and its stiffness ratios, twist and natural curvature.
 
 Everything is dimensionless with the rod length ``L = 1`` and the easy bending rigidity
-``(EI)_y = 1`` (docs/physics.md, "Dimensionless groups"). Parameters are frozen dataclasses
+``(EI)_y = 1`` (docs/physics.md, "Dimensionless groups and outputs"). Parameters are frozen dataclasses
 validated at construction, so a bad value fails where it is written, with its name and range.
 """
 

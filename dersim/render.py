@@ -5,7 +5,7 @@ strip or a tube coloured by the total curvature ``k_t``, with the curvature node
 the flow direction marked. The core package never imports this module; pyvista is imported inside
 :func:`render_result` so that importing :mod:`dersim.render` costs nothing.
 
-Conventions (``physics.md`` section 2): flow along ``+X``, clamp at the origin, rod upright along
+Conventions (docs/physics.md, "Frames"): flow along ``+X``, clamp at the origin, rod upright along
 ``+Z`` at rest, ``e_y`` along the ribbon's width.
 """
 

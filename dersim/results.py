@@ -79,7 +79,7 @@ class Stage:
 
 
 def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE_PROMINENCE) -> np.ndarray:
-    """Arclengths of the curvature nodes: local maxima of ``k_t(s)`` (docs/physics.md, "Outputs").
+    """Arclengths of the curvature nodes: local maxima of ``k_t(s)`` (docs/physics.md, "Dimensionless groups and outputs").
 
     An end counts when ``k_t`` falls away from it (the root often; the tip only when a terminal
     moment holds curvature there). A maximum counts only if its prominence exceeds

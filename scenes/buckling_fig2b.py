@@ -2,11 +2,11 @@
 
 The relative critical length ``L_r = L_cr / L_cr,0 = (W_cr / W_cr,0)^(1/3)`` against the intrinsic
 twist tau0 in [0, 720] deg for several bending rigidity ratios lambda = (EI)_y/(EI)_x, eta = 1
-(``physics.md`` section 5; the paper's Section 3.2). ``W_cr`` is where the lowest eigenvalue of
-the discrete rod's stiffness at its straight, weight-compressed state changes sign
-(``dersim.buckling.critical_weight``); ``W_cr,0`` is the same discrete rod without twist (Greenhill,
-7.837, in the continuum). Each point is compared with the continuum eigenproblem
-(``dersim.bvp.critical_weight_bvp``). Then the post-buckling branch of the paper's flexible ribbon
+(docs/physics.md, "Dimensionless groups and outputs"; the paper's Section 3.2). ``W_cr`` is the
+first weight at which the discrete rod's stiffness at its straight state, ``D - |W| A``, becomes
+singular: one generalized eigenproblem (``dersim.buckling.critical_weight``); ``W_cr,0`` is the same
+discrete rod without twist (Greenhill, 7.837, in the continuum). Each point is compared with the
+continuum eigenproblem (``dersim.solvers.bvp.critical_weight_bvp``). Then the post-buckling branch of the paper's flexible ribbon
 (lambda = 0.0022, eta = 0.675, tau0 = 360 deg) and of an untwisted rod: the tip's lateral
 deflection against |W| / |W_cr| (a supercritical pitchfork, deflection ~ sqrt(|W|/|W_cr| - 1)),
 and a picture of the buckled ribbon.
@@ -16,10 +16,10 @@ change it.
 Run:   python scenes/buckling_fig2b.py [--quick] [--out DIR] [--n N] [--convergence] [--no-plot]
                                       [--no-render]
        Default DIR = renders/buckling (pictures), data in DIR/data.
-Time:  about 4 s with --quick (N = 40, lambda = 0.0022, 0.16, 1, tau0 every 180 deg, one BVP
-       point), about 17 s in full (N = 100, six lambdas, tau0 every 45 deg: 102 critical weights
-       in 9 s, the BVP every 90 deg: 54 points in 0.3 s; 28 post-buckled equilibria in 3 s), about
-       19 s with --convergence; on a 2-core CPU.
+Time:  about 3 s with --quick (N = 40, lambda = 0.0022, 0.16, 1, tau0 every 180 deg, one BVP
+       point), about 6 s in full (N = 100, six lambdas, tau0 every 45 deg: 102 critical weights
+       in 2 s, the BVP every 90 deg: 54 points in 0.3 s; 28 post-buckled equilibria in 1 s), about
+       9 s with --convergence; on a 2-core CPU.
 Writes DIR/data/buckling_fig2b.csv (lambda, tau0, W_cr, W_cr0, L_r, BVP values and differences),
 DIR/data/buckling_eta.csv, DIR/data/buckling_tip.csv (tip deflection against W), with
 --convergence DIR/data/buckling_convergence.csv, and DIR/buckling_fig2b.png, DIR/buckling_tip.png
@@ -51,7 +51,7 @@ RIBBON = dict(lam=0.0022, eta=0.675, twist_deg=360.0)  # the paper's flexible ri
 RATIOS_FULL = (0.9, 0.95, 0.98, 0.99, 1.002, 1.005, 1.01, 1.02, 1.04, 1.07, 1.1, 1.2, 1.3, 1.4)
 RATIOS_QUICK = (0.95, 1.01, 1.04, 1.1, 1.3)
 RENDER_RATIO = 1.3
-CONVERGENCE_NS = (12, 25, 50, 100, 200)
+CONVERGENCE_NS = (16, 32, 64, 128, 256)
 CONVERGENCE_RODS = (dict(lam=0.16, twist_deg=0.0), dict(lam=0.0022, twist_deg=360.0),
                     dict(lam=0.0022, twist_deg=720.0), dict(lam=0.16, twist_deg=360.0))
 
@@ -257,8 +257,8 @@ def main(argv=None):
 
     # ---- the check -------------------------------------------------------------------------
     check(all(r.converged for r in table.values()), f"all {len(table)} critical weights converged")
-    # Second order: the 0.2 % demanded at N = 100 scales like 1/N^2 (largest coefficient measured,
-    # about 3.2 for lambda = 1, where the stretching penalty's compression dominates).
+    # Second order: the 0.2 % demanded at N = 100 scales like 1/N^2 (the error coefficient e N^2 is
+    # -0.52 untwisted, for every lambda: docs/buckling.md).
     g = [table[lam, 0.0].W_cr for lam in lams]
     g_tol = 2e-3 * max(1.0, (100.0 / n) ** 2)
     check(max(abs(w - GREENHILL) / GREENHILL for w in g) < g_tol,

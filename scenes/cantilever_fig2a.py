@@ -10,7 +10,7 @@ less and less so as tau0 grows.
 
 Run:   python scenes/cantilever_fig2a.py [--quick] [--out DIR] [--n N]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  3.0 s with --quick (N = 24, psi0 = 0, 45, 90), 5.5 s in full (N = 64, psi0 every 10 deg),
+Time:  1.2 s with --quick (N = 24, psi0 = 0, 45, 90), 1.5 s in full (N = 64, psi0 every 10 deg),
        measured on a 2-core CPU.
 Writes DATA/cantilever_fig2a.csv (specimen, tau0, psi0, deflection in L and in cm, tip), DATA/
 cantilever_fig2a.json (spread per specimen) and, with matplotlib, DIR/fig2a_cantilever.png.

@@ -8,7 +8,7 @@ tau0 grows ("chirality discretizes the deformation"); the upright ribbon has 2 n
 
 Run:   python scenes/curvature_maps.py [--quick] [--out DIR] [--n N]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  3.5 s with --quick (N = 32, tau0 = 0, 360, 720), 9 s in full (N = 64, tau0 every 30 deg:
+Time:  1.3 s with --quick (N = 32, tau0 = 0, 360, 720), 1.5 s in full (N = 64, tau0 every 30 deg:
        50 equilibria), measured on a 2-core CPU.
 Writes in DATA: curvature_maps.csv (map, tau0, s, k_t), curvature_nodes.csv (map, tau0,
 node count, node arclengths), curvature_maps.json; with matplotlib DIR/fig4ef_curvature_maps.png.
@@ -48,8 +48,7 @@ def main(argv=None):
     args = parse_args(__doc__, argv)
     check = Checks("curvature maps (Fig. 4e/f)")
     out, data = out_dirs(args)
-    # N = 64 rather than 100: at N = 100 the float64 floor of the thin ribbon's force sums is
-    # above tol = 1e-6, and one point (moment, 570 deg) then falls back to 1e6 FIRE steps.
+    # N = 64 resolves the maps' nodes to 1/64 of the length; the check's tolerances are 0.05-0.08.
     n = edges(args, full=64, quick=32)
     taus = [0.0, 360.0, 720.0] if args.quick else [float(t) for t in range(0, 721, 30)]
 

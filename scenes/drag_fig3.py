@@ -5,15 +5,14 @@ rods C1..C6 (lambda = 0.145, eta = 1.25, W = 4.59, circular law C_D = 0.95);
 (b, d) chiral ribbons at C_Y = 20 (U = 15 m/s) with the properties of S1..S5 (lambda = 0.0022,
 eta = 0.675, W = 2.04, ribbon law).
 The specimens hang in the tunnel from the balance, so the weight pulls along the rod (W > 0 along
-e_Z, ``physics.md`` section 4; ``--weightless`` drops it). Flow along +X.
+e_Z, docs/physics.md, "Loads"; ``--weightless`` drops it). Flow along +X.
 (a, b) rose plots of D(psi0) for a few tau0; (c, d) the extremes over psi0 in [0, 360) of the
 relative drag D_r = D / D(tau0 = 0, psi0 = 0) against tau0 in [0, 720], with the rigid straight
 rod's drag C_Y int C_D(psi0 + tau0 s) ds (over the same D0) for reference.
 The paper: drag depends strongly on psi0 untwisted (rod: largest at 90, smallest at 0; ribbon:
 largest near 45, smallest at 90) and the rose becomes a circle as tau0 grows.
 
-Every point starts from the straight rod. Several equilibria can coexist (``physics.md`` section
-8), so states are pushed sideways and relaxed by damped dynamics, and replaced by the state they
+Every point starts from the straight rod. Several equilibria can coexist (docs/physics.md, "More than one equilibrium"), so states are pushed sideways and relaxed by damped dynamics, and replaced by the state they
 settle on if they leave: the untwisted rods clamped with a principal axis along the flow
 (psi0 = 0, 90, 180, 270), which a solve from the straight rod never pushes out of their plane, and
 (full run) the largest and smallest drag of each psi0 sweep, until the extremes hold. psi0 and psi0 + 180 are the same problem (the section laws and the rigidities are
@@ -21,7 +20,7 @@ symmetric under e_x, e_y -> -e_x, -e_y): the full run solves both and reports th
 
 Run:   python scenes/drag_fig3.py [--quick] [--out DIR] [--n N] [--weightless]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  4.7 s with --quick (N = 24, tau0 = 0, 360, 720, psi0 = 0, 45, 90, 135); 3.7 min in full
+Time:  1.6 s with --quick (N = 24, tau0 = 0, 360, 720, psi0 = 0, 45, 90, 135); 3.9 s in full
        (N = 50, tau0 every 30 deg, psi0 every 15 deg: 1200 equilibria), measured on a 2-core CPU.
 Writes in DATA: fig3_drag.csv (every point), fig3_drag_extremes.csv (per family and tau0),
 fig3_drag.json; with matplotlib DIR/fig3_drag.png.

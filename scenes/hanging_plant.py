@@ -2,7 +2,7 @@
 
 The specimens of Table 1 hang from the force balance at the top of the test section: clamped at
 the origin, rest tangent e_Z, their weight W e_Z with W > 0 pulling along the rod away from the
-clamp (``physics.md`` section 4: in dersim's convention a hanging plant points "down" along +Z).
+clamp (docs/physics.md, "Loads": in dersim's convention a hanging plant points "down" along +Z).
 The flow is along +X. Two specimens, each with the Cauchy number the paper uses for its kind:
 
 * S5, the 360 deg chiral ABS ribbon (W = 2.04 from its 13 g), loaded up to C_Y = 20;
@@ -14,7 +14,7 @@ compared with the same specimen without weight.
 
 Run:   python scenes/hanging_plant.py [--quick] [--out DIR] [--n N]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  4.9 s with --quick (N = 32, 3 load steps), 6.4 s in full (N = 64, 9 steps), measured on
+Time:  1.9 s with --quick (N = 32, 3 load steps), 2.4 s in full (N = 64, 9 steps), measured on
        a 2-core CPU.
 Writes DIR/hanging_<S5|C5>.png (drawn with the weight pointing down the picture), and in DATA:
 hanging_plant.csv (D, rigid drag, tip along the load path), hanging_plant.json,

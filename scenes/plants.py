@@ -11,7 +11,7 @@ All clamped upright at the origin with the flow along +X; psi0 = 0 unless stated
 
 Run:   python scenes/plants.py [--quick] [--out DIR] [--n N]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  5.2 s with --quick (N = 32), 5.4 s in full (N = 100), measured on a 2-core CPU.
+Time:  2.3 s with --quick (N = 32), 2.4 s in full (N = 100), measured on a 2-core CPU.
 Writes DIR/plant_<name>.png, and in DATA: plants.csv (Mbar, D, rigid drag, tip, nodes, tip
 incidence), plants.json, plant_<name>.vtu.
 Check: everything converged; each plant reconfigures (D below the rigid, undeformed drag); the

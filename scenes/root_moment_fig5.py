@@ -10,10 +10,9 @@ How each point is solved (``--start``):
   cold (default)  every (tau0, psi0) from the unloaded straight rod, in batches: the closest
                   analogue of the paper's path (continuation in C_Y from 0 at fixed psi0);
   warm            along each psi0 sweep, each point from its neighbour's equilibrium.
-Measured here, warm is no faster on the thin ribbons (Newton often fails from the neighbour and
-falls back to ~1e5 FIRE steps) and follows branches past their folds (the cattail leaf at
-tau0 = 0 loses its psi0 <-> 180 - psi0 symmetry), so it is an option, not the default.
-Several equilibria coexist (``physics.md`` section 8), so Mbar_max is taken over states that
+Warm starts follow branches past their folds (the cattail leaf at tau0 = 0 loses its
+psi0 <-> 180 - psi0 symmetry), so they are an option, not the default.
+Several equilibria coexist (docs/physics.md, "More than one equilibrium"), so Mbar_max is taken over states that
 hold: the untwisted rods clamped with a principal axis along the flow (tau0 = 0, psi0 = 0, 90,
 180), which a solve from the straight rod never pushes out of their plane, and (full run) the
 largest point of each psi0 sweep are pushed sideways and relaxed by damped dynamics; a state that
@@ -24,9 +23,9 @@ rods (``--no-refine`` leaves them out).
 
 Run:   python scenes/root_moment_fig5.py [--quick] [--out DIR] [--n N] [--start cold|warm]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  5.1 s with --quick (N = 24, tau0 in {0, 150, 360}, psi0 in {0, 45, 90, 135}, only the
+Time:  1.5 s with --quick (N = 24, tau0 in {0, 150, 360}, psi0 in {0, 45, 90, 135}, only the
        mirror-symmetric points probed); in full (N = 50, tau0 every 30 deg, psi0 every 15 deg:
-       1625 equilibria, 500 refinements, ~140 probes) about 5 min cold, measured on a 2-core CPU.
+       1625 equilibria, 500 refinements, ~140 probes) 5.9 s cold, measured on a 2-core CPU.
 Writes in DATA: fig5_root_moment.csv (every point, with its probe status), fig5_mbar_max.csv
 (Mbar_max and its psi0 per case and tau0), fig5_root_moment.json; with matplotlib DIR/fig5_root_moment.png.
 Check (full): all points converged; twist raises each ribbon-like case's Mbar_max above its

@@ -7,7 +7,7 @@ regions of concentrated curvature ("nodes") and bends less.
 
 Run:   python scenes/terminal_moment.py [--quick] [--out DIR] [--n N]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  4.2 s with --quick (N = 32), 4.2 s in full (N = 100), measured on a 2-core CPU.
+Time:  1.9 s with --quick (N = 32), 2.0 s in full (N = 100), measured on a 2-core CPU.
 Writes DIR/fig4a_terminal_moment_tau0.png, DIR/fig4b_terminal_moment_tau360.png, and in DATA:
 terminal_moment.json, terminal_moment_kt.csv (k_t(s)), terminal_moment_tau*.vtu.
 Check: tau0 = 0 is a uniform arc (|k_t - 1.2| < 1e-3 everywhere, no nodes); tau0 = 360 has

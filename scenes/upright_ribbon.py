@@ -7,7 +7,7 @@ The paper: the untwisted ribbon bends smoothly; the chiral one has two curvature
 
 Run:   python scenes/upright_ribbon.py [--quick] [--out DIR] [--n N]
        Pictures go to DIR and data to DATA: DIR/data with --out DIR, else renders/ and out/scenes/.
-Time:  4.2 s with --quick (N = 32), 4.4 s in full (N = 100), measured on a 2-core CPU.
+Time:  3.3 s with --quick (N = 32), 2.3 s in full (N = 100), measured on a 2-core CPU.
 Writes DIR/fig4c_upright_ribbon_tau0.png, DIR/fig4d_upright_ribbon_tau360.png, and in DATA:
 upright_ribbon.json (Mbar, D, tip, nodes), upright_ribbon_kt.csv (k_t(s)), upright_ribbon_tau*.vtu.
 Check: 360 deg has 2 nodes near s = 0 and 0.4, 0 deg only the root one; the chiral tip is less

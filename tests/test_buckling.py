@@ -62,9 +62,9 @@ def test_greenhill_constant():
 def test_untwisted_rod_buckles_at_greenhill():
     """tau0 = 0: |W_cr| = 7.837 within 0.2 % at n = 100.
 
-    The discrete rod is second order in h = 1/N (clamp as a ghost edge at s = 0, Voronoi-weighted
-    nodal loads), so the error is C/N^2 with C of order 1 (about 0.08 for lambda = 0.16): ~1e-5
-    at N = 100, far inside the 0.2 % demanded.
+    The discrete rod is second order in h = 1/N (clamp as a ghost edge at s = 0, edge loads at the
+    edges' midpoints), so the error is C/N^2 with C of order 1 (-0.52 measured): ~5e-5 at N = 100,
+    far inside the 0.2 % demanded.
     """
     r = critical_weight(RodParams(lam=0.16), 100)
     assert r.converged, r.reason

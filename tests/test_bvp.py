@@ -1,5 +1,5 @@
 """The continuum reference (``dersim.bvp``): closed forms, independent references, identities,
-failure reporting and the self-weight buckling load. ``physics.md`` sections 3-5 and 9."""
+failure reporting and the self-weight buckling load. docs/physics.md ("Equilibrium" to "Verification anchors")."""
 
 import dataclasses
 import math
@@ -117,7 +117,7 @@ def test_tip_force_elastica_matches_planar_shooting_and_bisshopp_drucker():
 
 def test_unloaded_rod_is_straight_and_twisted():
     # No load: n = m = 0 and the frame turns at tau0 about e_Z, so psi(s) = psi0 + tau0 s
-    # (physics.md s. 2), exactly; the guess is already the solution.
+    # (docs/physics.md, "Frames"), exactly; the guess is already the solution.
     scene = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), 30.0, ())
     res = solve_bvp(scene)
     assert res.converged, res.reason
@@ -140,7 +140,7 @@ def test_natural_curvature_is_the_rest_shape():
 
 
 # --------------------------------------------------------------------------------------------
-# The upright ribbon: identities of physics.md s. 3, frames, curvature nodes
+# The upright ribbon: identities of docs/physics.md, "Equilibrium", frames, curvature nodes
 # --------------------------------------------------------------------------------------------
 
 def test_upright_ribbon_root_reactions_satisfy_the_integral_identities(ribbon360):
@@ -151,7 +151,7 @@ def test_upright_ribbon_root_reactions_satisfy_the_integral_identities(ribbon360
     # n(0) = n(1) + int f ds with n(1) = 0. Quadrature error ~1e-13, collocation ~1e-12.
     root_force = integrate(res, scene, lambda y, f, fa: f)
     np.testing.assert_allclose(res.root_force, root_force, atol=1e-9 * np.abs(root_force).max())
-    # m(0) = m(1) + r(1) x n(1) + int r x f ds, here just int r x f ds (physics.md s. 3).
+    # m(0) = m(1) + r(1) x n(1) + int r x f ds, here just int r x f ds (docs/physics.md, "Equilibrium").
     root_moment = integrate(res, scene, lambda y, f, fa: np.cross(y[0:3].T, f))
     np.testing.assert_allclose(res.root_moment, root_moment, atol=1e-6)
     assert np.abs(res.root_moment - root_moment).max() < 1e-9  # what it actually reaches

@@ -66,7 +66,7 @@ def test_bad_input_is_one_line_and_exit_2(args, word):
 
 
 def test_buckling_command():
-    # Greenhill: the untwisted upright rod buckles at |W| = 7.837 (docs/physics.md, "Verification").
+    # Greenhill: the untwisted upright rod buckles at |W| = 7.837 (docs/physics.md, "Verification anchors").
     out = run("buckling", "--lam", "0.16", "--eta", "1.25", "--twist-deg", "0", "--n", "60", "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)
@@ -113,3 +113,14 @@ def test_text_output_names_the_scene_and_stability():
     out = run("solve", "--n", "24")
     assert out.returncode == 0, out.stderr
     assert "scene: ribbon, lambda = 0.0022" in out.stdout and "stable" in out.stdout and "stages:" in out.stdout
+
+
+@pytest.mark.parametrize("method", ["dr", "newton", "bvp"])
+def test_accuracy_works_with_every_method(method):
+    # The knob on the default scene: every method reaches its estimate, and agrees with the others
+    # within the accuracy asked (the discrete rod's true error is 4.0e-5 here: docs/benchmarks.md).
+    out = run("solve", "--accuracy", "1e-4", "--method", method, "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["converged"] is True and data["error_estimate"] <= 5e-5
+    assert data["root_bending_moment"] == pytest.approx(5.78007, rel=1e-4)  # the BVP's, tol 1e-9

@@ -1,4 +1,4 @@
-"""The discrete rod against exact and planar-elastica solutions (docs/physics.md, "Verification").
+"""The discrete rod against exact and planar-elastica solutions (docs/physics.md, "Verification anchors").
 
 Each test states its reference in a comment. Tolerances come from the discretisation: the rod is
 second order in h = 1/N (docs/convergence.md), with an error constant measured below 0.3, so at

@@ -13,7 +13,7 @@ from dersim.solvers.bvp import critical_weight_bvp
 __all__ = ["convergence_study"]
 
 
-def convergence_study(rod: RodParams, ns=(12, 25, 50, 100, 200), *, psi0_deg: float = 0.0, device=None) -> dict:
+def convergence_study(rod: RodParams, ns=(16, 32, 64, 128, 256), *, psi0_deg: float = 0.0, device=None) -> dict:
     """``|W_cr|`` of the discrete rod for each ``n`` against ``critical_weight_bvp``.
 
     Returns a dict: ``W_bvp``, ``bvp_time_s`` and ``rows`` of ``n, W_cr, rel_error, order, L_r,

@@ -1,6 +1,6 @@
 """The continuum reference: the Kirchhoff rod as a two-point boundary-value problem.
 
-The equilibrium of ``physics.md`` section 3 is solved in its vector form with
+The equilibrium of docs/physics.md, "Equilibrium" is solved in its vector form with
 ``scipy.integrate.solve_bvp`` (4th-order Lobatto IIIA collocation with residual control and
 mesh refinement). Everything is dimensionless with ``L = 1`` and ``(EI)_y = 1``, so
 ``(EI)_x = 1/lambda``, ``GJ = 1/eta`` and ``tau0`` is the twist rate in radians per unit length.
@@ -106,7 +106,7 @@ class _RodBVP:
     def __init__(self, scene: Scene, factor: float = 1.0):
         rod = scene.rod
         self.lam = rod.lam  # 1/(EI)_x
-        self.cy = 1.0 / rod.ei_y  # 1/(EI)_y = 1, kept so the formulas read like physics.md
+        self.cy = 1.0 / rod.ei_y  # 1/(EI)_y = 1, kept so the formulas read like docs/physics.md
         self.eta = rod.eta  # 1/GJ
         self.tau0 = rod.tau0
         self.kx0 = rod.kx0
@@ -406,7 +406,7 @@ def solve_bvp(
     continuation: int | None = None,
     initial: Result | None = None,
 ) -> Result:
-    """Static equilibrium of the Kirchhoff rod of ``scene`` by collocation (``physics.md`` s. 3).
+    """Static equilibrium of the Kirchhoff rod of ``scene`` by collocation (docs/physics.md, "Equilibrium").
 
     Parameters
     ----------
