@@ -318,18 +318,12 @@ def cmd_sweep(args) -> int:
     if not 0.0 < args.tol < 1.0:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
     total = len(twists) * len(psi0s) * len(cauchys)
-    executor = None
-    if args.workers > 1:
-        from concurrent.futures import ProcessPoolExecutor
-
-        executor = ProcessPoolExecutor(args.workers)
     with tqdm(total=total, desc=f"sweep {case.name}", unit="eq", disable=None) as bar:
         n = 48 if args.n is None and args.accuracy is None else args.n
         counts = run_sweep(case, twists, psi0s, cauchys, n=n, accuracy=args.accuracy, method=args.method,
-                           tol=args.tol, out=args.out, chunk_twists=args.chunk_twists, executor=executor,
-                           device=args.device, progress=bar.update)
-    if executor is not None:
-        executor.shutdown()
+                           tol=args.tol, out=args.out, chunk_twists=args.chunk_twists,
+                           workers=args.workers if args.workers > 1 else None, device=args.device,
+                           progress=bar.update)
     at = f" at N = {counts['n']}" if args.accuracy is not None and counts["written"] else ""
     print(f"{counts['written']} rows written{at}, {counts['skipped']} already in {args.out}, of {counts['points']}")
     return 0
@@ -340,9 +334,12 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep}[args.command](args)
-    except ValueError as exc:
+    except ValueError as exc:  # bad input
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 2
+    except (OSError, RuntimeError) as exc:  # a run that could not finish (a full disk, dying workers)
+        print(f"dersim: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

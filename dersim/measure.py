@@ -14,8 +14,9 @@ from dersim.loads import LoadAero
 from dersim.results import Result, Status, bending_moment, curvature_nodes
 from dersim.rod.forces import Evaluator
 from dersim.rod.kinematics import geometry
-from dersim.rod.model import RodModel, edge_arclength, vertex_arclength
+from dersim.rod.model import RodModel, edge_arclength, vertex_arclength, vertex_lengths
 from dersim.rod.state import RodState
+from dersim.rod.resolution import turn_note
 
 __all__ = ["measure"]
 
@@ -34,6 +35,7 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     residual = res if residual is None else np.asarray(residual)
     floor = fl if floor is None else np.asarray(floor)
     s_v = vertex_arclength(n)
+    l = vertex_lengths(n)
     out = []
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
     for b, scene in enumerate(model.scenes):
@@ -45,7 +47,10 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
         if aero is not None and aero.cauchy > 0.0:
             drag = float(np.sum(aero.per_length(t, d1, d2)[:, 0]) / n) * float(per(load_factor, b))
         lengths = np.linalg.norm(np.diff(x[b], axis=0), axis=1)
+        half = 0.5 * l * kappa_t
+        turn = float(np.degrees(np.max(2.0 * np.arctan(half))))
         st = per(status, b)
+        note = turn_note(turn, float(np.max(kappa_t * (1.0 + half**2))))
         out.append(Result(
             method=method, status=st if isinstance(st, Status) else Status(st), reason=per(reason, b),
             iterations=int(per(iterations, b)), residual=float(residual[b]), floor=float(floor[b]), tol=float(tol),
@@ -55,6 +60,6 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
             psi=np.arctan2(-d2[:, 0], d1[:, 0]), root_force=root_force[b], root_moment=root_moment[b],
             root_bending_moment=bending_moment(root_moment[b], scene.clamp_frame()), drag=drag, tip=x[b, -1].copy(),
             curvature_nodes=curvature_nodes(s_v, kappa_t), max_strain=float(np.max(np.abs(lengths * n - 1.0))),
-            scene=scene, state=RodState(q[b].copy()),
+            max_turn_deg=turn, scene=scene, state=RodState(q[b].copy()), notes=[note] if note else [],
         ))
     return out

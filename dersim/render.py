@@ -190,79 +190,27 @@ def render_result(
     if len(window_size) != 2 or min(window_size) < 1:
         raise ValueError(f"window_size must be two positive integers, got {window_size!r}")
     path = Path(path)
-
     pos = _positions(result)
     if pos.shape[0] < 2:
         raise ValueError("a result needs at least two centreline points to be drawn")
     fields = node_fields(result)
-    k_t = fields["k_t"]
-    lo, hi = _clim(k_t, clim)
-    s_nodes = fields["s"]
-
-    if section is Section.RIBBON:
-        frames = np.stack([fields["e_x"], fields["e_y"], fields["e_z"]], axis=1)
-        body = ribbon_surface(pos, frames, width, thickness)
-        body.point_data["k_t"] = np.repeat(k_t, 4)
-        size = width
-    else:
-        line = pv.PolyData(pos, lines=np.concatenate([[len(pos)], np.arange(len(pos))]))
-        line.point_data["k_t"] = k_t
-        body = line.tube(radius=radius, n_sides=32, capping=True)
-        size = 2.0 * radius
+    body, size = _body(pv, section, pos, fields, width, thickness, radius)
 
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
     try:
         plotter.set_background(BACKGROUND)
-        plotter.add_mesh(
-            body,
-            scalars="k_t",
-            cmap=CMAP,
-            clim=(lo, hi),
-            smooth_shading=True,
-            # Split at the ribbon's 90-degree edges so its faces stay flat-lit.
-            split_sharp_edges=section is Section.RIBBON,
-            scalar_bar_args={
-                "title": "k_t",
-                "color": "black",
-                "vertical": True,
-                "position_x": 0.88,
-                "position_y": 0.15,
-                "height": 0.7,
-                "width": 0.06,
-                "fmt": "%.3g",
-            },
-        )
+        plotter.add_mesh(body, scalars="k_t", cmap=CMAP, clim=_clim(fields["k_t"], clim), smooth_shading=True,
+                         # Split at the ribbon's 90-degree edges so its faces stay flat-lit.
+                         split_sharp_edges=section is Section.RIBBON, scalar_bar_args=SCALAR_BAR)
         # VTK puts a vertical bar's title right on its top label; lift it clear.
         plotter.scalar_bar.SetVerticalTitleSeparation(12)
-
-        # The clamp: a plate under the root, a little wider than the section.
-        c = max(2.0 * size, 0.06)
-        plotter.add_mesh(
-            pv.Box(bounds=(-c, c, -c, c, -0.25 * c, 0.0)), color="dimgray", smooth_shading=False
-        )
-
-        nodes = np.asarray(result.curvature_nodes, dtype=float).reshape(-1)
-        nodes = nodes[np.isfinite(nodes)]
-        if show_nodes and nodes.size:
-            at = np.column_stack([np.interp(nodes, s_nodes, pos[:, k]) for k in range(3)])
-            r_node = max(0.7 * size, 0.015)
-            ball = pv.Sphere(radius=r_node)
-            spheres = pv.PolyData(at).glyph(geom=ball, scale=False, orient=False)
-            plotter.add_mesh(spheres, color=NODE_COLOR, smooth_shading=True)
-
+        _add_clamp(pv, plotter, size)
+        if show_nodes:
+            _add_nodes(pv, plotter, result.curvature_nodes, fields["s"], pos, size)
         if show_flow:
-            # Upstream of the clamp and low, pointing downstream, so it never hides the rod.
-            start = np.array([-0.45, 0.0, 0.08])
-            arrow = pv.Arrow(start=start, direction=(1.0, 0.0, 0.0), scale=0.3)
-            plotter.add_mesh(arrow, color="steelblue")
-            plotter.add_point_labels(
-                [start + np.array([0.12, 0.0, 0.06])], ["U"], font_size=20, text_color="black",
-                show_points=False, shape=None, always_visible=True,
-            )
-
+            _add_flow(pv, plotter)
         if title:
             plotter.add_text(str(title), position="upper_left", font_size=12, color="black")
-
         if camera is None:
             plotter.camera_position = default_camera(plotter.bounds)
             # default_camera's distance assumes this view angle; pin it rather than trust a default.
@@ -274,3 +222,46 @@ def render_result(
     finally:
         plotter.close()
     return path
+
+
+SCALAR_BAR = {"title": "k_t", "color": "black", "vertical": True, "position_x": 0.88, "position_y": 0.15,
+              "height": 0.7, "width": 0.06, "fmt": "%.3g"}
+
+
+def _body(pv, section, pos, fields, width, thickness, radius):
+    """The rod's surface coloured by ``k_t``, and the size of its section."""
+    k_t = fields["k_t"]
+    if section is Section.RIBBON:
+        frames = np.stack([fields["e_x"], fields["e_y"], fields["e_z"]], axis=1)
+        body = ribbon_surface(pos, frames, width, thickness)
+        body.point_data["k_t"] = np.repeat(k_t, 4)
+        return body, width
+    line = pv.PolyData(pos, lines=np.concatenate([[len(pos)], np.arange(len(pos))]))
+    line.point_data["k_t"] = k_t
+    return line.tube(radius=radius, n_sides=32, capping=True), 2.0 * radius
+
+
+def _add_clamp(pv, plotter, size):
+    """A plate under the root, a little wider than the section."""
+    c = max(2.0 * size, 0.06)
+    plotter.add_mesh(pv.Box(bounds=(-c, c, -c, c, -0.25 * c, 0.0)), color="dimgray", smooth_shading=False)
+
+
+def _add_nodes(pv, plotter, curvature_nodes, s_nodes, pos, size):
+    """Red spheres at the curvature nodes, on the centreline."""
+    nodes = np.asarray(curvature_nodes, dtype=float).reshape(-1)
+    nodes = nodes[np.isfinite(nodes)]
+    if not nodes.size:
+        return
+    at = np.column_stack([np.interp(nodes, s_nodes, pos[:, k]) for k in range(3)])
+    ball = pv.Sphere(radius=max(0.7 * size, 0.015))
+    plotter.add_mesh(pv.PolyData(at).glyph(geom=ball, scale=False, orient=False), color=NODE_COLOR,
+                     smooth_shading=True)
+
+
+def _add_flow(pv, plotter):
+    """An arrow along +X labelled U, upstream of the clamp and low, so it never hides the rod."""
+    start = np.array([-0.45, 0.0, 0.08])
+    plotter.add_mesh(pv.Arrow(start=start, direction=(1.0, 0.0, 0.0), scale=0.3), color="steelblue")
+    plotter.add_point_labels([start + np.array([0.12, 0.0, 0.06])], ["U"], font_size=20, text_color="black",
+                             show_points=False, shape=None, always_visible=True)

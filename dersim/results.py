@@ -196,6 +196,9 @@ class Result:
         Arclengths of the local maxima of ``k_t``.
     max_strain : float
         Largest axial strain of an edge (round-off: the discrete rod is inextensible; 0 for the BVP).
+    max_turn_deg : float
+        The largest turn of the discrete rod at a vertex, ``2 atan(l k_t / 2)`` in degrees: above 30 deg
+        the rod is under-resolved (``notes`` then says so, with the N that would resolve it).
     scene : Scene
         What was solved.
     state : RodState, optional
@@ -237,6 +240,7 @@ class Result:
     tip: np.ndarray
     curvature_nodes: np.ndarray
     max_strain: float
+    max_turn_deg: float = 0.0
     scene: object = None
     state: object = None
     stability: Stability | None = None
@@ -290,4 +294,5 @@ class Result:
             lines.append(f"  {word}; lowest scaled stiffness eigenvalue {st.lowest_eigenvalue:.4g} ({st.method})")
         if self.error_estimate is not None:
             lines.append(f"  estimated relative error in Mbar and D: {self.error_estimate:.1e}")
+        lines += [f"  note: {note}" for note in self.notes]
         return "\n".join(lines)

@@ -15,14 +15,20 @@ loses only the chunk in flight; running the same command again skips the rows al
 from __future__ import annotations
 
 import csv
+import functools
 import io
+import json
 import math
 import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
 
 import numpy as np
 
 from dersim.cases import Case
+from dersim.rod.resolution import check_resolution, min_edges
 from dersim.scene import Scene
 from threadpoolctl import threadpool_limits
 
@@ -192,7 +198,9 @@ def pick_resolution(case: Case, twists, psi0s, cauchys, accuracy: float, *, meth
         needed = [_probe(*a) for a in args]
     else:
         needed = list(executor.map(_probe, *zip(*args)))
-    n = nested(max(needed))
+    # The companion solves at N / 2 must resolve the grid's largest twist too.
+    resolved = COMPANION * max(min_edges(scene_for(case, SweepPoint(case.name, float(tw), 0.0, 0.0))) for tw in t)
+    n = nested(max(max(needed), resolved))
     return n + n % 2
 
 
@@ -223,6 +231,40 @@ def _read_done(path: str) -> set:
     return {row_key(row) for row in reader}
 
 
+def settings_path(out: str) -> str:
+    """Where a sweep keeps the arguments it was started with: beside its CSV."""
+    return out + ".settings.json"
+
+
+def _check_settings(out: str, settings: dict) -> None:
+    """A resume must have the arguments its file was started with: never two sweeps in one file."""
+    meta = settings_path(out)
+    if os.path.exists(meta):
+        with open(meta) as fh:
+            before = json.load(fh)
+        differ = [k for k in sorted(set(before) | set(settings)) if before.get(k) != settings.get(k)]
+        if differ:
+            k = differ[0]
+            raise ValueError(f"--out {out!r} holds a sweep with {k} = {before.get(k)!r}, this run has {k} = "
+                             f"{settings.get(k)!r} ({len(differ)} setting(s) differ: {', '.join(differ)}); resume it "
+                             "with the same arguments, or give a new --out")
+    elif os.path.exists(out) and os.path.getsize(out) > 0:
+        raise ValueError(f"--out {out!r} exists without its settings file {meta!r}: it was not written by this "
+                         "sweep; give a new --out")
+
+
+def _write_settings(out: str, settings: dict) -> None:
+    meta = settings_path(out)
+    if os.path.exists(meta):
+        return
+    tmp = meta + ".tmp"
+    with open(tmp, "w") as fh:
+        json.dump(settings, fh, indent=1)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, meta)
+
+
 def _append(fh, rows) -> None:
     buf = io.StringIO()
     writer = csv.DictWriter(buf, fieldnames=COLUMNS, lineterminator="\n")
@@ -233,9 +275,44 @@ def _append(fh, rows) -> None:
     os.fsync(fh.fileno())
 
 
+POOL_RESTARTS = 3  # a pool whose worker died is started again this many times before the sweep gives up
+
+
+def _results(chunks, run, executor, workers):
+    """Each chunk's rows, in chunk order, from this process, the given executor, or a pool of
+    ``workers`` processes that is started again (with the unfinished chunks) when a worker dies."""
+    if executor is None and not workers:
+        for ch in chunks:
+            yield run(ch)
+        return
+    if executor is not None:
+        futures = [executor.submit(run, ch) for ch in chunks]
+        for f in futures:
+            yield f.result()
+        return
+    pending = list(chunks)
+    restarts = 0
+    while pending:
+        pool = ProcessPoolExecutor(workers)
+        futures = [pool.submit(run, ch) for ch in pending]
+        try:
+            for k, f in enumerate(futures):
+                rows = f.result()
+                pending = pending[1:]
+                yield rows
+        except BrokenProcessPool:
+            restarts += 1
+            if restarts > POOL_RESTARTS:
+                raise RuntimeError(f"sweep workers died {restarts} times; the rows finished so far are kept") from None
+            print(f"[sweep] a worker process died; starting the pool again for the {len(pending)} unfinished "
+                  "chunk(s)", file=sys.stderr)
+        finally:
+            pool.shutdown(wait=False, cancel_futures=True)
+
+
 def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, method: str, tol: float, out: str,
-              accuracy: float | None = None, chunk_twists: int = 5, executor=None, device=None,
-              progress=None) -> dict:
+              accuracy: float | None = None, chunk_twists: int = 5, executor=None, workers: int | None = None,
+              device=None, progress=None) -> dict:
     """Solve every point not already in ``out`` and append its row; returns counts.
 
     Parameters
@@ -246,19 +323,35 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, metho
         Relative error asked of ``Mbar`` and ``D``: N is picked by ``pick_resolution`` and each
         row carries its own Richardson estimate (``solve_chunk``); the counts report the N.
     executor : concurrent.futures.Executor, optional
-        Where chunks run (``None``: in this process, one after the other).
+        Where chunks run; a worker that dies then fails the sweep (the rows finished are kept).
+    workers : int, optional
+        Run the chunks on a pool of this many processes, which the sweep starts again (and gives the
+        unfinished chunks again) when a worker dies.
     progress : callable, optional
         ``progress(rows_done)`` after each chunk.
+
+    The sweep's arguments are kept beside the CSV (``settings_path``); a resume with other arguments
+    is refused. A failed write (a full disk) raises ``OSError`` with what to do: the rows before it
+    are on disk, a half-written last line is dropped on resume.
     """
     check_finite("tol", tol)
     if (n is None) == (accuracy is None):
         raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
+    if executor is not None and workers:
+        raise ValueError("give an executor or a number of workers, not both")
     if accuracy is not None:
         accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
         if method == "bvp":
             raise ValueError("a sweep's accuracy mode picks N for the discrete rod (method dr or newton); "
                              "the BVP sweeps at its own collocation tolerance (--tol)")
     points = [SweepPoint(case.name, float(t), float(p), float(c)) for c in cauchys for t in twists for p in psi0s]
+    if n is not None and method != "bvp":
+        # Refused before any work, with the N that would do.
+        check_resolution(scene_for(case, max(points, key=lambda p: abs(p.twist_deg))), n)
+    settings = {"case": case.name, "twist_deg": [float(t) for t in twists], "psi0_deg": [float(p) for p in psi0s],
+                "cauchy": [float(c) for c in cauchys], "n": n, "accuracy": accuracy, "method": method, "tol": tol,
+                "chunk_twists": chunk_twists}
+    _check_settings(out, settings)
     done = _read_done(out)
     todo = [p for p in points if p.key(n, method, accuracy) not in done]
     if accuracy is not None and todo:
@@ -276,24 +369,29 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, metho
                 chunks.append(pts)
     new_file = not os.path.exists(out) or os.path.getsize(out) == 0
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
+    _write_settings(out, settings)
     written = 0
-    with open(out, "a", newline="") as fh:
-        if new_file:
-            fh.write(",".join(COLUMNS) + "\n")
-            fh.flush()
-            os.fsync(fh.fileno())
-        if executor is None:
-            results = (solve_chunk(case, ch, n, method, tol, device, accuracy) for ch in chunks)
-        else:
-            futures = [executor.submit(solve_chunk, case, ch, n, method, tol, device, accuracy) for ch in chunks]
-            results = (f.result() for f in futures)
-        for rows in results:
-            rows = [r for r in rows if row_key(r) not in done]
-            _append(fh, rows)
-            written += len(rows)
-            if progress is not None:
-                progress(len(rows))
+    run = functools.partial(_run_chunk, case, n=n, method=method, tol=tol, device=device, accuracy=accuracy)
+    try:
+        with open(out, "a", newline="") as fh:
+            if new_file:
+                fh.write(",".join(COLUMNS) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            for rows in _results(chunks, run, executor, workers):
+                rows = [r for r in rows if row_key(r) not in done]
+                _append(fh, rows)
+                written += len(rows)
+                if progress is not None:
+                    progress(len(rows))
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows written "
+                                 "before it are kept: free the space and run the same command again to resume") from exc
     return {"points": len(points), "skipped": len(points) - len(todo), "written": written, "n": n}
+
+
+def _run_chunk(case, points, *, n, method, tol, device, accuracy):
+    return solve_chunk(case, points, n, method, tol, device, accuracy)
 
 
 __all__ = ["run_sweep", "solve_chunk", "pick_resolution", "parse_range", "row_key", "SweepPoint", "COLUMNS"]

@@ -65,6 +65,22 @@ def test_bad_input_is_one_line_and_exit_2(args, word):
     assert "Traceback" not in out.stderr
 
 
+@pytest.mark.parametrize("command", [
+    ["solve", "--twist-deg", "1e5", "--n", "100"],
+    ["compare", "--twist-deg", "1e5", "--n", "100"],
+    ["buckling", "--lam", "0.0022", "--twist-deg", "1e5"],
+    ["sweep", "--case", "flexible-ribbon", "--twist-deg", "1e5", "--psi0-deg", "0", "--n", "100", "--out", "never.csv"],
+])
+def test_under_resolved_twist_is_one_line_and_exit_2(command, tmp_path):
+    out = subprocess.run([sys.executable, "-m", "dersim.cli", *command], capture_output=True, text=True, timeout=600,
+                         cwd=tmp_path)
+    assert out.returncode == 2, out.stderr
+    lines = [line for line in out.stderr.splitlines() if line.strip() and "CUDA" not in line]
+    assert len(lines) == 1 and "n = 100" in lines[0] and "1000 deg of natural twist per edge" in lines[0]
+    assert "n >= 3334" in lines[0]
+    assert not (tmp_path / "never.csv").exists()
+
+
 def test_buckling_command():
     # Greenhill: the untwisted upright rod buckles at |W| = 7.837 (docs/physics.md, "Verification anchors").
     out = run("buckling", "--lam", "0.16", "--eta", "1.25", "--twist-deg", "0", "--n", "60", "--json")

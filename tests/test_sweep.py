@@ -125,3 +125,105 @@ def test_sweep_n_and_accuracy_exclusive(tmp_path):
     assert exc.value.code == 2
     assert main(["sweep", "--case", "cattail", "--accuracy", "0", "--out", out]) == 2
     assert main(["sweep", "--case", "cattail", "--accuracy", "1e-3", "--method", "bvp", "--out", out]) == 2
+
+
+BIG = ["sweep", "--case", "weightless-rod", "--twist-deg", "0:690:30", "--psi0-deg", "0:90:10", "--n", "24",
+       "--chunk-twists", "1", "--tol", "1e-7"]
+
+
+def _children(pid):
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as fh:
+            return [int(p) for p in fh.read().split()]
+    except OSError:
+        return []
+
+
+def test_a_worker_killed_mid_run_loses_nothing_and_repeats_nothing(tmp_path):
+    # --workers 2: one worker process is killed while chunks are in flight. The pool breaks; the
+    # sweep starts it again with the chunks not yet written, and every row is there exactly once,
+    # with the numbers of an uninterrupted single-process run (chunks are deterministic).
+    out = tmp_path / "killed.csv"
+    proc = subprocess.Popen([sys.executable, "-m", "dersim.cli", *BIG, "--out", str(out), "--workers", "2"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 300
+    killed = None
+    while time.time() < deadline and killed is None:
+        kids = _children(proc.pid)
+        if len(kids) >= 2 and out.exists() and len(out.read_text().splitlines()) >= 2:
+            killed = kids[-1]
+            os.kill(killed, signal.SIGKILL)
+        time.sleep(0.01)
+    stdout, stderr = proc.communicate(timeout=300)
+    assert killed is not None and proc.returncode == 0, stderr
+    assert "worker process died" in stderr
+    rows = _rows(out)
+    keys = [(r["twist_deg"], r["psi0_deg"]) for r in rows]
+    assert len(keys) == 24 * 10 == len(set(keys))
+    assert all(r["converged"] == "True" for r in rows)
+    reference = tmp_path / "reference.csv"
+    assert subprocess.run([sys.executable, "-m", "dersim.cli", *BIG, "--out", str(reference)],
+                          capture_output=True, timeout=600).returncode == 0
+    key = lambda r: (float(r["twist_deg"]), float(r["psi0_deg"]))  # noqa: E731
+    assert sorted(rows, key=key) == sorted(_rows(reference), key=key)
+
+
+def test_a_full_disk_stops_the_sweep_with_its_rows_kept(tmp_path, monkeypatch):
+    # The third chunk's write fails half-way with ENOSPC, as on a full disk: run_sweep raises an
+    # OSError that says what happened and what to do, the rows before it stay on disk, and the same
+    # call again (space freed) drops the torn line and finishes with every row once.
+    import errno
+
+    from dersim import sweep
+    from dersim.cases import get_case
+
+    case = get_case("weightless-rod")
+    args = ([0.0, 90.0, 180.0, 270.0], [0.0, 45.0, 90.0], [case.cauchy])
+    out = tmp_path / "full.csv"
+    real = sweep._append
+    calls = {"n": 0}
+
+    def failing(fh, rows):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            fh.write("weightless-rod,180,0,30,0,24,dr,,5.")  # half a row reaches the disk
+            fh.flush()
+            raise OSError(errno.ENOSPC, "No space left on device")
+        real(fh, rows)
+
+    monkeypatch.setattr(sweep, "_append", failing)
+    with pytest.raises(OSError) as info:
+        sweep.run_sweep(case, *args, n=24, method="dr", tol=1e-7, out=str(out), chunk_twists=1)
+    assert "No space left on device" in str(info.value) and "6 rows written before it are kept" in str(info.value)
+    assert len(_rows(out)) == 6 + 1  # six whole rows and the torn one
+    monkeypatch.setattr(sweep, "_append", real)
+    counts = sweep.run_sweep(case, *args, n=24, method="dr", tol=1e-7, out=str(out), chunk_twists=1)
+    assert counts["skipped"] == 6 and counts["written"] == 6
+    rows = _rows(out)
+    assert len(rows) == 12 == len({(r["twist_deg"], r["psi0_deg"]) for r in rows})
+    assert all(r["converged"] == "True" for r in rows)
+
+
+def test_a_resume_with_other_arguments_is_refused(tmp_path):
+    out = tmp_path / "x.csv"
+    small = ["sweep", "--case", "weightless-rod", "--twist-deg", "0,90", "--psi0-deg", "0,45", "--n", "24",
+             "--out", str(out)]
+    assert _cli(*small).returncode == 0
+    before = out.read_bytes()
+    for change in (["--n", "48"], ["--tol", "1e-8"], ["--method", "newton"]):
+        args = list(small)
+        if change[0] in args:
+            args[args.index(change[0]) + 1] = change[1]
+        else:
+            args += change
+        res = _cli(*args)
+        lines = [line for line in res.stderr.splitlines() if line.strip() and "CUDA" not in line]
+        assert res.returncode == 2 and len(lines) == 1 and "holds a sweep with" in lines[0], res.stderr
+        assert change[0].lstrip("-") in lines[0]
+        assert out.read_bytes() == before  # never mixed
+    again = _cli(*small)  # the same arguments resume (here: nothing left to do)
+    assert again.returncode == 0 and "4 already in" in again.stdout
+
+
+def _cli(*args):
+    return subprocess.run([sys.executable, "-m", "dersim.cli", *args], capture_output=True, text=True, timeout=600)

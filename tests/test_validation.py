@@ -39,3 +39,46 @@ def test_bad_input_names_parameter_and_range(make, words):
         make()
     for word in words:
         assert word in str(info.value)
+
+
+def test_under_resolved_twist_is_refused_with_the_n_that_works():
+    # 1e5 deg over N = 100 edges: 1,000 deg per edge, aliasing rather than a rod (docs/stability.md).
+    scene = Scene(RodParams(lam=0.0022, twist_deg=1e5))
+    with pytest.raises(ValueError) as info:
+        solve(scene, 100)
+    msg = str(info.value)
+    assert "n = 100" in msg and "1000 deg of natural twist per edge" in msg and "n >= 3334" in msg
+    from dersim.buckling import critical_weight
+
+    with pytest.raises(ValueError, match="natural twist per edge"):
+        critical_weight(RodParams(lam=0.0022, twist_deg=1e5), 100)
+    # Natural curvature the same way: kx0 = 30 rad per length over 20 edges turns 86 deg per edge.
+    with pytest.raises(ValueError, match="natural curvature per edge"):
+        solve(Scene(RodParams(kx0=30.0)), 20)
+    assert solve(Scene(RodParams(lam=0.0022, twist_deg=3000)), 100, check_stability=False).converged
+
+
+def test_accuracy_mode_starts_where_the_twist_is_resolved():
+    # Five turns of twist: the knob's first resolution is the least ladder N with 30 deg per edge.
+    from dersim.solvers import solve_to_accuracy
+
+    scene = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=1800.0), 0.0,
+                  (LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon())))
+    r = solve_to_accuracy(scene, 1e-2)
+    assert r.converged and r.n >= 120
+    assert "resolutions tried: [" in r.notes[-1] and int(r.notes[-1].split("[")[1].split(",")[0]) >= 60
+
+
+def test_deformed_rod_beyond_the_resolution_says_so():
+    # A terminal moment of 20 on an untwisted rod: the discrete arc's curvature solves
+    # k (1 + (l k / 2)^2) = 20 (the Cayley turn 2 atan(l k / 2) saturates), so 10 edges (l = 0.1)
+    # turn each vertex by 2 atan(0.685) = 69 deg. The note asks for the N whose vertices turn by at
+    # most 30 deg under the continuum's k = 20: ceil(degrees(20) / 30) = 39.
+    from dersim import LoadTipMoment
+
+    scene = Scene(RodParams(lam=1.0), loads=(LoadTipMoment((0.0, 20.0, 0.0)),))
+    r = solve(scene, 10, check_stability=False)
+    assert r.converged and r.max_turn_deg == pytest.approx(68.6, abs=0.2)
+    assert any("under-resolved" in note and "n >= 39" in note for note in r.notes)
+    fine = solve(scene, 39, check_stability=False)
+    assert fine.max_turn_deg <= 30.0 and not fine.notes

@@ -45,7 +45,7 @@ from dersim.rod.kinematics import geometry
 from dersim.rod.model import RodModel, vertex_lengths
 from dersim.rod.state import RodState
 from dersim.scene import Scene
-from dersim.solvers.guards import check_resolution
+from dersim.rod.resolution import check_resolution
 from dersim.solvers.stiffness import jacobian
 from dersim.validate import check_finite, check_int, check_positive
 

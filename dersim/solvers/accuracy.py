@@ -14,7 +14,7 @@ from dersim.results import Result, Status
 from dersim.scene import Scene
 from dersim.solvers.bvp import solve_bvp
 from dersim.solvers.solve import solve
-from dersim.solvers.guards import min_edges
+from dersim.rod.resolution import min_edges
 from dersim.solvers.ladder import nested
 from dersim.validate import check_choice, check_in, check_int
 

@@ -460,16 +460,41 @@ def solve_bvp(
             raise ValueError(f"continuation must be None or an int >= 1, got {continuation!r}")
         max_step = step = 1.0 / k
 
+    run = _continuation(scene, n_mesh, tol, max_nodes, step, max_step, initial)
+    sol, model, factor, steps = run.sol, run.model, run.factor, run.steps
+    converged, iterations, corners = run.converged, run.iterations, run.corners
+    status = int(sol.status)
+    if converged:
+        reason = f"solve_bvp status 0: {sol.message}"
+    else:
+        reason = (f"solve_bvp status {status}: {sol.message} (at load factor "
+                  f"{steps[-1]['factor']:.6g}; last converged load factor {factor:.6g})")
+    res = _make_result(scene, model, sol, n_mesh, converged, reason, iterations, tol)
+    res.bvp.corners, res.bvp.load_factor, res.bvp.steps = corners, factor, steps
+    res.bvp.status, res.bvp.message = status, sol.message
+    res.add_stage("bvp", time.perf_counter() - t_start, iterations)
+    return res
+
+
+@dataclass
+class _Continuation:
+    sol: object
+    model: _RodBVP
+    factor: float
+    steps: list
+    iterations: int
+    converged: bool
+    corners: np.ndarray
+
+
+def _continuation(scene, n_mesh, tol, max_nodes, step, max_step, initial) -> _Continuation:
+    """All loads ramped by one factor from the unloaded rod (or the full load first) to 1; each step
+    solved from the last accepted one, halved after a failure and doubled after two successes."""
     s0 = np.linspace(0.0, 1.0, n_mesh)
-    unloaded = _RodBVP(scene, 0.0)
     y0 = _unloaded_state(scene, s0)
-    accepted = (s0, y0, unloaded.rhs(s0, y0))
-    factor = 0.0
-    steps = []
-    iterations = 0
-    first = True
-    converged = False
-    last_ok = True
+    accepted = (s0, y0, _RodBVP(scene, 0.0).rhs(s0, y0))
+    factor, steps, iterations = 0.0, [], 0
+    first, converged, last_ok = True, False, True
     while True:
         target = 1.0 if factor + step >= 1.0 - 1e-12 else factor + step
         model = _RodBVP(scene, target)
@@ -501,18 +526,7 @@ def solve_bvp(
             last_ok = False
             if step < MIN_STEP:
                 break
-
-    status = int(sol.status)
-    if converged:
-        reason = f"solve_bvp status 0: {sol.message}"
-    else:
-        reason = (f"solve_bvp status {status}: {sol.message} (at load factor "
-                  f"{steps[-1]['factor']:.6g}; last converged load factor {factor:.6g})")
-    res = _make_result(scene, model, sol, n_mesh, converged, reason, iterations, tol)
-    res.bvp.corners, res.bvp.load_factor, res.bvp.steps = corners, factor, steps
-    res.bvp.status, res.bvp.message = status, sol.message
-    res.add_stage("bvp", time.perf_counter() - t_start, iterations)
-    return res
+    return _Continuation(sol, model, factor, steps, iterations, converged, corners)
 
 
 def _make_result(scene: Scene, model: _RodBVP, sol, n_mesh: int, converged: bool, reason: str,

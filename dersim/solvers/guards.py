@@ -1,34 +1,17 @@
-"""What the discrete rod can and cannot resolve, and what fits in memory: checked before a solve.
+"""What fits in memory: checked before a solve.
 
-A refused input raises ``ValueError`` with one line that names ``n``, what is out of range, and the
-smallest (or largest) ``n`` that works.
+A refused input raises ``ValueError`` with one line that names ``n``, the memory it needs, the
+machine's, and the largest ``n`` that fits. (What the discrete rod can resolve is checked by
+``dersim.rod.resolution``.)
 """
 
 from __future__ import annotations
 
-import math
 import os
 
-from dersim.scene import Scene
+from dersim.solvers.stability import DENSE_DOF, KRYLOV_STEPS
 
-__all__ = ["check_resolution", "check_size", "min_edges", "MAX_TWIST_PER_EDGE_DEG", "machine_memory"]
-
-# The natural twist one edge may carry. Measured in docs/stability.md ("Resolution"): the error of
-# Mbar and D against the BVP grows like the square of the twist per edge, and beyond this the
-# discrete rod no longer has the continuum's modes.
-MAX_TWIST_PER_EDGE_DEG = 45.0
-
-
-def min_edges(scene: Scene) -> int:
-    """The fewest edges that resolve the scene's natural twist."""
-    return max(2, math.ceil(abs(scene.rod.twist_deg) / MAX_TWIST_PER_EDGE_DEG))
-
-
-def check_resolution(scene: Scene, n: int) -> None:
-    per_edge = abs(scene.rod.twist_deg) / n
-    if per_edge > MAX_TWIST_PER_EDGE_DEG:
-        raise ValueError(f"n = {n} gives {per_edge:.4g} deg of natural twist per edge, above the "
-                         f"{MAX_TWIST_PER_EDGE_DEG:g} deg the discrete rod resolves; use n >= {min_edges(scene)}")
+__all__ = ["check_size", "machine_memory", "memory_needed"]
 
 
 def machine_memory() -> int:
@@ -47,8 +30,6 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
     if method == "newton":
         per_rod += 4 * 8 * (3 * n) ** 2  # the Jacobian, its shifted copy and the LU factors
     if check_stability:
-        from dersim.solvers.stability import DENSE_DOF, KRYLOV_STEPS
-
         if 3 * n <= DENSE_DOF:
             per_rod += 4 * 8 * (3 * n) ** 2
         else:

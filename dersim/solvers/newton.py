@@ -44,115 +44,128 @@ class NewtonRun:
     reason: list
 
 
+@dataclass
+class _Progress:
+    """Each rod's load continuation and Newton bookkeeping."""
+
+    q: np.ndarray
+    factor: np.ndarray  # the load factor being solved for
+    done_factor: np.ndarray  # the last load factor reached
+    increment: np.ndarray
+    stage_start: np.ndarray
+    stage_iter: np.ndarray
+    iters: np.ndarray
+    mu: np.ndarray  # Levenberg-Marquardt shift, 0 for a plain Newton step
+    res: np.ndarray
+    floor: np.ndarray
+    status: np.ndarray
+    reason: list
+    last_step: np.ndarray  # the largest turn of the last undamped correction
+
+    @classmethod
+    def start(cls, q0):
+        B = q0.shape[0]
+        return cls(q=q0.copy(), factor=np.ones(B), done_factor=np.zeros(B), increment=np.ones(B),
+                   stage_start=q0.copy(), stage_iter=np.zeros(B, dtype=int), iters=np.zeros(B, dtype=int),
+                   mu=np.zeros(B), res=np.full(B, np.inf), floor=np.zeros(B), status=np.zeros(B, dtype=int),
+                   reason=[""] * B, last_step=np.full(B, np.inf))
+
+
+def _needs_step(p: _Progress, b: int, G, r, fl, tol, max_iter) -> bool:
+    """Settle rod ``b`` at its current state (converged, at its floor, out of steps, a load stage
+    done or stalled); ``True`` if it needs a Newton step instead."""
+    if not np.all(np.isfinite(G)):
+        p.status[b], p.reason[b] = DIVERGED, "non-finite state (diverged)"
+        return False
+    stage_tol = tol if p.factor[b] >= 1.0 else max(tol, STAGE_TOL)
+    if r < max(stage_tol, fl):
+        if p.factor[b] >= 1.0:
+            p.status[b] = CONVERGED if r < tol else FLOOR
+            p.reason[b] = ("residual below tolerance" if r < tol else
+                           f"residual at its float64 floor ({fl:.1e}, above tol = {tol:g})")
+            return False
+        # A load stage done: ramp further, faster.
+        p.done_factor[b] = p.factor[b]
+        p.increment[b] = min(2.0 * p.increment[b], 1.0)
+        p.factor[b] = min(1.0, p.done_factor[b] + p.increment[b])
+        p.stage_start[b], p.stage_iter[b], p.mu[b] = p.q[b], 0, 0.0
+        return False
+    if p.factor[b] >= 1.0 and p.last_step[b] < STEP_FLOOR:
+        p.status[b] = FLOOR
+        p.reason[b] = (f"Newton correction below {STEP_FLOOR:g} rad per vertex: exact to round-off "
+                       f"(the residual {r:.1e} is its float64 floor)")
+        return False
+    if p.iters[b] >= max_iter:
+        p.status[b] = MAX_ITER
+        p.reason[b] = f"iteration cap reached before the residual fell below tolerance (max_iter = {max_iter})"
+        return False
+    if p.stage_iter[b] >= STAGE_ITER:
+        # This load increment is too large for Newton: go back and take half of it.
+        p.increment[b] *= 0.5
+        if p.increment[b] < MIN_INCREMENT:
+            p.status[b] = FAILED
+            p.reason[b] = f"load continuation stalled at {p.done_factor[b]:.4f} of the load"
+            return False
+        p.q[b] = p.stage_start[b]
+        p.factor[b] = min(1.0, p.done_factor[b] + p.increment[b])
+        p.stage_iter[b], p.mu[b] = 0, 0.0
+        return False
+    return True
+
+
+def _step(model, ev, p: _Progress, need: np.ndarray, G: np.ndarray) -> None:
+    """One damped Newton step with a backtracking line search for the rods ``need``."""
+    n = model.n
+    l = vertex_lengths(n)
+    mass = model.masses(1.0)[need]  # the Gershgorin-scaled metric of the merit
+    J = jacobian(ev, p.q[need], need, p.factor[need])
+    K = -J
+    K[:, np.arange(3 * n), np.arange(3 * n)] += p.mu[need, None] * mass.reshape(len(need), -1)
+    try:
+        dq = np.linalg.solve(K, G.reshape(len(need), -1)[:, :, None])[:, :, 0]
+    except np.linalg.LinAlgError:
+        dq = np.full((len(need), 3 * n), np.nan)
+    dq = dq.reshape(len(need), n, 3)
+    turn = np.max(l[None, :] * np.linalg.norm(dq, axis=2), axis=1)
+    p.last_step[need] = np.where(p.mu[need] == 0.0, turn, np.inf)
+    scale = np.minimum(1.0, MAX_TURN / np.maximum(turn, 1e-300))
+    merit0 = np.sqrt(np.sum(G**2 / mass, axis=(1, 2)))
+    pending = [k for k in range(len(need)) if np.all(np.isfinite(dq[k]))]
+    accepted = np.zeros(len(need), dtype=bool)
+    for alpha in LINE_SEARCH:
+        if not pending:
+            break
+        idx = np.array(pending)
+        trial = p.q[need[idx]] + (alpha * scale[idx])[:, None, None] * dq[idx]
+        Gt, *_ = ev(trial, need[idx], p.factor[need[idx]])
+        merit = np.sqrt(np.sum(Gt**2 / mass[idx], axis=(1, 2)))
+        still = []
+        for j, k in enumerate(pending):
+            if np.isfinite(merit[j]) and merit[j] < (1.0 - 1e-4 * alpha) * merit0[k]:
+                p.q[need[k]] = trial[j]
+                accepted[k] = True
+                if alpha == 1.0:
+                    p.mu[need[k]] = 0.0
+            else:
+                still.append(k)
+        pending = still
+    p.iters[need] += 1
+    p.stage_iter[need] += 1
+    p.mu[need] = np.where(accepted, p.mu[need], np.maximum(10.0 * p.mu[need], 1e-4))
+
+
 def newton_model(model: RodModel, q0: np.ndarray, *, tol: float, max_iter: int = 100) -> NewtonRun:
     """Newton from strains ``q0 (B, N, 3)`` for every rod of ``model``."""
     B, n = model.count, model.n
     ev = Evaluator(model)
-    l = vertex_lengths(n)
-    q = np.array(q0, dtype=float).reshape(B, n, 3)
-    factor = np.ones(B)
-    done_factor = np.zeros(B)
-    increment = np.ones(B)
-    stage_start = q.copy()
-    stage_iter = np.zeros(B, dtype=int)
-    iters = np.zeros(B, dtype=int)
-    mu = np.zeros(B)
-    res = np.full(B, np.inf)
-    floor = np.zeros(B)
-    status = np.zeros(B, dtype=int)
-    reason = [""] * B
-    last_step = np.full(B, np.inf)
-
-    def merit(G, b_idx, lf):
-        mass = model.masses(1.0)[b_idx]  # the Gershgorin-scaled metric
-        return np.sqrt(np.sum(G**2 / mass, axis=(1, 2)))
-
+    p = _Progress.start(np.array(q0, dtype=float).reshape(B, n, 3))
     while True:
-        active = np.nonzero(status == 0)[0]
+        active = np.nonzero(p.status == 0)[0]
         if len(active) == 0:
             break
-        G_all, r, fl, _, _ = ev(q[active], active, factor[active])
-        res[active], floor[active] = r, fl
-        G = G_all
-        need = []
-        for k, b in enumerate(active):
-            if not np.all(np.isfinite(G[k])):
-                status[b], reason[b] = DIVERGED, "non-finite state (diverged)"
-                continue
-            stage_tol = tol if factor[b] >= 1.0 else max(tol, STAGE_TOL)
-            if r[k] < max(stage_tol, fl[k]):
-                if factor[b] >= 1.0:
-                    status[b] = CONVERGED if r[k] < tol else FLOOR
-                    reason[b] = ("residual below tolerance" if r[k] < tol else
-                                 f"residual at its float64 floor ({fl[k]:.1e}, above tol = {tol:g})")
-                    continue
-                done_factor[b] = factor[b]
-                increment[b] = min(2.0 * increment[b], 1.0)
-                factor[b] = min(1.0, done_factor[b] + increment[b])
-                stage_start[b] = q[b]
-                stage_iter[b] = 0
-                mu[b] = 0.0
-                continue
-            if factor[b] >= 1.0 and last_step[b] < STEP_FLOOR:
-                status[b] = FLOOR
-                reason[b] = (f"Newton correction below {STEP_FLOOR:g} rad per vertex: exact to round-off "
-                             f"(the residual {r[k]:.1e} is its float64 floor)")
-                continue
-            if iters[b] >= max_iter:
-                status[b], reason[b] = MAX_ITER, f"iteration cap reached before the residual fell below tolerance (max_iter = {max_iter})"
-                continue
-            if stage_iter[b] >= STAGE_ITER:
-                increment[b] *= 0.5
-                if increment[b] < MIN_INCREMENT:
-                    status[b] = FAILED
-                    reason[b] = f"load continuation stalled at {done_factor[b]:.4f} of the load"
-                    continue
-                q[b] = stage_start[b]
-                factor[b] = min(1.0, done_factor[b] + increment[b])
-                stage_iter[b] = 0
-                mu[b] = 0.0
-                continue
-            need.append(k)
-        if not need:
-            continue
-        G = G_all[need]
-        need = active[np.array(need)]
-        J = jacobian(ev, q[need], need, factor[need])
-        mass = model.masses(1.0)[need].reshape(len(need), -1)
-        K = -J
-        K[:, np.arange(3 * n), np.arange(3 * n)] += mu[need, None] * mass
-        rhs = G.reshape(len(need), -1)
-        try:
-            dq = np.linalg.solve(K, rhs[:, :, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            dq = np.full_like(rhs, np.nan)
-        dq = dq.reshape(len(need), n, 3)
-        turn = np.max(l[None, :] * np.linalg.norm(dq, axis=2), axis=1)
-        last_step[need] = np.where(mu[need] == 0.0, turn, np.inf)
-        scale = np.minimum(1.0, MAX_TURN / np.maximum(turn, 1e-300))
-        m0 = merit(G, need, factor[need])
-        pending = list(range(len(need)))
-        accepted = np.zeros(len(need), dtype=bool)
-        for alpha in LINE_SEARCH:
-            pending = [k for k in pending if np.all(np.isfinite(dq[k]))]
-            if not pending:
-                break
-            idx = np.array(pending)
-            trial = q[need[idx]] + (alpha * scale[idx])[:, None, None] * dq[idx]
-            Gt, *_ = ev(trial, need[idx], factor[need[idx]])
-            mt = merit(Gt, need[idx], factor[need[idx]])
-            still = []
-            for j, k in enumerate(pending):
-                if np.isfinite(mt[j]) and mt[j] < (1.0 - 1e-4 * alpha) * m0[k]:
-                    q[need[k]] = trial[j]
-                    accepted[k] = True
-                    mu[need[k]] = 0.0 if alpha == 1.0 else mu[need[k]]
-                else:
-                    still.append(k)
-            pending = still
-        for k, b in enumerate(need):
-            iters[b] += 1
-            stage_iter[b] += 1
-            if not accepted[k]:
-                mu[b] = max(10.0 * mu[b], 1e-4)
-    return NewtonRun(q=q, status=status, iterations=iters, residual=res, floor=floor, reason=reason)
+        G, r, fl, _, _ = ev(p.q[active], active, p.factor[active])
+        p.res[active], p.floor[active] = r, fl
+        need = [k for k, b in enumerate(active) if _needs_step(p, b, G[k], r[k], fl[k], tol, max_iter)]
+        if need:
+            _step(model, ev, p, active[np.array(need)], G[need])
+    return NewtonRun(q=p.q, status=p.status, iterations=p.iters, residual=p.res, floor=p.floor, reason=p.reason)

@@ -31,7 +31,8 @@ from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.scene import Scene
 from dersim.solvers import ladder, stability
-from dersim.solvers.guards import check_size, check_resolution
+from dersim.rod.resolution import check_resolution
+from dersim.solvers.guards import check_size
 from dersim.solvers.relax import RelaxOptions
 from dersim.validate import check_choice, check_int, check_tol
 

@@ -1,0 +1,105 @@
+"""Stability from the low end of the spectrum, against closed forms, and what the solver returns.
+
+The verdict counts the unstable modes (for conservative loads exactly: the inertia of the stiffness)
+and the solver leaves an unstable equilibrium for the stable state damped motion reaches. The
+references are closed forms: a clamped-free column under a dead compressive tip force buckles at
+``P_k = (2k - 1)^2 pi^2 / 4 EI`` about each axis; under its own weight at Greenhill's
+``|W|_k = (9/4) j_k^2 EI`` (``j_k`` the zeros of ``J_{-1/3}``). The rod has ``lambda = 0.25``: easy
+``EI = 1`` and stiff ``EI = 4``, so the critical loads of the two axes interleave.
+"""
+
+import numpy as np
+import pytest
+
+from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, RodParams, Scene
+from dersim.buckling import critical_weight, greenhill_sequence
+from dersim.cases import CASES
+from dersim.rod.model import RodModel
+from dersim.rod.state import RodState
+from dersim.solvers import solve
+from dersim.solvers.stability import assess
+
+N = 100
+ROD = RodParams(lam=0.25, eta=1.0)
+EULER = np.sort(np.concatenate([(2 * np.arange(1, 4) - 1) ** 2 * np.pi**2 / 4 * ei for ei in (1.0, 4.0)]))
+GREENHILL = np.sort(np.concatenate([greenhill_sequence(3) * ei for ei in (1.0, 4.0)]))
+
+
+def _straight_verdict(scene, n=N):
+    model = RodModel.build([scene], n)
+    return assess(model, RodState.straight(scene, n).q[None])[0]
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_column_under_a_tip_force_has_one_more_unstable_mode_past_each_euler_load(k):
+    # 2 % either side of the k-th critical load (easy 2.47, stiff 9.87, easy 22.2): the discrete
+    # loads are within O(h^2) ~ 1e-4 of the closed form, far inside the margin.
+    P = EULER[k - 1]
+    below = _straight_verdict(Scene(ROD, loads=(LoadTipForce((0.0, 0.0, -0.98 * P)),)))
+    above = _straight_verdict(Scene(ROD, loads=(LoadTipForce((0.0, 0.0, -1.02 * P)),)))
+    assert below.exact and above.exact  # conservative: the inertia of K is counted
+    assert below.unstable_modes == k - 1 and above.unstable_modes == k
+    assert above.lowest_eigenvalue < 0.0 and above.mode.shape == (N, 3)
+
+
+@pytest.mark.parametrize("k", [1, 2, 3])
+def test_upright_column_has_one_more_unstable_mode_past_each_greenhill_load(k):
+    W = GREENHILL[k - 1]  # easy 7.84, stiff 31.3, easy 56.0
+    below = _straight_verdict(Scene(ROD, loads=(LoadBody.weight(-0.98 * W),)))
+    above = _straight_verdict(Scene(ROD, loads=(LoadBody.weight(-1.02 * W),)))
+    assert below.unstable_modes == k - 1 and above.unstable_modes == k
+
+
+@pytest.mark.parametrize("P, modes", [(5.0, 1), (15.0, 2)])
+def test_solver_leaves_the_unstable_straight_column_for_a_stable_bent_one(P, modes):
+    # P = 5 is past the first Euler load (2.47), 15 past the first two (2.47 and 9.87): the straight
+    # state is an exact equilibrium the relaxation starts on, with that many unstable modes; the
+    # state returned is bent and stable.
+    r = solve(Scene(ROD, loads=(LoadTipForce((0.0, 0.0, -P)),)), N, tol=1e-8)
+    assert r.converged and r.stable and r.stability.unstable_modes == 0
+    assert r.unstable_equilibrium["unstable_modes"] == modes
+    assert np.hypot(*r.tip[:2]) > 0.3  # the elastica past buckling
+    assert "unstable" in r.reason
+
+
+def test_twisted_ribbon_past_its_first_and_second_critical_weights():
+    # The critical weights of the discrete ribbon (lambda = 0.0022, 360 deg) from its own
+    # eigenproblem; between the first two the straight state has one unstable mode, between the
+    # second and third two, and the solver returns a bent, stable ribbon either way.
+    rod = RodParams(lam=0.0022, eta=0.675, twist_deg=360.0)
+    w = critical_weight(rod, N).critical_weights
+    for W, modes in ((0.5 * (w[0] + w[1]), 1), (0.5 * (w[1] + w[2]), 2)):
+        scene = Scene(rod, loads=(LoadBody.weight(-W),))
+        assert _straight_verdict(scene).unstable_modes == modes
+        r = solve(scene, N, tol=1e-8)
+        assert r.converged and r.stable and r.unstable_equilibrium["unstable_modes"] == modes
+
+
+def test_flow_verdict_matches_the_dense_spectrum():
+    # The edge-on untwisted cattail leaf (psi0 = 90 deg): its straight state in flow has one
+    # unstable mode. Arnoldi (non-symmetric K) and the dense eigenvalues agree on the count and on
+    # the lowest eigenvalue; the solver returns the stable, bent state.
+    scene = CASES["cattail"].scene(twist_deg=0.0, psi0_deg=90.0)
+    first = solve(scene, 64, tol=1e-9, check_stability=False)
+    model = RodModel.build([scene], 64)
+    krylov = assess(model, first.state.q[None], dense=False)[0]
+    dense = assess(model, first.state.q[None], dense=True)[0]
+    assert dense.unstable_modes == 1 and krylov.unstable_modes == 1
+    assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=1e-6)
+    r = solve(scene, 64, tol=1e-9)
+    assert r.stable and r.unstable_equilibrium["unstable_modes"] == 1
+    assert r.root_bending_moment > 3.0 > first.root_bending_moment  # 3.76 bent against 0.77 straight
+
+
+def test_stable_states_in_flow_agree_with_the_dense_check():
+    # A twisted ribbon in wind and a circular rod: Arnoldi's lowest Ritz value against the lowest
+    # real part of all eigenvalues.
+    for scene in (Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), 30.0,
+                        (LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon()))),
+                  CASES["daffodil"].scene(twist_deg=210.0, psi0_deg=75.0)):
+        r = solve(scene, 50, tol=1e-10, check_stability=False)
+        model = RodModel.build([scene], 50)
+        krylov = assess(model, r.state.q[None], dense=False)[0]
+        dense = assess(model, r.state.q[None], dense=True)[0]
+        assert krylov.stable and dense.stable
+        assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=1e-5)
