@@ -159,9 +159,9 @@ def floor_table() -> list[str]:
             q, lowest = RodState.straight(sc[name], n).q[None], np.inf
             opts = RelaxOptions(tol=1e-17, floor_stop=False, max_iter=100)
             for _ in range(30):  # 30 runs of 100 steps, each from where the last stopped
-                run = relax_model(model, q, opts)
-                q = run.q
-                lowest = min(lowest, float(run.residual[0]))
+                run = relax_model(model, q, opts)[0]
+                q = run.q[None]
+                lowest = min(lowest, run.residual)
             lines.append(f"| {name} | {n} | {r.floor:.1e} | {r.residual:.1e} | {r.status.value} | {r.iterations} | "
                          f"{lowest:.1e} |")
             print(lines[-1], flush=True)
@@ -193,6 +193,7 @@ def batch_table() -> list[str]:
     t0 = time.perf_counter()
     run = relax_model(model, q0, opts)
     t_batch = time.perf_counter() - t0
+    steps = np.array([o.iterations for o in run])
     singles = batch[::50]
     t0 = time.perf_counter()
     for sc in singles:
@@ -200,7 +201,7 @@ def batch_table() -> list[str]:
     t_single = (time.perf_counter() - t0) / len(singles)
     per_rod = t_batch / count
     line = (f"| {count} rods, N = {n} | {t_batch:.2f} s in one batch ({1e3 * per_rod:.2f} ms per rod, "
-            f"{int(run.iterations.mean())} steps on average, all converged: {bool(np.all(run.status == 1))}) | "
+            f"{int(steps.mean())} steps on average, all converged: {all(o.status.converged for o in run)}) | "
             f"{1e3 * t_single:.2f} ms per rod one at a time ({len(singles)} rods) | {t_single / per_rod:.2f} |")
     print(line, flush=True)
     return ["| batch | in one launch | one at a time | ratio |", "|---|---|---|---|", line]

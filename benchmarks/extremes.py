@@ -26,7 +26,7 @@ from dersim.buckling import critical_weight, greenhill_sequence
 from dersim.buckling.critical import _first_weights
 from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce
 from dersim.params import RodParams
-from dersim.rod import resolution
+from dersim.rod import model as resolution
 from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.solvers.bvp import critical_weight_bvp
@@ -230,7 +230,7 @@ def main():
         "",
         "The upright ribbon in wind (lambda = 0.0022, C_Y = 30) and its critical weight, at a given natural",
         "twist per edge, against the continuum (the guard switched off for the measurement). The errors fall",
-        "like the square of the twist per edge; `dersim.rod.resolution` refuses more than",
+        "like the square of the twist per edge; `dersim.rod.model` refuses more than",
         f"{resolution.MAX_TURN_PER_EDGE_DEG:g} deg per edge (of natural twist or natural curvature: one line, with",
         "the smallest N that works; exit code 2 from the command line) and notes a deformed rod that turns more",
         "at a vertex.",

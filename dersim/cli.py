@@ -28,6 +28,7 @@ import sys
 DEFAULT_ROD = dict(section="ribbon", lam=0.0022, eta=0.675, twist_deg=360.0, psi0_deg=0.0)
 DEFAULT_LOADS = dict(W=-1.93, cauchy=30.0)
 LOAD_OPTIONS = ("W", "body_force", "cauchy", "moment", "tip_force")
+SWEEP_N = 48  # edges of a sweep's rods when neither --n nor --accuracy is given
 
 
 def _finite(name):
@@ -103,7 +104,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--psi0-deg", default="0:180:15", help="psi0 values, A:B:STEP or A,B,C (default 0:180:15)")
     sweep.add_argument("--cauchy", default=None, help="C_Y values, A:B:STEP or A,B,C (default: the case's)")
     res = sweep.add_mutually_exclusive_group()
-    res.add_argument("--n", type=_int_at_least("--n", 2), default=None, help="edges of the discrete rod (default 48)")
+    res.add_argument("--n", type=_int_at_least("--n", 2), default=None, help=f"edges of the discrete rod (default {SWEEP_N})")
     res.add_argument("--accuracy", type=_finite("--accuracy"), default=None,
                      help="relative error asked of Mbar and D: picks N, and each row carries its error estimate")
     sweep.add_argument("--method", choices=["dr", "newton", "bvp"], default="dr", help=METHOD_HELP)
@@ -319,7 +320,7 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
     total = len(twists) * len(psi0s) * len(cauchys)
     with tqdm(total=total, desc=f"sweep {case.name}", unit="eq", disable=None) as bar:
-        n = 48 if args.n is None and args.accuracy is None else args.n
+        n = SWEEP_N if args.n is None and args.accuracy is None else args.n
         counts = run_sweep(case, twists, psi0s, cauchys, n=n, accuracy=args.accuracy, method=args.method,
                            tol=args.tol, out=args.out, chunk_twists=args.chunk_twists,
                            workers=args.workers if args.workers > 1 else None, device=args.device,

@@ -14,31 +14,32 @@ from dersim.loads import LoadAero
 from dersim.results import Result, Status, bending_moment, curvature_nodes
 from dersim.rod.forces import Evaluator
 from dersim.rod.kinematics import geometry
-from dersim.rod.model import RodModel, edge_arclength, vertex_arclength, vertex_lengths
+from dersim.rod.model import RodModel, edge_arclength, turn_note, vertex_arclength, vertex_lengths
 from dersim.rod.state import RodState
-from dersim.rod.resolution import turn_note
 
 __all__ = ["measure"]
 
 
 def measure(model: RodModel, q, *, method: str, status, reason, iterations, residual=None, floor=None, tol: float,
-            wall_time_s=0.0, load_factor=1.0) -> list[Result]:
-    """Results of every rod of ``model`` at strains ``q (B, N, 3)``; one geometry and one force launch.
+            wall_time_s=0.0, load_factor=1.0, rods=None) -> list[Result]:
+    """Results of rods of ``model`` (all, or ``rods``) at strains ``q (B, N, 3)``, one row per rod;
+    one geometry and one force launch.
 
     ``status``, ``reason``, ``iterations`` (and ``residual``, ``floor`` when the solver has them)
     are per rod; the residual is evaluated here otherwise.
     """
     q = np.asarray(q, dtype=float)
-    B, n = model.count, model.n
-    x, frames = geometry(model, q)
-    _, res, fl, root_force, root_moment = Evaluator(model)(q, load_factor=load_factor)
+    rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
+    n = model.n
+    x, frames = geometry(model, q, rods)
+    _, res, fl, root_force, root_moment = Evaluator(model)(q, rods, load_factor)
     residual = res if residual is None else np.asarray(residual)
     floor = fl if floor is None else np.asarray(floor)
     s_v = vertex_arclength(n)
     l = vertex_lengths(n)
     out = []
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
-    for b, scene in enumerate(model.scenes):
+    for b, scene in enumerate(model.scenes[r] for r in rods):
         d1, d2, t = frames[b, :, 0], frames[b, :, 1], frames[b, :, 2]
         kx, ky, tw = q[b, :, 0], q[b, :, 1], q[b, :, 2]
         kappa_t = np.hypot(kx, ky)

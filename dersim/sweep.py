@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dersim.cases import Case
-from dersim.rod.resolution import check_resolution, min_edges
+from dersim.rod.model import check_resolution, min_edges
 from dersim.scene import Scene
 from threadpoolctl import threadpool_limits
 

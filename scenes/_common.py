@@ -125,25 +125,10 @@ def read_csv(path) -> list[dict]:
         return list(csv.DictReader(fh))
 
 
-def _jsonable(v):
-    if isinstance(v, dict):
-        return {str(k): _jsonable(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_jsonable(x) for x in v]
-    if isinstance(v, np.ndarray):
-        return _jsonable(v.tolist())
-    if isinstance(v, (np.bool_,)):
-        return bool(v)
-    if isinstance(v, (np.integer,)):
-        return int(v)
-    if isinstance(v, (float, np.floating)):
-        v = float(v)
-        return v if math.isfinite(v) else None
-    return v
-
-
 def write_json(path, obj) -> Path:
-    return _atomic_write_text(path, json.dumps(_jsonable(obj), indent=2) + "\n")
+    from dersim.results import jsonable
+
+    return _atomic_write_text(path, json.dumps(jsonable(obj), indent=2) + "\n")
 
 
 def stability(r) -> str:

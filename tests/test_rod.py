@@ -24,6 +24,18 @@ def _random_state(n, scale=2.0):
     return RNG.normal(0.0, scale, (n, 3))
 
 
+def _central_differences(f, q, eps=1e-6):
+    """``df/dq`` of a scalar function of the strains ``q (N, 3)``, shape (N, 3)."""
+    out = np.zeros(q.shape)
+    for i in range(q.shape[0]):
+        for k in range(3):
+            up, down = q.copy(), q.copy()
+            up[i, k] += eps
+            down[i, k] -= eps
+            out[i, k] = (f(up) - f(down)) / (2 * eps)
+    return out
+
+
 def test_strains_frames_strains_is_the_identity():
     # The rebuild is the exact inverse of the discrete strain definitions (curvature binormal in
     # the vertex frame halfway between its edges'), not an approximation of them.
@@ -76,14 +88,7 @@ def test_generalized_forces_are_minus_the_potential_gradient(seed):
         return E - np.sum(mid @ f) / n - x[0, -1] @ P
 
     G, *_ = Evaluator(model)(q[None])
-    eps = 1e-6
-    fd = np.zeros((n, 3))
-    for i in range(n):
-        for k in range(3):
-            up, down = q.copy(), q.copy()
-            up[i, k] += eps
-            down[i, k] -= eps
-            fd[i, k] = -(potential(up) - potential(down)) / (2 * eps)
+    fd = -_central_differences(potential, q)
     assert np.max(np.abs(G[0] - fd)) < 1e-7 * np.max(np.abs(fd))
 
 
@@ -101,20 +106,16 @@ def test_generalized_forces_are_the_virtual_work_of_flow_and_tip_moment():
     M = np.array([0.3, -0.7, 0.4])
     l = vertex_lengths(n)
     elastic = l[:, None] * model.stiffness[0] * (q - model.rest[0])
-    eps = 1e-6
-    expected = np.zeros((n, 3))
-    for i in range(n):
-        for k in range(3):
-            up, down = q.copy(), q.copy()
-            up[i, k] += eps
-            down[i, k] -= eps
-            xu, fu = geometry(model, up[None])
-            xd, fd = geometry(model, down[None])
-            dc = 0.5 * ((xu[0, 1:] + xu[0, :-1]) - (xd[0, 1:] + xd[0, :-1])) / (2 * eps)
-            dR = (fu[0, -1].T - fd[0, -1].T) / (2 * eps)  # columns e_x, e_y, e_z of the tip edge
-            W = dR @ frames[0, -1]  # skew: the tip frame's angular velocity
-            dphi = np.array([W[2, 1], W[0, 2], W[1, 0]])
-            expected[i, k] = np.sum(F * dc) + M @ dphi - elastic[i, k]
+
+    def work(qq):
+        # The loads' work on the displacement from q to qq, to first order: F . (c(qq) - c(q)) for the
+        # edges, and M . phi for the tip edge's small rotation phi (from R(qq) R(q)^T - I, skew).
+        xx, ff = geometry(model, qq[None])
+        dc = 0.5 * ((xx[0, 1:] + xx[0, :-1]) - (x[0, 1:] + x[0, :-1]))
+        W = ff[0, -1].T @ frames[0, -1]
+        return np.sum(F * dc) + M @ (0.5 * np.array([W[2, 1] - W[1, 2], W[0, 2] - W[2, 0], W[1, 0] - W[0, 1]]))
+
+    expected = _central_differences(work, q) - elastic
     G, *_ = Evaluator(model)(q[None])
     assert np.max(np.abs(G[0] - expected)) < 1e-7 * np.max(np.abs(expected))
 

@@ -42,10 +42,9 @@ from dersim.params import RodParams
 from dersim.results import jsonable
 from dersim.rod.forces import Evaluator
 from dersim.rod.kinematics import geometry
-from dersim.rod.model import RodModel, vertex_lengths
+from dersim.rod.model import RodModel, check_resolution, vertex_lengths
 from dersim.rod.state import RodState
 from dersim.scene import Scene
-from dersim.rod.resolution import check_resolution
 from dersim.solvers.stiffness import jacobian
 from dersim.validate import check_finite, check_int, check_positive
 
@@ -237,7 +236,7 @@ def critical_weight(rod: RodParams, n: int = 100, *, psi0_deg: float = 0.0, devi
     psi0_deg = check_finite("psi0_deg", psi0_deg)
     w_max = check_positive("w_max", w_max)
     count = check_int("count", count, 1)
-    check_resolution(weight_scene(rod, psi0_deg, 1.0), n)
+    check_resolution(weight_scene(rod, psi0_deg, 1.0), n)  # before any cached work
     weights, modes, asym = _first_weights(rod, n, psi0_deg, device, count)
     converged = bool(weights.size and weights[0] <= w_max)
     if converged:

@@ -22,6 +22,7 @@ length needs no other code.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,6 +34,7 @@ from dersim.scene import Scene
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
+           "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
 
 # Load flags (a bit mask per rod): a load absent from a scene is never evaluated.
@@ -79,6 +81,52 @@ class RodArrays:
     load_bound: wp.array(dtype=wp.float64)  # the masses' bound of the load stiffness at full load, per vertex [B N]
     table_cd: wp.array(dtype=wp.float64)  # a user's C_D(psi), C_L(psi) sampled (AeroLaw.custom), or one zero
     table_cl: wp.array(dtype=wp.float64)
+
+
+# ---------------------------------------------------------------------------------------------
+# What the discrete rod can resolve. A refused input raises ValueError with one line that names n,
+# what is out of range, and the smallest n that works.
+# ---------------------------------------------------------------------------------------------
+
+# The largest turn one edge may carry: of the natural twist, of the natural curvature, and (reported,
+# not refused) of the deformed rod. Measured in docs/stability.md ("Resolution"): the errors of Mbar, D
+# and W_cr against the continuum grow like the square of the twist per edge, 0.2-0.9 % at 30 deg,
+# 1-2 % at 45 deg and 4-10 % at 90 deg; far beyond, the discrete rod's answer is aliasing.
+MAX_TURN_PER_EDGE_DEG = 30.0
+
+
+def min_edges(scene: Scene) -> int:
+    """The fewest edges that resolve the scene's natural twist and curvature."""
+    rod = scene.rod
+    bend_deg = math.degrees(math.hypot(rod.kx0, rod.ky0))
+    return max(2, math.ceil(max(abs(rod.twist_deg), bend_deg) / MAX_TURN_PER_EDGE_DEG - 1e-9))
+
+
+def check_resolution(scene: Scene, n: int) -> None:
+    """Refuse a rod whose edges carry more natural twist or curvature than ``MAX_TURN_PER_EDGE_DEG``."""
+    rod = scene.rod
+    twist = abs(rod.twist_deg) / n
+    bend = math.degrees(math.hypot(rod.kx0, rod.ky0)) / n
+    for what, per_edge in (("natural twist", twist), ("natural curvature", bend)):
+        if per_edge > MAX_TURN_PER_EDGE_DEG + 1e-9:
+            raise ValueError(f"n = {n} gives {per_edge:.4g} deg of {what} per edge, above the "
+                             f"{MAX_TURN_PER_EDGE_DEG:g} deg the discrete rod resolves; use n >= {min_edges(scene)}")
+
+
+def turn_note(max_turn_deg: float, curvature: float) -> str | None:
+    """A note for a result whose deformed rod turns more per vertex than the limit, or ``None``.
+
+    ``curvature`` estimates the rod's largest continuum curvature (per unit length): a vertex of
+    Voronoi length ``l`` turns by ``2 atan(l k / 2)`` under the moment that bends the continuum to
+    ``k (1 + (l k / 2)^2)``, so that is the curvature a finer rod would see.
+    """
+    if max_turn_deg <= MAX_TURN_PER_EDGE_DEG:
+        return None
+    need = math.ceil(math.degrees(curvature) / MAX_TURN_PER_EDGE_DEG)
+    return (f"under-resolved: a vertex turns by {max_turn_deg:.3g} deg (more than {MAX_TURN_PER_EDGE_DEG:g}); "
+            f"its errors are then above 1 % (docs/stability.md); use n >= {need}")
+
+
 
 
 def vertex_arclength(n: int) -> np.ndarray:
@@ -210,6 +258,7 @@ class RodModel:
         for sc in scenes:
             if not isinstance(sc, Scene):
                 raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
+            check_resolution(sc, n)
         dev = wp.get_device(device)
         B = len(scenes)
         stiffness = np.empty((B, n, 3))

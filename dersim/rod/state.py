@@ -5,7 +5,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from dersim.rod.model import vertex_arclength
 from dersim.scene import Scene
@@ -52,6 +51,7 @@ class RodState:
         """
         if n == self.n:
             return self.copy()
+        from scipy.interpolate import CubicSpline  # scipy.interpolate: a tenth of a second of start-up
         s_old = vertex_arclength(self.n)
         s_new = vertex_arclength(n)
         if self.n >= 4:

@@ -12,9 +12,8 @@ import numpy as np
 
 from dersim.results import Result, Status
 from dersim.scene import Scene
-from dersim.solvers.bvp import solve_bvp
 from dersim.solvers.solve import solve
-from dersim.rod.resolution import min_edges
+from dersim.rod.model import min_edges
 from dersim.solvers.ladder import nested
 from dersim.validate import check_choice, check_in, check_int
 
@@ -105,6 +104,8 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
 
 
 def _bvp_to_accuracy(scene: Scene, accuracy: float) -> Result:
+    from dersim.solvers.bvp import solve_bvp  # scipy.integrate: 0.3 s of start-up for the BVP alone
+
     loose = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO, BVP_TOL_MIN))
     tight = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO**2, BVP_TOL_MIN), initial=loose if loose.converged else None)
     tight.wall_time_s += loose.wall_time_s

@@ -18,10 +18,11 @@ import numpy as np
 
 from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel, vertex_lengths
-from dersim.solvers.relax import CONVERGED, DIVERGED, FLOOR, MAX_ITER
+from dersim.results import Status
+from dersim.solvers.relax import CONVERGED, DIVERGED, FLOOR, MAX_ITER, STATUS, Outcome
 from dersim.solvers.stiffness import jacobian
 
-__all__ = ["newton_model", "NewtonRun", "FAILED"]
+__all__ = ["newton_model", "FAILED"]
 
 FAILED = 5  # the load continuation stalled
 MAX_TURN = 0.5  # radians: the largest change of a vertex's turn per step
@@ -32,16 +33,6 @@ MIN_INCREMENT = 1.0 / 256
 # A full Newton correction below this (radians of turn per vertex) means the state is exact to
 # round-off: the residual is then at its float64 floor.
 STEP_FLOOR = 1e-11
-
-
-@dataclass
-class NewtonRun:
-    q: np.ndarray  # (B, N, 3)
-    status: np.ndarray  # (B,) codes of solvers.relax, or FAILED
-    iterations: np.ndarray
-    residual: np.ndarray
-    floor: np.ndarray
-    reason: list
 
 
 @dataclass
@@ -113,12 +104,13 @@ def _needs_step(p: _Progress, b: int, G, r, fl, tol, max_iter) -> bool:
     return True
 
 
-def _step(model, ev, p: _Progress, need: np.ndarray, G: np.ndarray) -> None:
-    """One damped Newton step with a backtracking line search for the rods ``need``."""
+def _step(model, ev, p: _Progress, need: np.ndarray, rods: np.ndarray, G: np.ndarray) -> None:
+    """One damped Newton step with a backtracking line search for the states ``need`` (rods ``rods``
+    of the model)."""
     n = model.n
     l = vertex_lengths(n)
-    mass = model.masses(1.0)[need]  # the Gershgorin-scaled metric of the merit
-    J = jacobian(ev, p.q[need], need, p.factor[need])
+    mass = model.masses(1.0)[rods]  # the Gershgorin-scaled metric of the merit
+    J = jacobian(ev, p.q[need], rods, p.factor[need])
     K = -J
     K[:, np.arange(3 * n), np.arange(3 * n)] += p.mu[need, None] * mass.reshape(len(need), -1)
     try:
@@ -137,7 +129,7 @@ def _step(model, ev, p: _Progress, need: np.ndarray, G: np.ndarray) -> None:
             break
         idx = np.array(pending)
         trial = p.q[need[idx]] + (alpha * scale[idx])[:, None, None] * dq[idx]
-        Gt, *_ = ev(trial, need[idx], p.factor[need[idx]])
+        Gt, *_ = ev(trial, rods[idx], p.factor[need[idx]])
         merit = np.sqrt(np.sum(Gt**2 / mass[idx], axis=(1, 2)))
         still = []
         for j, k in enumerate(pending):
@@ -154,18 +146,23 @@ def _step(model, ev, p: _Progress, need: np.ndarray, G: np.ndarray) -> None:
     p.mu[need] = np.where(accepted, p.mu[need], np.maximum(10.0 * p.mu[need], 1e-4))
 
 
-def newton_model(model: RodModel, q0: np.ndarray, *, tol: float, max_iter: int = 100) -> NewtonRun:
-    """Newton from strains ``q0 (B, N, 3)`` for every rod of ``model``."""
-    B, n = model.count, model.n
+def newton_model(model: RodModel, q0: np.ndarray, *, tol: float, max_iter: int = 100, rods=None) -> list[Outcome]:
+    """Newton from strains ``q0 (B, N, 3)`` for rods of ``model`` (all, or those listed in ``rods``),
+    one row of ``q0`` per rod."""
+    rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
+    B, n = len(rods), model.n
     ev = Evaluator(model)
     p = _Progress.start(np.array(q0, dtype=float).reshape(B, n, 3))
     while True:
         active = np.nonzero(p.status == 0)[0]
         if len(active) == 0:
             break
-        G, r, fl, _, _ = ev(p.q[active], active, p.factor[active])
+        G, r, fl, _, _ = ev(p.q[active], rods[active], p.factor[active])
         p.res[active], p.floor[active] = r, fl
         need = [k for k, b in enumerate(active) if _needs_step(p, b, G[k], r[k], fl[k], tol, max_iter)]
         if need:
-            _step(model, ev, p, active[np.array(need)], G[need])
-    return NewtonRun(q=p.q, status=p.status, iterations=p.iters, residual=p.res, floor=p.floor, reason=p.reason)
+            need = active[np.array(need)]
+            _step(model, ev, p, need, rods[need], G[np.searchsorted(active, need)])
+    status = {**STATUS, FAILED: Status.FAILED}
+    return [Outcome(p.q[b], status[int(p.status[b])], int(p.iters[b]), float(p.res[b]), float(p.floor[b]), p.reason[b],
+                    newton_steps=int(p.iters[b])) for b in range(B)]

@@ -36,13 +36,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 import warp as wp
 
+from dersim.results import Status
 from dersim.rod.forces import RodWork, rod_forces, work_arrays
 from dersim.rod.model import RodArrays, RodModel
 from dersim.validate import check_in, check_int, check_positive, check_tol
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["RelaxOptions", "RelaxRun", "relax_model", "RUNNING", "CONVERGED", "FLOOR", "MAX_ITER", "DIVERGED"]
+__all__ = ["RelaxOptions", "Outcome", "relax_model", "RUNNING", "CONVERGED", "FLOOR", "MAX_ITER", "DIVERGED"]
 
 # Status codes of a rod in the kernel (results.Status names them).
 RUNNING = 0
@@ -151,6 +152,7 @@ class FireParams:
 class RelaxState:
     """The batch's state and FIRE's bookkeeping, one rod per thread."""
 
+    rod_of: wp.array(dtype=int)  # the model's rod that state b relaxes [B]
     q: wp.array(dtype=wp.vec3d)  # strains [B N]
     v: wp.array(dtype=wp.vec3d)  # their pseudo-velocities
     g: wp.array(dtype=wp.vec3d)  # generalized forces at q
@@ -171,7 +173,7 @@ class RelaxState:
 
 @wp.func
 def _evaluate(ar: RodArrays, b: int, st: RelaxState, lf: wp.float64):
-    r, fl, S, M = rod_forces(ar, b, b, st.q, st.work, st.g, lf)
+    r, fl, S, M = rod_forces(ar, st.rod_of[b], b, st.q, st.work, st.g, lf)
     st.residual[b] = r
     st.floor[b] = fl
     st.root_force[b] = S
@@ -185,13 +187,14 @@ def _start_stage(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, lf: wp.f
     n = ar.n
     h = ar.h
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
+    vb = st.rod_of[b] * n
     for i in range(n):
         k = b * n + i
         l = h
         if i == 0:
             l = wp.float64(0.5) * h
-        bound = lf * fp.mass_load * ar.load_bound[k]
-        ei = ar.stiffness[k]
+        bound = lf * fp.mass_load * ar.load_bound[vb + i]
+        ei = ar.stiffness[vb + i]
         st.mass[k] = wp.vec3d(ei[0] + bound, ei[1] + bound, ei[2] + bound) * l
         st.v[k] = zero
     st.dt[b] = fp.dt0
@@ -211,8 +214,23 @@ def _prepare_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, stages: int):
 
 
 @wp.func
-def _too_bent(l: wp.float64, qk: wp.vec3d, turn_limit: wp.float64):
-    return l * wp.sqrt(qk[0] * qk[0] + qk[1] * qk[1]) > turn_limit
+def _move(ar: RodArrays, b: int, st: RelaxState, dt: wp.float64):
+    """The strains moved by ``dt`` times their velocities; 1 if a vertex now turns by more than
+    ``BLOWUP_TURN`` (the motion has blown up), else 0."""
+    n = ar.n
+    half = wp.float64(0.5)
+    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
+    blown = int(0)
+    for i in range(n):
+        k = b * n + i
+        qk = st.q[k] + st.v[k] * dt
+        st.q[k] = qk
+        l = ar.h
+        if i == 0:
+            l = half * ar.h
+        if l * wp.sqrt(qk[0] * qk[0] + qk[1] * qk[1]) > turn_limit:
+            blown = 1
+    return blown
 
 
 @wp.func
@@ -220,10 +238,8 @@ def _fire_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, dt_in: wp.
                n_pos_in: int):
     """One FIRE 2.0 step (semi-implicit Euler); returns the new ``dt, alpha, n_pos`` and a blow-up flag."""
     n = ar.n
-    h = ar.h
     half = wp.float64(0.5)
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
     dt = dt_in
     alpha = alpha_in
     n_pos = n_pos_in
@@ -259,22 +275,13 @@ def _fire_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, dt_in: wp.
     mix = wp.float64(0.0)
     if ff > wp.float64(0.0):
         mix = alpha * wp.sqrt(vv / ff)
-    blown = int(0)
     for i in range(n):
         k = b * n + i
         m = st.mass[k]
         gk = st.g[k]
         a = wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2])
-        vk = st.v[k] * (wp.float64(1.0) - alpha) + a * mix
-        st.v[k] = vk
-        qk = st.q[k] + vk * dt
-        st.q[k] = qk
-        l = h
-        if i == 0:
-            l = half * h
-        if _too_bent(l, qk, turn_limit):
-            blown = 1
-    return dt, alpha, n_pos, blown
+        st.v[k] = st.v[k] * (wp.float64(1.0) - alpha) + a * mix
+    return dt, alpha, n_pos, _move(ar, b, st, dt)
 
 
 @wp.func
@@ -282,10 +289,7 @@ def _damped_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams):
     """One step of kinetic damping (velocities zeroed at each peak of the kinetic energy) or of
     viscous damping ``v' = a - c v`` at the largest step ``dt_max``; returns a blow-up flag."""
     n = ar.n
-    h = ar.h
-    half = wp.float64(0.5)
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    turn_limit = wp.float64(2.0) * wp.tan(half * wp.float64(BLOWUP_TURN))
     dt = fp.dt_max
     keep = wp.float64(1.0)
     if fp.damping == 2:
@@ -304,17 +308,7 @@ def _damped_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams):
             st.v[b * n + i] = zero
         energy = wp.float64(0.0)
     st.kinetic[b] = energy
-    blown = int(0)
-    for i in range(n):
-        k = b * n + i
-        qk = st.q[k] + st.v[k] * dt
-        st.q[k] = qk
-        l = h
-        if i == 0:
-            l = half * h
-        if _too_bent(l, qk, turn_limit):
-            blown = 1
-    return blown
+    return _move(ar, b, st, dt)
 
 
 @wp.kernel
@@ -377,16 +371,33 @@ def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol
 
 
 @dataclass
-class RelaxRun:
-    """What one relaxation of a batch returns: the final strains and each rod's bookkeeping."""
+class Outcome:
+    """What a solver of the discrete rod returns for one rod: its strains and how it stopped."""
 
-    q: np.ndarray  # (B, N, 3)
-    status: np.ndarray  # (B,) RUNNING..DIVERGED
-    iterations: np.ndarray  # (B,) pseudo-time steps
-    residual: np.ndarray  # (B,)
-    floor: np.ndarray  # (B,) the residual's estimated float64 floor
-    root_force: np.ndarray  # (B, 3)
-    root_moment: np.ndarray  # (B, 3)
+    q: np.ndarray  # (N, 3)
+    status: Status
+    iterations: int
+    residual: float
+    floor: float  # the residual's estimated float64 floor
+    reason: str
+    relax_steps: int = 0
+    newton_steps: int = 0
+
+
+STATUS = {CONVERGED: Status.CONVERGED, FLOOR: Status.FLOOR, MAX_ITER: Status.MAX_ITER, DIVERGED: Status.DIVERGED}
+_REASONS = {
+    CONVERGED: "residual below tolerance",
+    MAX_ITER: "iteration cap reached before the residual fell below tolerance",
+    DIVERGED: "diverged (a non-finite state, or a vertex turning by more than 2 rad)",
+}
+
+
+def _reason(code: int, residual: float, floor: float, opts: RelaxOptions) -> str:
+    if code == FLOOR:
+        return f"residual {residual:.1e} at its float64 floor ({floor:.1e} > tol = {opts.tol:g})"
+    if code == MAX_ITER:
+        return f"{_REASONS[code]} (max_iter = {opts.max_iter}, residual {residual:.1e})"
+    return _REASONS[code]
 
 
 def _fire_params(opts: RelaxOptions) -> FireParams:
@@ -406,12 +417,15 @@ def _fire_params(opts: RelaxOptions) -> FireParams:
     return fp
 
 
-def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, progress=None) -> RelaxRun:
-    """Relax every rod of ``model`` from the strains ``q0 (B, N, 3)``."""
-    B, n = model.count, model.n
+def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, rods=None, progress=None) -> list[Outcome]:
+    """Relax rods of ``model`` (all, or those listed in ``rods``) from the strains ``q0 (B, N, 3)``,
+    one row of ``q0`` per rod relaxed."""
+    rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
+    B, n = len(rods), model.n
     dev = model.device
     q0 = np.ascontiguousarray(q0, dtype=float).reshape(B * n, 3)
     st = RelaxState()
+    st.rod_of = wp.array(rods.astype(np.int32), dtype=int, device=dev)
     st.q = wp.array(q0, dtype=wp.vec3d, device=dev)
     for name in ("v", "g", "mass"):
         setattr(st, name, wp.zeros(B * n, dtype=wp.vec3d, device=dev))
@@ -433,6 +447,7 @@ def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, progr
             progress(int(np.count_nonzero(status)), B)
         if np.all(status != RUNNING):
             break
-    return RelaxRun(q=st.q.numpy().reshape(B, n, 3), status=status, iterations=st.iters.numpy(),
-                    residual=st.residual.numpy(), floor=st.floor.numpy(), root_force=st.root_force.numpy(),
-                    root_moment=st.root_moment.numpy())
+    q, iters, res, floor = st.q.numpy().reshape(B, n, 3), st.iters.numpy(), st.residual.numpy(), st.floor.numpy()
+    return [Outcome(q[b], STATUS[int(status[b])], int(iters[b]), float(res[b]), float(floor[b]),
+                    _reason(int(status[b]), float(res[b]), float(floor[b]), options), relax_steps=int(iters[b]))
+            for b in range(B)]

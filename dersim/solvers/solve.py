@@ -19,6 +19,7 @@ stage (``Result.stages``) and ``wall_time_s`` is their sum.
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import replace
 
@@ -31,15 +32,15 @@ from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.scene import Scene
 from dersim.solvers import ladder, stability
-from dersim.rod.resolution import check_resolution
-from dersim.solvers.guards import check_size
 from dersim.solvers.relax import RelaxOptions
+from dersim.solvers.stability import DENSE_DOF, KRYLOV_STEPS
 from dersim.validate import check_choice, check_int, check_tol
 
 __all__ = ["solve", "solve_batch", "METHODS", "ESCAPE_TRIES"]
 
 METHODS = ("dr", "newton", "bvp")
 ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported unstable
+BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked
 
 
 def _start_state(initial, n):
@@ -61,34 +62,31 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     scenes = list(scenes)
     check_choice("method", method, METHODS)
     tol = check_tol("tol", tol)
-    for sc in scenes:
-        if not isinstance(sc, Scene):
-            raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
-    if not scenes:
-        return []
-    initial = [None] * len(scenes) if initial is None else list(initial)
-    if len(initial) != len(scenes):
-        raise ValueError(f"initial must hold one start per scene ({len(scenes)}), got {len(initial)}")
-    if method == "bvp":
-        return _solve_bvp(scenes, tol, initial, progress)
     n = check_int("n", n, 2)
     check_int("continuation", continuation, 1)
     if max_iter is not None:
         check_int("max_iter", max_iter, 1)
     for sc in scenes:
-        check_resolution(sc, n)
+        if not isinstance(sc, Scene):
+            raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
+    initial = [None] * len(scenes) if initial is None else list(initial)
+    if len(initial) != len(scenes):
+        raise ValueError(f"initial must hold one start per scene ({len(scenes)}), got {len(initial)}")
+    if not scenes:
+        return []
+    if method == "bvp":
+        return _solve_bvp(scenes, tol, initial, progress)
     check_size(method, n, len(scenes), check_stability=check_stability)
+    starts = [_start_state(init, n) for init in initial]
     # A batch shares one tabulated drag law: scenes with different custom laws are solved apart.
     groups: dict = {}
     for k, sc in enumerate(scenes):
         law = getattr(sc.load(LoadAero), "law", None)
-        key = law if law is not None and law.is_table else None
-        groups.setdefault(key, []).append(k)
+        groups.setdefault(law if law is not None and law.is_table else None, []).append(k)
     out: list[Result | None] = [None] * len(scenes)
     for idx in groups.values():
-        sub = [scenes[k] for k in idx]
-        got = _solve_rods(sub, n, method=method, tol=tol, max_iter=max_iter, continuation=continuation,
-                          starts=[_start_state(initial[k], n) for k in idx], device=device,
+        got = _solve_rods([scenes[k] for k in idx], n, method=method, tol=tol, max_iter=max_iter,
+                          continuation=continuation, starts=[starts[k] for k in idx], device=device,
                           check_stability=check_stability, progress=progress, relax_options=relax_options)
         for k, r in zip(idx, got):
             out[k] = r
@@ -108,15 +106,14 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, devic
     B = len(scenes)
     opts = _relax_options(relax_options, tol, max_iter, continuation)
     t0 = time.perf_counter()
-    model = RodModel.cached(scenes, n, device=device)
+    model = RodModel.cached(scenes, n, device=device)  # refuses a rod it cannot resolve (rod.model)
     t_model = time.perf_counter() - t0
     t0 = time.perf_counter()
     if method == "dr":
         q0 = np.stack([st.q if st is not None else RodState.straight(sc, n).q for st, sc in zip(starts, scenes)])
         outcomes = ladder.relax_rods(model, q0, opts, progress=progress)
     else:
-        outcomes = ladder.newton_rods(scenes, n, starts, tol=tol, max_iter=max_iter, device=device,
-                                      relax_options=opts, model=model)
+        outcomes = ladder.newton_rods(model, starts, tol=tol, max_iter=max_iter, relax_options=opts)
     t_solve = time.perf_counter() - t0
     results = measure(model, np.stack([o.q for o in outcomes]), method=method, status=[o.status for o in outcomes],
                       reason=[o.reason for o in outcomes], iterations=[o.iterations for o in outcomes],
@@ -136,14 +133,12 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, devic
 
 def _stabilise(model, results, opts):
     """A verdict for every converged result; unstable ones are left along their unstable mode."""
-    todo = [b for b, r in enumerate(results) if r.converged]
+    todo = np.array([b for b, r in enumerate(results) if r.converged], dtype=int)
     for attempt in range(ESCAPE_TRIES + 1):
-        if not todo:
+        if not len(todo):
             break
         t0 = time.perf_counter()
-        sub = model if len(todo) == model.count else RodModel.cached([model.scenes[b] for b in todo], model.n,
-                                                                      device=model.device)
-        verdicts = stability.assess(sub, np.stack([results[b].state.q for b in todo]))
+        verdicts = stability.assess(model, np.stack([results[b].state.q for b in todo]), rods=todo)
         dt = (time.perf_counter() - t0) / len(todo)
         unstable = []
         for b, v in zip(todo, verdicts):
@@ -158,46 +153,94 @@ def _stabilise(model, results, opts):
             break
         # Damped motion from the state pushed along its unstable mode settles on a stable state.
         t0 = time.perf_counter()
-        sub = RodModel.cached([model.scenes[b] for b in unstable], model.n, device=model.device)
+        unstable = np.array(unstable)
         kicked = np.stack([stability.kick(results[b].state.q, results[b].stability.mode) for b in unstable])
-        outcomes = ladder.relax_rods(sub, kicked, opts)
-        again = measure(sub, np.stack([o.q for o in outcomes]), method=results[unstable[0]].method,
+        outcomes = ladder.relax_rods(model, kicked, opts, rods=unstable)
+        again = measure(model, np.stack([o.q for o in outcomes]), method=results[unstable[0]].method,
                         status=[o.status for o in outcomes], reason=[o.reason for o in outcomes],
                         iterations=[o.iterations for o in outcomes], residual=[o.residual for o in outcomes],
-                        floor=[o.floor for o in outcomes], tol=opts.tol)
+                        floor=[o.floor for o in outcomes], tol=opts.tol, rods=unstable)
         dt = (time.perf_counter() - t0) / len(unstable)
         todo = []
         for b, r in zip(unstable, again):
-            old = results[b]
-            note = (f"the equilibrium found first was unstable ({old.stability.unstable_modes} unstable modes, lowest "
-                    f"scaled stiffness eigenvalue {old.stability.lowest_eigenvalue:.3g}); relaxed from it pushed "
-                    f"along its unstable mode")
-            r.unstable_equilibrium = old.unstable_equilibrium or {
-                "unstable_modes": old.stability.unstable_modes,
-                "lowest_stiffness_eigenvalue": old.stability.lowest_eigenvalue,
-                "root_bending_moment": old.root_bending_moment, "tip": old.tip.tolist()}
-            r.stages = old.stages + [s for s in r.stages]
-            r.wall_time_s = old.wall_time_s
-            r.add_stage("escape", dt, r.iterations)
-            r.iterations += old.iterations
-            r.notes = old.notes + [note]
-            r.reason = f"{r.reason}; {note}"
-            results[b] = r
+            results[b] = _escaped(results[b], r, dt)
             if r.converged:
                 todo.append(b)
+        todo = np.array(todo, dtype=int)
     return results
 
 
+def _escaped(old: Result, r: Result, seconds: float) -> Result:
+    """The result relaxed from ``old``, an unstable equilibrium, with what happened on the way."""
+    note = (f"the equilibrium found first was unstable ({old.stability.unstable_modes} unstable modes, lowest "
+            f"scaled stiffness eigenvalue {old.stability.lowest_eigenvalue:.3g}); relaxed from it pushed "
+            f"along its unstable mode")
+    r.unstable_equilibrium = old.unstable_equilibrium or {
+        "unstable_modes": old.stability.unstable_modes, "lowest_stiffness_eigenvalue": old.stability.lowest_eigenvalue,
+        "root_bending_moment": old.root_bending_moment, "tip": old.tip.tolist()}
+    r.stages = old.stages + r.stages
+    r.wall_time_s = old.wall_time_s
+    r.add_stage("escape", seconds, r.iterations)
+    r.iterations += old.iterations
+    r.notes = old.notes + [note] + [n for n in r.notes if n not in old.notes]
+    r.reason = f"{r.reason}; {note}"
+    return r
+
+
 def _solve_bvp(scenes, tol, initial, progress):
-    from dersim.solvers.bvp import solve_bvp
+    from dersim.solvers.bvp import solve_bvp  # scipy.integrate: 0.3 s of start-up for the BVP alone
 
     out = []
     for k, sc in enumerate(scenes):
         init = initial[k] if isinstance(initial[k], Result) and initial[k].method == "bvp" else None
-        out.append(solve_bvp(sc, tol=min(tol, 1e-6), initial=init))
+        out.append(solve_bvp(sc, tol=min(tol, BVP_TOL_MAX), initial=init))
         if progress is not None:
             progress(k + 1, len(scenes))
     return out
+
+
+# ---------------------------------------------------------------------------------------------
+# What fits in memory: checked before a solve, refused with the figure and the largest n that fits.
+# ---------------------------------------------------------------------------------------------
+
+def machine_memory() -> int:
+    """Bytes of physical memory (0 when the system does not say)."""
+    try:
+        return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
+    except (ValueError, OSError, AttributeError):
+        return 0
+
+
+def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = True) -> int:
+    """Bytes a solve holds at its peak (a generous estimate: 8-byte floats, the arrays named)."""
+    vec = 24
+    per_rod = 12 * vec * n  # relaxation: strains, velocities, forces, masses, 8 scratch arrays
+    per_rod += 10 * vec * (n + 1)  # results: nodes, frames, fields
+    if method == "newton":
+        per_rod += 4 * 8 * (3 * n) ** 2  # the Jacobian, its shifted copy and the LU factors
+    if check_stability:
+        if 3 * n <= DENSE_DOF:
+            per_rod += 4 * 8 * (3 * n) ** 2
+        else:
+            per_rod += (KRYLOV_STEPS + 4) * 8 * 3 * n * 3
+    return per_rod * rods
+
+
+def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
+    total = machine_memory()
+    if not total:
+        return
+    need = memory_needed(method, n, rods, check_stability=check_stability)
+    if need > total // 2:
+        lo, hi = 2, n
+        while hi - lo > 1:
+            mid = (lo + hi) // 2
+            if memory_needed(method, mid, rods, check_stability=check_stability) > total // 2:
+                hi = mid
+            else:
+                lo = mid
+        raise ValueError(f"n = {n} needs about {need / 2**30:.3g} GiB for method {method!r} with {rods} rod(s), more "
+                         f"than half of this machine's {total / 2**30:.3g} GiB; use n <= {lo}")
 
 
 def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,

@@ -57,11 +57,11 @@ def _fixed_combination(vals, vecs):
     return mode if np.any(mode) else vecs[:, 0]
 
 
-def _dense(evaluator, model, b, q, masses) -> Stability:
-    J = jacobian(evaluator, q[b:b + 1], rods=[b])[0]
-    K = -J
-    m = masses[b].reshape(-1)
-    symmetric = bool(model.symmetric[b])
+def _dense(evaluator, model, rod, q, masses) -> Stability:
+    """The verdict of rod ``rod`` of ``model`` at strains ``q (N, 3)`` from its whole stiffness."""
+    K = -jacobian(evaluator, q[None], rods=[rod])[0]
+    m = masses[rod].reshape(-1)
+    symmetric = bool(model.symmetric[rod])
     if symmetric:
         count = inertia(K, m, NEUTRAL)
         vals, vecs = lowest_dense(K, m, True, count=DEGENERATE_COUNT, vectors=True)
@@ -76,38 +76,41 @@ def _dense(evaluator, model, b, q, masses) -> Stability:
                      mode=vec.reshape(model.n, 3))
 
 
-def assess(model: RodModel, q: np.ndarray, *, dense: bool | None = None) -> list[Stability]:
-    """The stability of every rod of ``model`` at strains ``q (B, N, 3)``.
+def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None) -> list[Stability]:
+    """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
+    one row of ``q`` per rod.
 
     ``dense=True`` forms every stiffness (exact counts); ``False`` uses only the Krylov iteration;
     ``None`` picks as described in the module docstring.
     """
     q = np.asarray(q, dtype=float)
-    B, n = model.count, model.n
+    rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
+    B, n = len(rods), model.n
     ev = Evaluator(model)
     masses = model.masses(load_weight=MASS_LOAD)
     small = 3 * n <= DENSE_DOF
     out: list[Stability | None] = [None] * B
     if dense is True or (dense is None and small):
         for b in range(B):
-            if dense is True or model.symmetric[b]:
-                out[b] = _dense(ev, model, b, q, masses)
+            if dense is True or model.symmetric[rods[b]]:
+                out[b] = _dense(ev, model, rods[b], q[b], masses)
     krylov_rods = [b for b in range(B) if out[b] is None]
     if not krylov_rods:
         return out
     idx = np.array(krylov_rods)
-    vals, res, mode = lowest_krylov(ev, q[idx], masses[idx], model.symmetric[idx], rods=idx, steps=KRYLOV_STEPS)
+    vals, res, mode = lowest_krylov(ev, q[idx], masses[rods[idx]], model.symmetric[rods[idx]], rods=rods[idx],
+                                    steps=KRYLOV_STEPS)
     for k, b in enumerate(krylov_rods):
         theta, r = vals[k], res[k]
         lowest = float(theta[0].real)
         stable = lowest > r[0] + NEUTRAL
         if not stable and small and dense is None:
-            out[b] = _dense(ev, model, b, q, masses)
+            out[b] = _dense(ev, model, rods[b], q[b], masses)
             continue
         count = int(np.sum(theta.real + r < -NEUTRAL))
         if lowest < -NEUTRAL:
             count = max(count, 1)
-        kind = "Lanczos" if model.symmetric[b] else "Arnoldi"
+        kind = "Lanczos" if model.symmetric[rods[b]] else "Arnoldi"
         method = f"{kind}, {KRYLOV_STEPS} steps on the mass-scaled K (Ritz residual {r[0]:.1e})"
         if not stable and lowest >= -NEUTRAL:
             method += "; not resolved: the lowest Ritz value is within its residual of zero"

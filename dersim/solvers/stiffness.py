@@ -22,7 +22,6 @@ What this module gives (used by Newton, the stability check and buckling):
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
 from dersim.rod.forces import Evaluator
 
@@ -93,6 +92,8 @@ def inertia(K: np.ndarray, masses: np.ndarray, sigma: float) -> int:
     as many negative eigenvalues as ``D``, which are those of its 1x1 and 2x2 blocks, and as many
     as ``M^-1/2 (K + sigma M) M^-1/2`` (a congruence), whose eigenvalues are ``lambda + sigma``.
     """
+    import scipy.linalg  # a tenth of a second of start-up, for the dense checks only
+
     A = 0.5 * (K + K.T) + sigma * np.diag(np.asarray(masses, dtype=float).reshape(-1))
     _, D, _ = scipy.linalg.ldl(A, lower=True, check_finite=False)
     count = 0
@@ -112,6 +113,8 @@ def lowest_dense(K: np.ndarray, masses: np.ndarray, symmetric: bool, count: int 
     """The ``count`` eigenvalues of ``M^-1/2 K M^-1/2`` with the smallest real part, and the
     eigenvector of the lowest (all ``count`` with ``vectors``) in the original coordinates
     (``M^-1/2 y``), dense."""
+    import scipy.linalg  # a tenth of a second of start-up, for the dense checks only
+
     w = 1.0 / np.sqrt(np.asarray(masses, dtype=float).reshape(-1))
     A = K * w[:, None] * w[None, :]
     count = min(count, A.shape[0])
