@@ -21,7 +21,7 @@ from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipMoment
 from dersim.params import RodParams
 from dersim.scene import Scene
 from dersim.solvers import solve
-from dersim.solvers.bvp import solution_spline, solve_bvp
+from dersim.solvers.bvp import solve_bvp, strains_at
 
 NS = (25, 50, 100, 200, 400, 800)
 
@@ -42,11 +42,8 @@ def cases():
     }
 
 
-def bvp_kappa_t(ref, s, lam):
-    y = solution_spline(ref)(s)
-    m = y[15:18]
-    kx = lam * np.einsum("ij,ij->j", m, y[3:6])
-    ky = np.einsum("ij,ij->j", m, y[6:9])
+def bvp_kappa_t(ref, s):
+    kx, ky, _ = strains_at(ref, s)
     return np.hypot(kx, ky)
 
 
@@ -65,7 +62,7 @@ def study(name, scene, ns):
         t0 = time.perf_counter()
         r = solve(scene, n, tol=1e-10)
         wall = time.perf_counter() - t0
-        kt_ref = bvp_kappa_t(ref, r.s, scene.rod.lam)
+        kt_ref = bvp_kappa_t(ref, r.s)
         e = dict(
             Mbar=rel(r.root_bending_moment, ref.root_bending_moment, abs(ref.root_bending_moment)),
             D=rel(r.drag, ref.drag, abs(ref.drag)),

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import RodParams, Section
+from dersim.profile import Profile
 from dersim.scene import Scene
 from dersim.validate import check_finite, check_positive
 
@@ -73,6 +74,8 @@ class Case:
 
     ``W < 0`` is upright under its own weight, ``W > 0`` buoyant or hanging (docs/physics.md, "Loads").
     SI data are kept for reference (``length`` [m], ``width`` [m], ``ei_y`` [N m^2], ``mass`` [kg]).
+    ``profile`` (``dersim.profile.Profile``) makes its properties vary along the length; a profile
+    with a ``twist_deg`` column fixes the twist (``scene``'s ``twist_deg`` must then be left out).
     """
 
     name: str
@@ -87,9 +90,11 @@ class Case:
     width: float | None = None
     ei_y: float | None = None
     mass: float | None = None
+    profile: Profile | None = None
 
     def rod(self, **overrides) -> RodParams:
-        kw = dict(lam=self.lam, eta=self.eta, twist_deg=self.twist_deg, section=self.section)
+        twist = 0.0 if self.profile is not None and self.profile.has("twist_deg") else self.twist_deg
+        kw = dict(lam=self.lam, eta=self.eta, twist_deg=twist, section=self.section, profile=self.profile)
         kw.update(overrides)
         return RodParams(**kw)
 

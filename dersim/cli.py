@@ -20,6 +20,7 @@ Either way the resolved scene is printed with the result.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -98,9 +99,11 @@ def build_parser() -> argparse.ArgumentParser:
     buck.add_argument("--section", choices=["ribbon", "circular"], default="ribbon", help="cross-section (default ribbon)")
     buck.add_argument("--n", type=_int_at_least("--n", 5), default=100, help="edges of the discrete rod (default 100)")
     buck.add_argument("--json", action="store_true", help="print one JSON object")
+    add_profile_argument(buck)
     sweep = sub.add_parser("sweep", help="equilibria over twist x incidence (x flow speed) of a case, to CSV")
     sweep.add_argument("--case", required=True, help="a Table 2 case or Table 1 specimen")
-    sweep.add_argument("--twist-deg", default="0:720:30", help="tau0 values, A:B:STEP or A,B,C (default 0:720:30)")
+    sweep.add_argument("--twist-deg", default=None,
+                       help="tau0 values, A:B:STEP or A,B,C (default 0:720:30, or the --profile's twist)")
     sweep.add_argument("--psi0-deg", default="0:180:15", help="psi0 values, A:B:STEP or A,B,C (default 0:180:15)")
     sweep.add_argument("--cauchy", default=None, help="C_Y values, A:B:STEP or A,B,C (default: the case's)")
     res = sweep.add_mutually_exclusive_group()
@@ -115,6 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--chunk-twists", type=_int_at_least("--chunk-twists", 1), default=5,
                        help="twists per chunk (a chunk is one batch per incidence; default 5)")
     sweep.add_argument("--device", default=None, help="Warp device (default: Warp's)")
+    add_profile_argument(sweep)
     return parser
 
 
@@ -139,6 +143,33 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
                    help="terminal moment at the free end, fixed frame")
     p.add_argument("--tip-force", type=_finite("--tip-force"), nargs=3, metavar=("PX", "PY", "PZ"), default=None,
                    help="force at the free end, fixed frame")
+    add_profile_argument(p)
+
+
+PROFILE_HELP = ("CSV of properties along s in [0, 1]: a column s and any of ei_y, ei_x, gj (factors on the "
+                "rigidities), d (width factor of the flow load), w (body-force factor), twist_deg (natural twist "
+                "angle, replaces --twist-deg), kappa0_x, kappa0_y (natural curvatures); docs/profiles.md")
+
+
+def add_profile_argument(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--profile", metavar="CSV", default=None, help=PROFILE_HELP)
+
+
+def read_profile(args):
+    """The ``--profile`` file as a Profile, or None."""
+    if getattr(args, "profile", None) is None:
+        return None
+    from dersim.profile import Profile
+
+    return Profile.read_csv(args.profile)
+
+
+def _twist_with_profile(profile, twist_deg):
+    """The uniform twist to give RodParams next to ``profile``: 0 when its ``twist_deg`` column
+    fixes the twist (an explicit --twist-deg that disagrees is refused by RodParams)."""
+    if profile is not None and profile.has("twist_deg"):
+        return 0.0 if twist_deg is None else twist_deg
+    return twist_deg
 
 
 def scene_from_args(args):
@@ -160,8 +191,12 @@ def scene_from_args(args):
     for key in ("section", "lam", "eta", "twist_deg", "psi0_deg"):
         if getattr(args, key) is not None:
             rod_values[key] = getattr(args, key)
-    rod = RodParams(lam=rod_values["lam"], eta=rod_values["eta"], twist_deg=rod_values["twist_deg"],
-                    section=rod_values["section"])
+    profile = read_profile(args)
+    twist = rod_values["twist_deg"]
+    if profile is not None and profile.has("twist_deg"):
+        twist = _twist_with_profile(profile, args.twist_deg)
+    rod = RodParams(lam=rod_values["lam"], eta=rod_values["eta"], twist_deg=twist,
+                    section=rod_values["section"], profile=profile)
     if args.W is not None or args.body_force is not None:
         body = list(args.body_force) if args.body_force is not None else [0.0, 0.0, 0.0]
         body[2] += args.W if args.W is not None else 0.0
@@ -198,7 +233,8 @@ def versions() -> dict:
 def _describe(scene) -> str:
     r = scene.rod
     loads = ", ".join(_load_words(load) for load in scene.loads) or "no loads"
-    return (f"scene: {r.section.value}, lambda = {r.lam:g}, eta = {r.eta:g}, tau0 = {r.twist_deg:g} deg, "
+    profile = "" if r.profile is None else f", profile {r.profile!r}"
+    return (f"scene: {r.section.value}, lambda = {r.lam:g}, eta = {r.eta:g}, tau0 = {r.twist_deg:g} deg{profile}, "
             f"psi0 = {scene.psi0_deg:g} deg; loads: {loads}")
 
 
@@ -248,7 +284,7 @@ def cmd_compare(args) -> int:
     import numpy as np
 
     from dersim.solvers import solve
-    from dersim.solvers.bvp import solution_spline
+    from dersim.solvers.bvp import strains_at
 
     scene = scene_from_args(args)
     if not 0.0 < args.tol < 1.0:
@@ -260,9 +296,8 @@ def cmd_compare(args) -> int:
                    "wall_time_s": rod.wall_time_s, "stable": rod.stable},
            "bvp": {"converged": ref.converged, "reason": ref.reason, "mesh_nodes": ref.n, "wall_time_s": ref.wall_time_s}}
     if ref.converged:
-        y = solution_spline(ref)(rod.s)
-        kt_ref = np.hypot(scene.rod.lam * np.einsum("ij,ij->j", y[15:18], y[3:6]),
-                          np.einsum("ij,ij->j", y[15:18], y[6:9]))
+        kx, ky, _ = strains_at(ref, rod.s)
+        kt_ref = np.hypot(kx, ky)
         out["differences"] = {
             "root_bending_moment": [rod.root_bending_moment, ref.root_bending_moment,
                                     rod.root_bending_moment - ref.root_bending_moment],
@@ -293,7 +328,10 @@ def cmd_buckling(args) -> int:
     from dersim.buckling import critical_weight
     from dersim.params import RodParams
 
-    rod = RodParams(lam=args.lam, eta=args.eta, twist_deg=args.twist_deg, section=args.section)
+    profile = read_profile(args)
+    twist = _twist_with_profile(profile, args.twist_deg if args.twist_deg != 0.0 else None)
+    rod = RodParams(lam=args.lam, eta=args.eta, twist_deg=0.0 if twist is None else twist, section=args.section,
+                    profile=profile)
     result = critical_weight(rod, args.n, psi0_deg=args.psi0_deg)
     if args.json:
         out = result.to_dict()
@@ -311,7 +349,16 @@ def cmd_sweep(args) -> int:
     from dersim.sweep import parse_range, run_sweep
 
     case = get_case(args.case)
-    twists = parse_range(args.twist_deg, "--twist-deg")
+    profile = read_profile(args)
+    if profile is not None:
+        case = dataclasses.replace(case, profile=profile)
+    if profile is not None and profile.has("twist_deg"):
+        if args.twist_deg is not None:
+            raise ValueError(f"--twist-deg cannot be swept with a --profile whose twist_deg column fixes the twist "
+                             f"(it ends at {profile.total_twist_deg:g} deg); leave --twist-deg out")
+        twists = [profile.total_twist_deg]
+    else:
+        twists = parse_range(args.twist_deg if args.twist_deg is not None else "0:720:30", "--twist-deg")
     psi0s = parse_range(args.psi0_deg, "--psi0-deg")
     cauchys = parse_range(args.cauchy, "--cauchy") if args.cauchy is not None else [case.cauchy]
     if any(c < 0 for c in cauchys):

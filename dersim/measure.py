@@ -39,14 +39,15 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     l = vertex_lengths(n)
     out = []
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
-    for b, scene in enumerate(model.scenes[r] for r in rods):
+    for b, (rod, scene) in enumerate((r, model.scenes[r]) for r in rods):
         d1, d2, t = frames[b, :, 0], frames[b, :, 1], frames[b, :, 2]
         kx, ky, tw = q[b, :, 0], q[b, :, 1], q[b, :, 2]
         kappa_t = np.hypot(kx, ky)
         aero = scene.load(LoadAero)
         drag = 0.0
         if aero is not None and aero.cauchy > 0.0:
-            drag = float(np.sum(aero.per_length(t, d1, d2)[:, 0]) / n) * float(per(load_factor, b))
+            width = model.edge_factor[rod, :, 0]
+            drag = float(np.sum(width * aero.per_length(t, d1, d2)[:, 0]) / n) * float(per(load_factor, b))
         lengths = np.linalg.norm(np.diff(x[b], axis=0), axis=1)
         half = 0.5 * l * kappa_t
         turn = float(np.degrees(np.max(2.0 * np.arctan(half))))

@@ -42,8 +42,8 @@ def ribbon_surface(positions: np.ndarray, frames: np.ndarray, width: float, thic
         Centreline points.
     frames : (P, 3, 3) array
         Frames at those points, rows ``e_x, e_y, e_z``.
-    width, thickness : float
-        Section size along ``e_y`` and ``e_x``.
+    width, thickness : float or (P,) array
+        Section size along ``e_y`` and ``e_x``, uniform or per station (a tapered ribbon).
 
     Returns
     -------
@@ -58,7 +58,8 @@ def ribbon_surface(positions: np.ndarray, frames: np.ndarray, width: float, thic
     frames = np.asarray(frames, dtype=float)
     p = positions.shape[0]
     ex, ey = frames[:, 0], frames[:, 1]
-    hw, ht = 0.5 * width, 0.5 * thickness
+    hw = 0.5 * np.broadcast_to(np.asarray(width, dtype=float), (p,))[:, None]
+    ht = 0.5 * np.broadcast_to(np.asarray(thickness, dtype=float), (p,))[:, None]
     # Corners in order around e_z (e_x, e_y, e_z right-handed), so the quads below face outward.
     corners = np.stack(
         [
@@ -194,7 +195,7 @@ def render_result(
     if pos.shape[0] < 2:
         raise ValueError("a result needs at least two centreline points to be drawn")
     fields = node_fields(result)
-    body, size = _body(pv, section, pos, fields, width, thickness, radius)
+    body, size = _body(pv, section, pos, fields, width, thickness, radius, _width_factor(result, fields["s"]))
 
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
     try:
@@ -228,17 +229,31 @@ SCALAR_BAR = {"title": "k_t", "color": "black", "vertical": True, "position_x": 
               "height": 0.7, "width": 0.06, "fmt": "%.3g"}
 
 
-def _body(pv, section, pos, fields, width, thickness, radius):
-    """The rod's surface coloured by ``k_t``, and the size of its section."""
+def _width_factor(result, s) -> np.ndarray:
+    """The profile's width factor ``d(s)`` at the drawn stations (ones for a uniform rod)."""
+    rod = getattr(result.scene, "rod", None)
+    if rod is None or rod.profile is None:
+        return np.ones(len(s))
+    return rod.profile("d", np.asarray(s, dtype=float))
+
+
+def _body(pv, section, pos, fields, width, thickness, radius, factor):
+    """The rod's surface coloured by ``k_t``, its width or radius times ``factor`` (per station),
+    and the size of its section."""
     k_t = fields["k_t"]
     if section is Section.RIBBON:
         frames = np.stack([fields["e_x"], fields["e_y"], fields["e_z"]], axis=1)
-        body = ribbon_surface(pos, frames, width, thickness)
+        body = ribbon_surface(pos, frames, width * factor, thickness)
         body.point_data["k_t"] = np.repeat(k_t, 4)
-        return body, width
+        return body, width * float(np.max(factor))
     line = pv.PolyData(pos, lines=np.concatenate([[len(pos)], np.arange(len(pos))]))
     line.point_data["k_t"] = k_t
-    return line.tube(radius=radius, n_sides=32, capping=True), 2.0 * radius
+    if np.all(factor == 1.0):
+        return line.tube(radius=radius, n_sides=32, capping=True), 2.0 * radius
+    line.point_data["radius"] = radius * factor
+    tube = line.tube(scalars="radius", absolute=True, n_sides=32, capping=True)
+    tube.set_active_scalars("k_t")
+    return tube, 2.0 * radius * float(np.max(factor))
 
 
 def _add_clamp(pv, plotter, size):

@@ -351,6 +351,8 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, metho
     settings = {"case": case.name, "twist_deg": [float(t) for t in twists], "psi0_deg": [float(p) for p in psi0s],
                 "cauchy": [float(c) for c in cauchys], "n": n, "accuracy": accuracy, "method": method, "tol": tol,
                 "chunk_twists": chunk_twists}
+    if case.profile is not None:
+        settings["profile"] = case.profile.to_dict()
     _check_settings(out, settings)
     done = _read_done(out)
     todo = [p for p in points if p.key(n, method, accuracy) not in done]

@@ -30,7 +30,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
@@ -83,8 +83,8 @@ def weight_scene(rod: RodParams, psi0_deg: float, W: float) -> Scene:
 def straight_stiffness(rod: RodParams, n: int, psi0_deg: float = 0.0, device=None):
     """``(D, A, asymmetry)`` of the straight rod: ``K(|W|) = D - |W| A`` (``D`` the diagonal, as a
     vector of length ``3N``; ``A`` symmetrised; ``asymmetry`` its ``|A - A^T| / |A|`` before that)."""
-    if rod.kx0 != 0.0 or rod.ky0 != 0.0:
-        raise ValueError("buckling needs kx0 = ky0 = 0 (a straight rest state)")
+    if not rod.straight:
+        raise ValueError("buckling needs a straight rest state (kx0 = ky0 = 0 and no kappa0 column in the profile)")
     scene = weight_scene(rod, psi0_deg, 1.0)
     model = RodModel.cached([scene], n, device=device)
     q0 = RodState.straight(scene, n).q[None]
@@ -248,8 +248,8 @@ def critical_weight(rod: RodParams, n: int = 100, *, psi0_deg: float = 0.0, devi
         disp, mode = np.full((n + 1, 3), np.nan), np.full((n, 3), np.nan)
         reason = (f"straight state still stable at |W| = w_max = {w_max:g} (no buckling below it)" if weights.size
                   else "the weight cannot destabilise this rod (no positive eigenvalue)")
-    if reference and rod.twist_deg != 0.0:
-        w0, _, _ = _first_weights(replace(rod, twist_deg=0.0), n, psi0_deg, device, 1)
+    if reference and rod.untwisted() != rod:
+        w0, _, _ = _first_weights(rod.untwisted(), n, psi0_deg, device, 1)
         W0 = float(w0[0]) if w0.size else math.nan
     elif reference:
         W0 = W

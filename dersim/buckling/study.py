@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import replace
 
 from dersim.buckling.critical import GREENHILL, critical_weight
 from dersim.params import RodParams
@@ -22,7 +21,8 @@ def convergence_study(rod: RodParams, ns=(16, 32, 64, 128, 256), *, psi0_deg: fl
     t0 = time.perf_counter()
     W_bvp = critical_weight_bvp(rod, psi0_deg=psi0_deg)
     t_bvp = time.perf_counter() - t0
-    W_bvp0 = GREENHILL if rod.twist_deg == 0.0 else critical_weight_bvp(replace(rod, twist_deg=0.0))
+    untwisted = rod.untwisted()
+    W_bvp0 = GREENHILL if untwisted == rod and rod.uniform else critical_weight_bvp(untwisted)
     rows = []
     prev = None
     for n in ns:

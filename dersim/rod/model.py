@@ -34,6 +34,7 @@ from dersim.scene import Scene
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
+           "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
 
@@ -98,15 +99,15 @@ MAX_TURN_PER_EDGE_DEG = 30.0
 def min_edges(scene: Scene) -> int:
     """The fewest edges that resolve the scene's natural twist and curvature."""
     rod = scene.rod
-    bend_deg = math.degrees(math.hypot(rod.kx0, rod.ky0))
-    return max(2, math.ceil(max(abs(rod.twist_deg), bend_deg) / MAX_TURN_PER_EDGE_DEG - 1e-9))
+    largest = max(rod.largest_twist_rate_deg(), rod.largest_curvature_deg())
+    return max(2, math.ceil(largest / MAX_TURN_PER_EDGE_DEG - 1e-9))
 
 
 def check_resolution(scene: Scene, n: int) -> None:
     """Refuse a rod whose edges carry more natural twist or curvature than ``MAX_TURN_PER_EDGE_DEG``."""
     rod = scene.rod
-    twist = abs(rod.twist_deg) / n
-    bend = math.degrees(math.hypot(rod.kx0, rod.ky0)) / n
+    twist = rod.largest_twist_rate_deg() / n
+    bend = rod.largest_curvature_deg() / n
     for what, per_edge in (("natural twist", twist), ("natural curvature", bend)):
         if per_edge > MAX_TURN_PER_EDGE_DEG + 1e-9:
             raise ValueError(f"n = {n} gives {per_edge:.4g} deg of {what} per edge, above the "
@@ -147,6 +148,47 @@ def vertex_lengths(n: int) -> np.ndarray:
 
 def edge_arclength(n: int) -> np.ndarray:
     return (np.arange(n) + 0.5) / n
+
+
+def vertex_cells(n: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each vertex's Voronoi cell ``[a_i, b_i]``: ``[0, h/2]`` at the clamp, ``[s_i - h/2, s_i + h/2]`` else."""
+    a = np.maximum(vertex_arclength(n) - 0.5 / n, 0.0)
+    return a, edge_arclength(n)
+
+
+def rest_strains(rod, n: int) -> np.ndarray:
+    """``[kx0, ky0, tau0]`` at each vertex, shape ``(n, 3)``: the turn of the stress-free rod
+    across the vertex's cell divided by its length. For the twist that is exact (the difference of
+    the natural twist angles at the two edge midpoints); the natural curvature is its cell mean."""
+    q = np.empty((n, 3))
+    if rod.uniform:
+        q[:] = (rod.kx0, rod.ky0, rod.tau0)
+        return q
+    a, b = vertex_cells(n)
+    q[:, 2] = (rod.twist_angle(b) - rod.twist_angle(a)) / (b - a)
+    for k, (name, uniform) in enumerate((("kappa0_x", rod.kx0), ("kappa0_y", rod.ky0))):
+        q[:, k] = rod.profile.mean(name, a, b) if rod.profile.has(name) else uniform
+    return q
+
+
+def vertex_stiffness(rod, n: int) -> np.ndarray:
+    """``[(EI)_x, (EI)_y, GJ]`` at each vertex's arclength ``s_i``, shape ``(n, 3)``."""
+    if rod.uniform:
+        return np.tile([rod.ei_x, rod.ei_y, rod.gj], (n, 1))
+    return rod.rigidities(vertex_arclength(n))
+
+
+def edge_factors(rod, n: int) -> np.ndarray:
+    """``[d, w]`` per edge, shape ``(n, 2)``: the means over the edge of the profile's width factor
+    (which scales the flow load) and body-force factor; ones for a uniform rod."""
+    out = np.ones((n, 2))
+    if rod.uniform:
+        return out
+    a = np.arange(n) / n
+    b = a + 1.0 / n
+    out[:, 0] = rod.profile.mean("d", a, b)
+    out[:, 1] = rod.profile.mean("w", a, b)
+    return out
 
 
 def _loads_struct(scene: Scene) -> RodLoads:
@@ -231,6 +273,8 @@ class RodModel:
         The device arrays.
     stiffness, rest : ndarray, shape (B, N, 3)
         Host copies: ``[(EI)_x, (EI)_y, GJ]`` and ``[kx0, ky0, tau0]`` at each vertex.
+    edge_factor : ndarray, shape (B, N, 2)
+        Host copy: the width factor of the flow load and the body-force factor on each edge.
     load_bound : ndarray, shape (B, N)
         The loads' stiffness bound per unit Voronoi length at full load (``load_stiffness_bound``).
     symmetric : ndarray of bool, shape (B,)
@@ -244,6 +288,7 @@ class RodModel:
     arrays: RodArrays
     stiffness: np.ndarray
     rest: np.ndarray
+    edge_factor: np.ndarray
     load_bound: np.ndarray
     symmetric: np.ndarray
 
@@ -263,12 +308,12 @@ class RodModel:
         B = len(scenes)
         stiffness = np.empty((B, n, 3))
         rest = np.empty((B, n, 3))
-        edge_factor = np.ones((B, n, 2))
+        edge_factor = np.empty((B, n, 2))
         bound = np.empty((B, n))
         for b, sc in enumerate(scenes):
-            rod = sc.rod
-            stiffness[b] = (rod.ei_x, rod.ei_y, rod.gj)
-            rest[b] = (rod.kx0, rod.ky0, rod.tau0)
+            stiffness[b] = vertex_stiffness(sc.rod, n)
+            rest[b] = rest_strains(sc.rod, n)
+            edge_factor[b] = edge_factors(sc.rod, n)
             bound[b] = load_stiffness_bound(sc, n, edge_factor[b])
         arrays = RodArrays()
         arrays.n = n
@@ -281,7 +326,7 @@ class RodModel:
         arrays.table_cd, arrays.table_cl = _law_tables(scenes, dev)
         symmetric = np.array([sc.load(LoadAero) is None or sc.load(LoadAero).cauchy == 0.0 for sc in scenes])
         symmetric &= np.array([sc.load(LoadTipMoment) is None for sc in scenes])
-        return cls(scenes, n, dev, arrays, stiffness, rest, bound, symmetric)
+        return cls(scenes, n, dev, arrays, stiffness, rest, edge_factor, bound, symmetric)
 
     @classmethod
     def cached(cls, scenes, n: int, *, device=None) -> "RodModel":

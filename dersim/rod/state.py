@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim.rod.model import vertex_arclength
+from dersim.rod.model import rest_strains, vertex_arclength
 from dersim.scene import Scene
 
 __all__ = ["RodState"]
@@ -37,10 +37,7 @@ class RodState:
     @classmethod
     def straight(cls, scene: Scene, n: int) -> "RodState":
         """The stress-free rod (naturally twisted and curved): strains at their rest values."""
-        rod = scene.rod
-        q = np.empty((n, 3))
-        q[:] = (rod.kx0, rod.ky0, rod.tau0)
-        return cls(q)
+        return cls(rest_strains(scene.rod, n))
 
     def resampled(self, n: int) -> "RodState":
         """The same strains on a rod of ``n`` edges: a cubic spline in arclength through the vertices.

@@ -45,7 +45,7 @@ from dersim.params import RodParams
 from dersim.results import Result, Status, bending_moment, curvature_nodes
 from dersim.scene import Scene
 
-__all__ = ["solve_bvp", "critical_weight_bvp", "solution_spline", "BvpSolution", "N_STATE"]
+__all__ = ["solve_bvp", "critical_weight_bvp", "solution_spline", "strains_at", "BvpSolution", "N_STATE"]
 
 
 @dataclass
@@ -105,6 +105,9 @@ class _RodBVP:
 
     def __init__(self, scene: Scene, factor: float = 1.0):
         rod = scene.rod
+        self.rod = rod
+        self.uniform = rod.uniform
+        # Compliances and rest strains (scalars for a uniform rod, else evaluated at the mesh's s).
         self.lam = rod.lam  # 1/(EI)_x
         self.cy = 1.0 / rod.ei_y  # 1/(EI)_y = 1, kept so the formulas read like docs/physics.md
         self.eta = rod.eta  # 1/GJ
@@ -122,33 +125,59 @@ class _RodBVP:
                            else np.asarray(tip_moment.moment, float))
         self.clamp = scene.clamp_frame()
 
+    def coefficients(self, s: np.ndarray):
+        """``(lam, cy, eta, tau0, kx0, ky0, d, w)`` at ``s``: the compliances ``1/(EI)_x, 1/(EI)_y,
+        1/GJ``, the rest strains, the width factor of the flow load and the body-force factor. Scalars
+        for a uniform rod (so its arithmetic is unchanged), arrays of ``len(s)`` for a profiled one."""
+        if self.uniform:
+            return self.lam, self.cy, self.eta, self.tau0, self.kx0, self.ky0, 1.0, 1.0
+        key = (s.size, s.tobytes()) if s.size < 4096 else None
+        if key is not None and getattr(self, "_key", None) == key:
+            return self._coef
+        rod, p = self.rod, self.rod.profile
+        stiff = rod.rigidities(s)
+        kx0, ky0 = rod.natural_curvature(s)
+        coef = (1.0 / stiff[:, 0], 1.0 / stiff[:, 1], 1.0 / stiff[:, 2], rod.twist_rate(s), kx0, ky0,
+                p("d", s), p("w", s))
+        if key is not None:
+            self._key, self._coef = key, coef
+        return coef
+
     # -- constitutive law --------------------------------------------------------------------
-    def curvatures(self, y: np.ndarray):
+    def curvatures(self, s: np.ndarray, y: np.ndarray):
         """``kx, ky, tw`` from ``m = EIx (kx-kx0) e_x + EIy (ky-ky0) e_y + GJ (tw-tau0) e_z``."""
+        lam, cy, eta, tau0, kx0, ky0, _, _ = self.coefficients(s)
         ex, ey, ez, m = y[_EX], y[_EY], y[_EZ], y[_M]
-        kx = self.kx0 + self.lam * np.einsum("i...,i...->...", m, ex)
-        ky = self.ky0 + self.cy * np.einsum("i...,i...->...", m, ey)
-        tw = self.tau0 + self.eta * np.einsum("i...,i...->...", m, ez)
+        kx = kx0 + lam * np.einsum("i...,i...->...", m, ex)
+        ky = ky0 + cy * np.einsum("i...,i...->...", m, ey)
+        tw = tau0 + eta * np.einsum("i...,i...->...", m, ez)
         return kx, ky, tw
 
-    def aero_force(self, y: np.ndarray) -> np.ndarray:
-        """Unscaled aerodynamic force per length, shape ``(3, m)`` (zero without flow)."""
+    def aero_force(self, s: np.ndarray, y: np.ndarray) -> np.ndarray:
+        """Unscaled aerodynamic force per length, shape ``(3, m)``, times the width factor ``d(s)``
+        (zero without flow)."""
         if self.aero is None:
             return np.zeros((3,) + y.shape[1:])
-        return self.aero.per_length(y[_EZ].T, y[_EX].T, y[_EY].T).T
+        d = self.coefficients(s)[6]
+        return d * self.aero.per_length(y[_EZ].T, y[_EX].T, y[_EY].T).T
+
+    def body_force(self, s: np.ndarray) -> np.ndarray:
+        """The body force per length, ``(3, m)`` (or ``(3, 1)`` for a uniform rod)."""
+        w = self.coefficients(s)[7]
+        return self.body[:, None] * w
 
     # -- ODE -------------------------------------------------------------------------------------
     def rhs(self, s: np.ndarray, y: np.ndarray) -> np.ndarray:
         ex, ey, ez, n = y[_EX], y[_EY], y[_EZ], y[_N]
-        kx, ky, tw = self.curvatures(y)
-        fa = self.aero_force(y)
+        kx, ky, tw = self.curvatures(s, y)
+        fa = self.aero_force(s, y)
         dy = np.empty_like(y)
         dy[_R] = ez
         # Omega x e_i written out in the frame itself (e_x x e_y = e_z and cyclic).
         dy[_EX] = tw * ey - ky * ez
         dy[_EY] = kx * ez - tw * ex
         dy[_EZ] = ky * ex - kx * ey
-        dy[_N] = -self.factor * (self.body[:, None] + fa)
+        dy[_N] = -self.factor * (self.body_force(s) + fa)
         dy[_M] = np.cross(n, ez, axis=0)
         dy[_D] = self.factor * fa[0]
         return dy
@@ -157,10 +186,10 @@ class _RodBVP:
         """``d rhs / d y``, shape ``(19, 19, m)``: exact for the elastic part, central differences
         of ``LoadAero.per_length`` for the aerodynamic part (keeps that law the single source)."""
         ex, ey, ez, n, m = y[_EX], y[_EY], y[_EZ], y[_N], y[_M]
-        kx, ky, tw = self.curvatures(y)
+        kx, ky, tw = self.curvatures(s, y)
         npts = y.shape[1]
         eye = np.eye(3)[:, :, None]
-        lam, cy, eta = self.lam, self.cy, self.eta
+        lam, cy, eta = self.coefficients(s)[:3]
         J = np.zeros((N_STATE, N_STATE, npts))
         J[_R, _EZ] = eye
         # e_x' = tw e_y - ky e_z, with tw = tau0 + eta m.e_z and ky = ky0 + cy m.e_y
@@ -179,7 +208,7 @@ class _RodBVP:
         J[_M, _N] = -_skew(ez)
         J[_M, _EZ] = _skew(n)
         if self.aero is not None:
-            dfa = self._aero_jac(y)  # (3, 9, m) with respect to [e_x, e_y, e_z]
+            dfa = self._aero_jac(y) * self.coefficients(s)[6]  # (3, 9, m) with respect to [e_x, e_y, e_z]
             J[_N, 3:12] = -self.factor * dfa
             J[_D, 3:12] = self.factor * dfa[0]
         return J
@@ -225,8 +254,10 @@ class _RodBVP:
 def _unloaded_state(scene: Scene, s: np.ndarray) -> np.ndarray:
     """The exact unloaded rod: the frame turns at the constant material rate
     ``w = (kx0, ky0, tau0)`` from the clamp frame (straight and twisted when ``kx0 = ky0 = 0``),
-    ``n = m = 0``. Shape ``(19, len(s))``."""
+    ``n = m = 0``. Shape ``(19, len(s))``. A profiled rod's is integrated (``_unloaded_profiled``)."""
     rod = scene.rod
+    if not rod.uniform:
+        return _unloaded_profiled(scene, s)
     w = np.array([rod.kx0, rod.ky0, rod.tau0])
     W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
     a = float(np.linalg.norm(w))
@@ -245,6 +276,47 @@ def _unloaded_state(scene: Scene, s: np.ndarray) -> np.ndarray:
         y[_R, k] = Q0 @ integ[:, 2]
         y[_EX, k], y[_EY, k], y[_EZ, k] = Q[:, 0], Q[:, 1], Q[:, 2]
     return y
+
+
+def _unloaded_profiled(scene: Scene, s: np.ndarray) -> np.ndarray:
+    """The unloaded profiled rod: ``r' = e_z``, ``e_i' = Omega x e_i`` with the rest strains of
+    ``s`` integrated from the clamp by an 8th-order Runge-Kutta method to 1e-13, one station
+    interval at a time (the rest strains are smooth inside each)."""
+    rod = scene.rod
+
+    def rhs(si, z):
+        ex, ey, ez = z[3:6], z[6:9], z[9:12]
+        kx0, ky0 = (float(v[0]) for v in rod.natural_curvature(np.array([si])))
+        tw = float(rod.twist_rate(np.array([si]))[0])
+        return np.concatenate([ez, tw * ey - ky0 * ez, kx0 * ez - tw * ex, ky0 * ex - kx0 * ey])
+
+    z = np.concatenate([np.zeros(3), scene.clamp_frame().ravel()])
+    edges = np.unique(np.concatenate([[0.0, 1.0], rod.profile.breaks]))
+    y = np.zeros((N_STATE, s.size))
+    for a, b in zip(edges[:-1], edges[1:]):
+        inside = (s >= a) & ((s < b) | (b == 1.0))
+        sol = scipy.integrate.solve_ivp(rhs, (a, b), z, method="DOP853", rtol=1e-13, atol=1e-13,
+                                        dense_output=True)
+        if inside.any():
+            y[:12, inside] = sol.sol(s[inside])
+        z = sol.y[:, -1]
+    return y
+
+
+def _with_breaks(x: np.ndarray, model: "_RodBVP") -> np.ndarray:
+    """The mesh ``x`` with a node on each of the profile's stations (where its coefficients'
+    second derivatives jump), so that no collocation interval straddles one."""
+    if model.uniform or model.rod.profile.breaks.size == 0:
+        return x
+    x = x.copy()
+    fresh = []
+    for b in model.rod.profile.breaks:
+        j = int(np.argmin(np.abs(x - b)))
+        if abs(x[j] - b) <= 1e-9:  # a node already there, up to round-off: put it exactly on the station
+            x[j] = b
+        else:
+            fresh.append(b)
+    return np.sort(np.concatenate([x, fresh]))
 
 
 def _state_from_result(result: Result, model: _RodBVP) -> tuple[np.ndarray, np.ndarray]:
@@ -267,7 +339,7 @@ def _state_from_result(result: Result, model: _RodBVP) -> tuple[np.ndarray, np.n
         u, _, vt = np.linalg.svd(y[3:12, k].reshape(3, 3))
         y[3:12, k] = (u @ vt).ravel()
     y[3:12, 0] = model.clamp.ravel()
-    f = model.factor * model.body[:, None] + model.factor * model.aero_force(y)
+    f = model.factor * model.body_force(s) + model.factor * model.aero_force(s, y)
 
     def from_tip(g):  # integral over [s, 1] by the trapezoid rule
         cum = np.concatenate([[0.0], np.cumsum(0.5 * (g[1:] + g[:-1]) * np.diff(s))])
@@ -277,7 +349,7 @@ def _state_from_result(result: Result, model: _RodBVP) -> tuple[np.ndarray, np.n
     y[_N] = n
     torque = np.cross(y[_EZ], n, axis=0)  # m' = -e_z x n, so m(s) = m(1) + int_s^1 e_z x n
     y[_M] = model.factor * model.tip_moment[:, None] + np.array([from_tip(t) for t in torque])
-    fa = model.factor * model.aero_force(y)[0]
+    fa = model.factor * model.aero_force(s, y)[0]
     y[_D] = from_tip(fa)[0] - from_tip(fa)
     return s, y
 
@@ -291,6 +363,13 @@ def solution_spline(result: Result) -> CubicHermiteSpline:
     """
     b = result.bvp
     return CubicHermiteSpline(b.s, b.y, b.yp, axis=1)
+
+
+def strains_at(result: Result, s) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The BVP solution's ``kx, ky, tw`` at arclengths ``s`` (the constitutive law applied to the
+    interpolated moment and frame, with the rod's rigidities and rest strains at ``s``)."""
+    s = np.asarray(s, dtype=float)
+    return _RodBVP(result.scene).curvatures(s, solution_spline(result)(s))
 
 
 def _has_corners(model: _RodBVP) -> bool:
@@ -366,6 +445,7 @@ def _solve_at_load(model: _RodBVP, guess_s, guess_y, guess_yp, tol: float, max_n
     if _has_corners(model):
         corners = _corners(guess_s, guess_y, spline)
         x = _snap(x, corners)
+    x = _with_breaks(x, model)
     y = spline(x)
     iterations = 0
     previous = np.inf
@@ -389,6 +469,7 @@ def _solve_at_load(model: _RodBVP, guess_s, guess_y, guess_yp, tol: float, max_n
         if _has_corners(model):
             corners = _corners(sol.x, sol.y, sol.sol)
             new_x = _snap(new_x, corners)
+        new_x = _with_breaks(new_x, model)
         if new_x.size > max_nodes:
             return sol, iterations, corners
         x, y = new_x, sol.sol(new_x)
@@ -534,7 +615,7 @@ def _make_result(scene: Scene, model: _RodBVP, sol, n_mesh: int, converged: bool
     s = np.linspace(0.0, 1.0, n_mesh)
     y = sol.sol(s)
     frames = np.stack([y[_EX].T, y[_EY].T, y[_EZ].T], axis=1)  # (K, 3, 3), rows e_x, e_y, e_z
-    kx, ky, tw = model.curvatures(y)
+    kx, ky, tw = model.curvatures(s, y)
     kappa_t = np.hypot(kx, ky)
     psi = np.arctan2(-y[_EY][0], y[_EX][0])
     mesh_frames = np.stack([sol.y[_EX].T, sol.y[_EY].T, sol.y[_EZ].T], axis=1)
@@ -588,23 +669,32 @@ def _cheb(N: int) -> tuple[np.ndarray, np.ndarray]:
     return x, D
 
 
-def _buckling_eigenvalue(lam: float, tau0: float, psi0: float, N: int) -> float:
+def _buckling_eigenvalue(rod: RodParams, psi0: float, N: int) -> float:
     """Smallest ``|W|`` of the linearised problem on ``N + 1`` Chebyshev points.
 
-    Collocation of ``theta' = A mu`` (boundary row ``theta(0) = 0``) and ``mu' = W (1 - s) theta``
-    (boundary row ``mu(1) = 0``). The first is free of ``W``, so ``theta = G mu`` with
-    ``G = Dt^-1 A``, and the second becomes ``Dm mu = W w G mu``: a standard eigenproblem for
+    Collocation of ``theta' = A mu`` (boundary row ``theta(0) = 0``) and ``mu' = W F(s) theta``
+    (boundary row ``mu(1) = 0``), with ``F(s) = int_s^1 w`` the axial force per unit ``W``
+    (``1 - s`` for a uniform rod). The first is free of ``W``, so ``theta = G mu`` with
+    ``G = Dt^-1 A``, and the second becomes ``Dm mu = W F G mu``: a standard eigenproblem for
     ``1/W`` of size ``2 (N + 1)`` with no spurious infinite eigenvalues.
     """
     x, Dx = _cheb(N)
     s = 0.5 * (1.0 - x)  # s = 0 at j = 0, s = 1 at j = N
     D = -2.0 * Dx
-    phi = psi0 + tau0 * s
+    phi = psi0 + rod.twist_angle(s)
     c, sn = np.cos(phi), np.sin(phi)
-    # A = lam e_x e_x^T + e_y e_y^T restricted to the X-Y plane, with e_x = (c, s), e_y = (-s, c).
-    a11 = lam * c * c + sn * sn
-    a12 = (lam - 1.0) * c * sn
-    a22 = lam * sn * sn + c * c
+    stiff = rod.rigidities(s)
+    cx, cy = 1.0 / stiff[:, 0], 1.0 / stiff[:, 1]  # 1/(EI)_x = lam and 1/(EI)_y = 1 when uniform
+    # A = cx e_x e_x^T + cy e_y e_y^T restricted to the X-Y plane, with e_x = (c, s), e_y = (-s, c).
+    a11 = cx * c * c + cy * sn * sn
+    a12 = (cx - cy) * c * sn
+    a22 = cx * sn * sn + cy * c * c
+    if rod.profile is None or not rod.profile.has("w"):
+        axial = 1.0 - s
+    else:
+        axial = np.zeros_like(s)
+        inner = s < 1.0
+        axial[inner] = rod.profile.mean("w", s[inner], np.ones(inner.sum())) * (1.0 - s[inner])
     P = N + 1
     Z = np.zeros((P, P))
     Dt, Dm = D.copy(), D.copy()
@@ -616,7 +706,7 @@ def _buckling_eigenvalue(lam: float, tau0: float, psi0: float, N: int) -> float:
     A[[0, P]] = 0.0  # the boundary rows of the theta equations have no right-hand side
     Dt2 = np.block([[Dt, Z], [Z, Dt]])
     Dm2 = np.block([[Dm, Z], [Z, Dm]])
-    w = np.diag(np.concatenate([1.0 - s, 1.0 - s]))
+    w = np.diag(np.concatenate([axial, axial]))
     w[[N, P + N]] = 0.0  # nor those of the mu equations
     G = np.linalg.solve(Dt2, A)
     K = np.linalg.solve(Dm2, w @ G)  # K mu = (1/W) mu
@@ -660,16 +750,23 @@ def critical_weight_bvp(rod: RodParams, *, psi0_deg: float = 0.0) -> float:
         The smallest ``|W|`` (``W < 0``: weight toward the clamp) at which the straight state
         has a nontrivial neighbour.
     """
-    if rod.kx0 != 0.0 or rod.ky0 != 0.0:
-        raise ValueError("critical_weight_bvp needs kx0 = ky0 = 0 (a straight rest state)")
+    if not rod.straight:
+        raise ValueError("critical_weight_bvp needs a straight rest state (kx0 = ky0 = 0, no kappa0 column)")
     psi0 = math.radians(float(psi0_deg))
     prev = None
     # The eigenfunction turns with the twist, so start with enough points per turn.
-    N = 24 + 8 * int(abs(rod.tau0) / (2 * math.pi))
+    N = 24 + 8 * int(math.radians(rod.largest_twist_rate_deg()) / (2 * math.pi))
+    # A profile's interpolant has jumps in its second derivative at the stations, which leaves
+    # Chebyshev collocation algebraic (measured: about N^-3) instead of spectral; its answer is
+    # then converged to PROFILED_TOL.
+    tol = 1e-10 if rod.uniform else PROFILED_TOL
     for _ in range(6):
-        val = _buckling_eigenvalue(rod.lam, rod.tau0, psi0, N)
-        if prev is not None and abs(val - prev) <= 1e-10 * abs(val):
+        val = _buckling_eigenvalue(rod, psi0, N)
+        if prev is not None and abs(val - prev) <= tol * abs(val):
             return val
         prev = val
         N *= 2
-    raise RuntimeError(f"buckling eigenvalue did not converge (last {prev})")
+    raise RuntimeError(f"buckling eigenvalue did not converge to {tol:g} relative (last {prev}, N = {N // 2})")
+
+
+PROFILED_TOL = 1e-7
