@@ -143,6 +143,9 @@ def add_scene_arguments(p: argparse.ArgumentParser) -> None:
                    help="terminal moment at the free end, fixed frame")
     p.add_argument("--tip-force", type=_finite("--tip-force"), nargs=3, metavar=("PX", "PY", "PZ"), default=None,
                    help="force at the free end, fixed frame")
+    p.add_argument("--lift", choices=["physical", "paper"], default="physical",
+                   help="sign of the ribbon's lift: physical (the default; docs/physics.md, Loads) or the paper's "
+                        "convention, reversed, under which its Fig. 3 statements about the untwisted ribbon hold")
     add_profile_argument(p)
 
 
@@ -209,7 +212,7 @@ def scene_from_args(args):
     if any(v != 0.0 for v in body):
         out.append(LoadBody(tuple(body)))
     if cauchy > 0:
-        out.append(LoadAero(cauchy, AeroLaw.for_section(rod.section)))
+        out.append(LoadAero(cauchy, AeroLaw.for_section(rod.section, args.lift)))
     if args.moment is not None:
         out.append(LoadTipMoment(tuple(args.moment)))
     if args.tip_force is not None:

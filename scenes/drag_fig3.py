@@ -10,7 +10,10 @@ e_Z, docs/physics.md, "Loads"; ``--weightless`` drops it). Flow along +X.
 relative drag D_r = D / D(tau0 = 0, psi0 = 0) against tau0 in [0, 720], with the rigid straight
 rod's drag C_Y int C_D(psi0 + tau0 s) ds (over the same D0) for reference.
 The paper: drag depends strongly on psi0 untwisted (rod: largest at 90, smallest at 0; ribbon:
-largest near 45, smallest at 90) and the rose becomes a circle as tau0 grows.
+largest near 45, smallest at 90) and the rose becomes a circle as tau0 grows. The ribbons are solved
+twice: with the physical lift (the default) and with the paper's convention, the lift reversed
+(``AeroLaw.ribbon(lift="paper")``, ``dersim solve --lift paper``), so the figure shows which of the
+paper's statements follow from which sign (docs/physics.md, "Loads").
 
 Every point starts from the straight rod. Several equilibria can coexist (docs/physics.md, "More than one equilibrium"), so states are pushed sideways and relaxed by damped dynamics, and replaced by the state they
 settle on if they leave: the untwisted rods clamped with a principal axis along the flow
@@ -25,8 +28,8 @@ Time:  1.6 s with --quick (N = 24, tau0 = 0, 360, 720, psi0 = 0, 45, 90, 135); 3
 Writes in DATA: fig3_drag.csv (every point), fig3_drag_extremes.csv (per family and tau0),
 fig3_drag.json; with matplotlib DIR/fig3_drag.png.
 Check: the spread max - min of D_r over psi0 is smaller at the largest tau0 than untwisted, for
-both families; untwisted, the rod's drag is largest at psi0 = 90 and smallest at 0, the ribbon's
-smallest at 90 (edge-on).
+every family; untwisted, the rod's drag is largest at psi0 = 90 and smallest at 0, the ribbon's
+smallest at 90 (edge-on); with the paper's lift the untwisted ribbon's drag is largest near 45.
 """
 
 from __future__ import annotations
@@ -48,6 +51,9 @@ def families(weightless: bool) -> dict:
                      "W": 0.0 if weightless else mean(rods, "W"), "C_Y": 10.0},
         "ribbon": {"lam": mean(ribbons, "lam"), "eta": mean(ribbons, "eta"), "section": "ribbon",
                    "W": 0.0 if weightless else mean(ribbons, "W"), "C_Y": 20.0},
+        # The same ribbons with the lift reversed: the paper's convention (docs/physics.md, "Loads").
+        "ribbon, paper's lift": {"lam": mean(ribbons, "lam"), "eta": mean(ribbons, "eta"), "section": "ribbon",
+                                 "W": 0.0 if weightless else mean(ribbons, "W"), "C_Y": 20.0, "lift": "paper"},
     }
 
 
@@ -55,7 +61,7 @@ def scene(fam, tw, psi0):
     from dersim import AeroLaw, LoadAero, LoadBody, RodParams, Scene
 
     loads = (LoadBody.weight(fam["W"]),) if fam["W"] else ()
-    loads += (LoadAero(fam["C_Y"], AeroLaw.for_section(fam["section"])),)
+    loads += (LoadAero(fam["C_Y"], AeroLaw.for_section(fam["section"], fam.get("lift", "physical"))),)
     return Scene(RodParams(lam=fam["lam"], eta=fam["eta"], twist_deg=tw, section=fam["section"]), psi0, loads)
 
 
@@ -144,19 +150,20 @@ def main(argv=None):
 
     plt = pyplot(args, "fig3_drag.png")
     if plt is not None:
-        fig = plt.figure(figsize=(10, 8.5), dpi=100)
+        cols = len(fams)
+        fig = plt.figure(figsize=(5 * cols, 8.5), dpi=100)
         rose_taus = [t for t in (0.0, 90.0, 180.0, 360.0, 720.0) if t in taus]
         for j, f in enumerate(fams):
-            ax = fig.add_subplot(2, 2, j + 1, projection="polar")
+            ax = fig.add_subplot(2, cols, j + 1, projection="polar")
             # Close the rose only when the sweep goes all the way round.
             closed = len(psis) > 2 and abs(psis[-1] + (psis[1] - psis[0]) - 360.0) < 1e-9
             for tw in rose_taus:
                 D = [res[(f, tw, p)].drag for p in psis]
                 ang = psis + ([psis[0] + 360.0] if closed else [])
                 ax.plot(np.radians(ang), D + (D[:1] if closed else []), "o-", ms=2.5, label=f"tau0 = {tw:g}")
-            ax.set_title(f"({'ab'[j]}) {f}, C_Y = {fams[f]['C_Y']:g}: D(psi0)", fontsize=10)
+            ax.set_title(f"({'abc'[j]}) {f}, C_Y = {fams[f]['C_Y']:g}: D(psi0)", fontsize=10)
             ax.legend(fontsize=7, loc="lower left", bbox_to_anchor=(-0.25, -0.15))
-            ax = fig.add_subplot(2, 2, j + 3)
+            ax = fig.add_subplot(2, cols, j + 1 + cols)
             ext = [r for r in ext_rows if r[0] == f]
             t = [r[1] for r in ext]
             ax.plot(t, [r[2] for r in ext], "o-", ms=3, color="C3", label="max D_r (flexible)")
@@ -165,7 +172,7 @@ def main(argv=None):
             ax.plot(t, [r[8] for r in ext], "--", color="C0", alpha=0.6, label="min (rigid)")
             ax.set_xlabel("tau0 [deg]")
             ax.set_ylabel("D_r = D / D(tau0 = 0, psi0 = 0)")
-            ax.set_title(f"({'cd'[j]}) {f}: extremes over psi0", fontsize=10)
+            ax.set_title(f"({'def'[j]}) {f}: extremes over psi0", fontsize=10)
             ax.set_xticks(range(0, 721, 120))
             ax.grid(alpha=0.3)
             ax.legend(fontsize=7)
@@ -186,6 +193,11 @@ def main(argv=None):
     check(min(rib, key=rib.get) % 180 == 90.0,
           f"untwisted ribbon: drag smallest edge-on, psi0 = 90 ({rib[90.0]:.3f}); largest at psi0 = "
           f"{max(rib, key=rib.get):g} ({max(rib.values()):.3f})")
+    paper = {p: res[("ribbon, paper's lift", 0.0, p)].drag for p in psis}
+    peak = max(paper, key=paper.get) % 180
+    check(30.0 <= peak <= 60.0 or 120.0 <= peak <= 150.0,
+          f"untwisted ribbon with the paper's lift: drag largest near psi0 = 45 as the paper says (at {peak:g}, "
+          f"{max(paper.values()):.3f}; physical lift: at {max(rib, key=rib.get):g})")
     check.finish()
 
 

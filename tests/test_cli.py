@@ -1,6 +1,7 @@
 """The command line: a real solve with --json, and one-line errors with exit code 2."""
 
 import json
+import math
 import subprocess
 import sys
 
@@ -140,3 +141,22 @@ def test_accuracy_works_with_every_method(method):
     data = json.loads(out.stdout)
     assert data["converged"] is True and data["error_estimate"] <= 5e-5
     assert data["root_bending_moment"] == pytest.approx(5.78007, rel=1e-4)  # the BVP's, tol 1e-9
+
+
+def test_lift_sign_option():
+    """--lift paper reverses the ribbon's lift. At psi0 = 45 deg the untwisted ribbon (lambda = 0.0022)
+    bends only along its normal e_x = (1, 1)/sqrt(2); the load's normal part there is
+    (C_D +- C_L)/sqrt(2) = 1.28 (physical) or 0.155 (paper's), 8.3 times less, so the paper's sign
+    bends it several times less (docs/physics.md, "Loads")."""
+    tips = {}
+    for lift in ("physical", "paper"):
+        out = run("solve", "--twist-deg", "0", "--psi0-deg", "45", "--cauchy", "2", "--lift", lift, "--n", "30",
+                  "--json")
+        assert out.returncode == 0, out.stderr
+        data = json.loads(out.stdout)
+        law = next(load for load in data["scene"]["loads"] if load["load"] == "aero")
+        assert law["cl_sin2"] == (0.8 if lift == "physical" else -0.8)
+        tips[lift] = math.hypot(data["tip"][0], data["tip"][1])
+    assert tips["physical"] > 4.0 * tips["paper"] > 0.0
+    bad = run("solve", "--lift", "upside-down")
+    assert bad.returncode == 2 and "--lift" in bad.stderr

@@ -194,12 +194,18 @@ def test_root_moment_fig5(outputs):
 def test_drag_fig3(outputs):
     _, out = outputs("drag_fig3")
     ext = rows(out / "data" / "fig3_drag_extremes.csv")
-    for fam in ("circular", "ribbon"):
+    for fam in ("circular", "ribbon", "ribbon, paper's lift"):
         spread = {float(r["tau0_deg"]): float(r["spread"]) for r in ext if r["family"] == fam}
         assert spread[720.0] < spread[0.0]
     points = rows(out / "data" / "fig3_drag.csv")
     d0 = [r for r in points if r["tau0_deg"] == "0" and r["psi0_deg"] == "0"]
-    assert len(d0) == 2 and all(abs(float(r["D_r"]) - 1.0) < 1e-12 for r in d0)
+    assert len(d0) == 3 and all(abs(float(r["D_r"]) - 1.0) < 1e-12 for r in d0)
+    # The lift's sign decides the untwisted ribbon's ranking (docs/physics.md, "Loads"): with the
+    # physical sign the ribbon at 45 deg bends and twists away (less drag than at 0); with the
+    # paper's it is held against the flow (more), the paper's Fig. 3 statement.
+    untwisted = {(r["family"], r["psi0_deg"]): float(r["D"]) for r in points if r["tau0_deg"] == "0"}
+    assert untwisted[("ribbon", "45")] < untwisted[("ribbon", "0")]
+    assert untwisted[("ribbon, paper's lift", "45")] > 1.3 * untwisted[("ribbon, paper's lift", "0")]
 
 
 # --- the optional plots ----------------------------------------------------------------------

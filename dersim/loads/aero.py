@@ -28,12 +28,26 @@ LIFT_GUARD = 1.0e-12
 TABLE_SIZE = 4096
 
 
+LIFT_SIGNS = {"physical": 1.0, "paper": -1.0}
+
+
+def lift_sign(lift: str) -> float:
+    """``+1`` for the physical lift (the default), ``-1`` for the paper's convention."""
+    try:
+        return LIFT_SIGNS[str(lift).lower()]
+    except KeyError:
+        raise ValueError(f"lift must be one of {list(LIFT_SIGNS)}, got {lift!r}") from None
+
+
 @dataclass(frozen=True)
 class AeroLaw:
     """``C_D(psi) = cd_cos |cos psi| + cd_const`` and ``C_L(psi) = cl_sin2 sin(2 psi)``, or user functions.
 
     The paper's ribbon law is ``AeroLaw.ribbon()`` (1.37, 0.05, 0.80); the circular one
-    ``AeroLaw.circular()`` (0, 0.95, 0). ``AeroLaw.custom(cd, cl)`` takes vectorised callables of
+    ``AeroLaw.circular()`` (0, 0.95, 0). ``AeroLaw.ribbon(lift="paper")`` reverses the lift
+    (``cl_sin2 = -0.80``): the convention under which the paper's Fig. 3 statements about the
+    untwisted ribbon hold, kept for comparison only (docs/physics.md, "Loads": the default sign is
+    the physical one). ``AeroLaw.custom(cd, cl)`` takes vectorised callables of
     ``psi`` [rad]; the kernels then read them from a table of ``TABLE_SIZE`` samples with linear
     interpolation (an error of about ``(2 pi / TABLE_SIZE)^2 max|C''| / 8``).
     """
@@ -45,16 +59,21 @@ class AeroLaw:
     cl: Callable | None = None
 
     @classmethod
-    def ribbon(cls) -> "AeroLaw":
-        return cls(1.37, 0.05, 0.80)
+    def ribbon(cls, lift: str = "physical") -> "AeroLaw":
+        return cls(1.37, 0.05, 0.80 * lift_sign(lift))
 
     @classmethod
     def circular(cls) -> "AeroLaw":
         return cls(0.0, 0.95, 0.0)
 
     @classmethod
-    def for_section(cls, section: Section) -> "AeroLaw":
-        return cls.ribbon() if Section.parse(section) is Section.RIBBON else cls.circular()
+    def for_section(cls, section: Section, lift: str = "physical") -> "AeroLaw":
+        return cls.ribbon(lift) if Section.parse(section) is Section.RIBBON else cls.circular()
+
+    @property
+    def lift(self) -> str:
+        """``"physical"`` or ``"paper"``: which sign convention a built-in ribbon law uses."""
+        return "paper" if self.cl_sin2 < 0.0 else "physical"
 
     @classmethod
     def custom(cls, cd: Callable, cl: Callable) -> "AeroLaw":
