@@ -1,7 +1,7 @@
 """Every scene script in its quick mode: it runs, its check passes, and its files say what it shows.
 
 Each scene runs once (``python scenes/NAME.py --quick --out TMP``, in a subprocess, as a user would
-run it) and the tests then read its CSV/JSON numbers, its pictures and its VTK files. The eight
+run it) and the tests then read its CSV/JSON numbers, its pictures and its VTK files. The nine
 quick runs take about 50 s together on a 2-core machine. matplotlib is optional: the tests of
 the plots skip without it, and one test checks that a scene then says why it skipped them.
 """
@@ -206,6 +206,20 @@ def test_drag_fig3(outputs):
     untwisted = {(r["family"], r["psi0_deg"]): float(r["D"]) for r in points if r["tau0_deg"] == "0"}
     assert untwisted[("ribbon", "45")] < untwisted[("ribbon", "0")]
     assert untwisted[("ribbon, paper's lift", "45")] > 1.3 * untwisted[("ribbon, paper's lift", "0")]
+
+
+def test_organs(outputs):
+    """Profiled organs (profiles/*.csv): the discrete rod at N = 40 agrees with the BVP to 1e-2 (second
+    order: a few 1e-3 at N = 40, measured 2e-4 at N = 100), and each render exists."""
+    _, out = outputs("organs")
+    got = {r["label"]: r for r in rows(out / "data" / "organs.csv")}
+    assert set(got) == {"tapered_leaf", "uniform_leaf", "curved_stem", "curved_stem_rest", "eelgrass_strap"}
+    for label, r in got.items():
+        assert r["converged"] == r["stable"] == r["bvp_converged"] == "1"
+        assert max(float(r["err_Mbar"]), float(r["err_D"]), float(r["err_tip"])) < 1e-2, label
+        assert_picture(out / f"organ_{label}.png", RENDER_SIZE)
+    # Unloaded, the curved stem rests in its natural shape: no root moment.
+    assert abs(float(got["curved_stem_rest"]["Mbar"])) < 1e-6
 
 
 # --- the optional plots ----------------------------------------------------------------------
