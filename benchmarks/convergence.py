@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import time
+from pathlib import Path
 
 import numpy as np
 from _docs import machine, write_doc
@@ -19,11 +20,26 @@ from _docs import machine, write_doc
 from dersim.cases import get_case
 from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipMoment
 from dersim.params import RodParams
+from dersim.profile import Profile
 from dersim.scene import Scene
 from dersim.solvers import solve
 from dersim.solvers.bvp import solve_bvp, strains_at
 
 NS = (25, 50, 100, 200, 400, 800)
+REPO = Path(__file__).resolve().parent.parent
+
+
+def leaf_profile():
+    """A tapered ribbon with non-uniform twist: width d = 1 - 0.7 s, rigidities ~ d^3, weight ~ d,
+    and 360 deg of twist growing like 1 - (1 - s)^2 (fastest at the root), at six stations."""
+    s = np.linspace(0.0, 1.0, 6)
+    d = 1.0 - 0.7 * s
+    return Profile.stations(s, ei_y=d**3, ei_x=d**3, gj=d**3, d=d, w=d, twist_deg=360.0 * (1.0 - (1.0 - s) ** 2))
+
+
+def stem_profile():
+    """A circular stem tapering in diameter (rigidities ~ d^4, weight ~ d^2) and naturally curved."""
+    return Profile.read_csv(REPO / "profiles" / "curved-stem.csv")
 
 
 def cases():
@@ -39,6 +55,13 @@ def cases():
         "upright ribbon, tau0 = 720": Scene(RodParams(twist_deg=720, **ribbon), 0.0, upright),
         "eelgrass, tau0 = 0": Scene(eel.rod(), 0.0, (LoadBody.weight(eel.W), LoadAero(eel.cauchy, AeroLaw.ribbon()))),
         "C3 horizontal cantilever (tau0 = 180)": Scene(c3.rod(), 0.0, (LoadBody((-c3.W, 0.0, 0.0)),)),
+        "profiled: tapered ribbon, non-uniform twist, in wind": Scene(
+            RodParams(lam=0.05, eta=0.675, profile=leaf_profile()), 20.0, (LoadBody.weight(-1.0), LoadAero(10.0))),
+        "profiled: tapered circular rod, 360 deg twist, in wind": Scene(
+            RodParams(lam=0.2, eta=1.3, section="circular", profile=leaf_profile().without("d")), 20.0,
+            (LoadBody.weight(-1.0), LoadAero(10.0, AeroLaw.circular()))),
+        "profiled: naturally curved stem under its weight": Scene(
+            RodParams(lam=1.0, eta=1.3, section="circular", profile=stem_profile()), 0.0, (LoadBody.weight(-6.0),)),
     }
 
 
@@ -78,9 +101,20 @@ def study(name, scene, ns):
         rows.append(f"| {name} | {n} | {'yes' if r.converged else 'NO'} | {e['Mbar']:.2e} | {e['D']:.2e} | "
                     f"{e['tip']:.2e} | {e['kt']:.2e} | {order} | {wall:.2f} |")
         print(rows[-1], flush=True)
+    fitted = " / ".join(fitted_order(ns, [e[k] for e in errs]) for k in ("Mbar", "D", "tip", "kt"))
+    rows.append(f"| {name} | fit | | | | | | {fitted} | |")
     summary = (f"| {name} | {ref.root_bending_moment:.8f} | {ref.drag:.8f} | "
                f"({ref.tip[0]:.6f}, {ref.tip[1]:.6f}, {ref.tip[2]:.6f}) | {t_bvp:.2f} | {ref.n} |")
     return rows, summary
+
+
+def fitted_order(ns, errors) -> str:
+    """The least-squares slope of log e against log N (over the N with e > 1e-13), as text."""
+    pts = [(n, e) for n, e in zip(ns, errors) if e > 1e-13]
+    if len(pts) < 3:
+        return "-"
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return f"{-np.polyfit(x, y, 1)[0]:.2f}"
 
 
 def main(argv=None):
@@ -101,8 +135,17 @@ def main(argv=None):
         "Discrete rod: the relaxation (the default method) to a residual of 1e-10.",
         "Errors are relative to the BVP for `Mbar` and `D`, absolute (L = 1) for the tip, and the largest",
         "`|k_t - k_t,BVP|` at the rod's vertices over the largest `k_t`. Orders are `log2(e(N/2)/e(N))`",
-        "for Mbar / D / tip / k_t. The terminal-moment case has `Mbar = 1.2` exactly (global balance) and",
+        "for Mbar / D / tip / k_t, and the row `fit` of each case is the least-squares slope of log e",
+        "against log N over all N. The terminal-moment case has `Mbar = 1.2` exactly (global balance) and",
         "no drag, so only its tip and `k_t` measure anything.",
+        "",
+        "The `profiled:` cases vary along s (`dersim.profile`, docs/profiles.md): a tapered ribbon",
+        "(width d = 1 - 0.7 s, rigidities ~ d^3, weight ~ d) whose 360 deg of twist grows like",
+        "1 - (1 - s)^2, given at six stations, in wind and weight; the same taper and twist on a circular",
+        "rod (whose drag law has no corner); and the naturally curved stem of profiles/curved-stem.csv",
+        "under its weight. The ribbon drag law's corner (where cos psi changes sign) moves across the",
+        "vertices as N grows, so the ribbons' pairwise orders scatter about 2 while the fitted slope and",
+        "the circular rod's clean orders show the second order.",
         "",
         "| case | N | converged | Mbar | D | tip | k_t | order | wall [s] |",
         "|---|---|---|---|---|---|---|---|---|",
