@@ -12,7 +12,7 @@ import time
 
 from _docs import machine, write_doc
 
-from dersim.cli import DEFAULT_LOADS, DEFAULT_ROD
+from dersim.options import DEFAULT_LOADS, DEFAULT_ROD
 from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import RodParams
 from dersim.scene import Scene

@@ -23,6 +23,7 @@ from _docs import machine, write_doc
 from dersim.cases import CASES
 from dersim.solvers.accuracy import relative_change
 from dersim.solvers.bvp import solve_bvp
+from dersim.options import SceneOptions
 from dersim.sweep import SweepPoint, run_sweep, scene_for, solve_chunk
 
 SAMPLES = [(0.0, 0.0), (150.0, 45.0), (360.0, 90.0), (720.0, 135.0)]
@@ -43,18 +44,17 @@ def true_error(case, row, n, accuracy=None) -> tuple[float, bool]:
     """
     import numpy as np
 
-    point = SweepPoint(case.name, float(row["twist_deg"]), float(row["psi0_deg"]), case.cauchy)
-    scene = scene_for(case, point)
+    point = SweepPoint.of(twist_deg=float(row["twist_deg"]), psi0_deg=float(row["psi0_deg"]))
+    scene = scene_for(SceneOptions(case=case), point)
     ref = solve_bvp(scene, tol=1e-8)
     tip = np.array([float(row[k]) for k in ("tip_x", "tip_y", "tip_z")])
     seeded = False
     if not ref.converged or np.linalg.norm(ref.tip - tip) > BRANCH:
         twists = [30.0 * k for k in range(25)]
-        group = twists[5 * (twists.index(point.twist_deg) // 5):][:5]
-        chunk = sorted((SweepPoint(case.name, t, 15.0 * k, case.cauchy) for t in group for k in range(13)),
-                       key=lambda p: (p.psi0_deg, p.twist_deg))
+        group = twists[5 * (twists.index(point.get("twist_deg")) // 5):][:5]
+        chunk = [SweepPoint.of(twist_deg=t, psi0_deg=15.0 * k) for t in group for k in range(13)]
         kept = {}
-        solve_chunk(case, chunk, n, METHOD, 1e-6, accuracy=accuracy, results=kept)
+        solve_chunk(SceneOptions(case=case), chunk, n, METHOD, 1e-6, accuracy=accuracy, results=kept)
         ref = solve_bvp(scene, tol=1e-8, initial=kept[point])
         seeded = True
     if not ref.converged:
@@ -78,8 +78,8 @@ def run_case(case, pool, tmp, label, **kw):
     psis = [15.0 * k for k in range(13)]
     out = str(Path(tmp) / f"{case.name}-{label}.csv")
     t0 = time.perf_counter()
-    counts = run_sweep(case, twists, psis, [case.cauchy], method=METHOD, tol=1e-6, out=out, chunk_twists=5,
-                       executor=pool, **kw)
+    counts = run_sweep(case, {"twist_deg": twists, "psi0_deg": psis}, method=METHOD, tol=1e-6, out=out,
+                       chunk_lines=5, executor=pool, **kw)
     wall = time.perf_counter() - t0  # the sweep alone; the BVP checks are not timed
     with open(out) as fh:
         return list(csv.DictReader(fh)), wall, counts

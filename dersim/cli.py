@@ -25,10 +25,6 @@ import json
 import math
 import sys
 
-# The paper's upright chiral ribbon in wind (Table 2 "flexible ribbon", tau0 = 360 deg, Fig. 4d).
-DEFAULT_ROD = dict(section="ribbon", lam=0.0022, eta=0.675, twist_deg=360.0, psi0_deg=0.0)
-DEFAULT_LOADS = dict(W=-1.93, cauchy=30.0)
-LOAD_OPTIONS = ("W", "body_force", "cauchy", "moment", "tip_force")
 SWEEP_N = 48  # edges of a sweep's rods when neither --n nor --accuracy is given
 
 
@@ -100,12 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     buck.add_argument("--n", type=_int_at_least("--n", 5), default=100, help="edges of the discrete rod (default 100)")
     buck.add_argument("--json", action="store_true", help="print one JSON object")
     add_profile_argument(buck)
-    sweep = sub.add_parser("sweep", help="equilibria over twist x incidence (x flow speed) of a case, to CSV")
-    sweep.add_argument("--case", required=True, help="a Table 2 case or Table 1 specimen")
-    sweep.add_argument("--twist-deg", default=None,
-                       help="tau0 values, A:B:STEP or A,B,C (default 0:720:30, or the --profile's twist)")
-    sweep.add_argument("--psi0-deg", default="0:180:15", help="psi0 values, A:B:STEP or A,B,C (default 0:180:15)")
-    sweep.add_argument("--cauchy", default=None, help="C_Y values, A:B:STEP or A,B,C (default: the case's)")
+    sweep = sub.add_parser("sweep", help="equilibria over a grid of twist, incidence, flow, weight, lambda, eta, to CSV")
+    add_scene_arguments(sweep, axes=True)
     res = sweep.add_mutually_exclusive_group()
     res.add_argument("--n", type=_int_at_least("--n", 2), default=None, help=f"edges of the discrete rod (default {SWEEP_N})")
     res.add_argument("--accuracy", type=_finite("--accuracy"), default=None,
@@ -113,32 +105,47 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--method", choices=["dr", "newton", "bvp"], default="dr", help=METHOD_HELP)
     sweep.add_argument("--tol", type=_finite("--tol"), default=1e-6, help="residual tolerance (default 1e-6)")
     sweep.add_argument("--out", required=True, help="CSV file; an existing one is resumed")
-    sweep.add_argument("--workers", type=_int_at_least("--workers", 1), default=1,
-                       help="processes solving chunks in parallel (default 1)")
-    sweep.add_argument("--chunk-twists", type=_int_at_least("--chunk-twists", 1), default=5,
-                       help="twists per chunk (a chunk is one batch per incidence; default 5)")
+    where = sweep.add_mutually_exclusive_group()
+    where.add_argument("--workers", type=_int_at_least("--workers", 1), default=1,
+                       help="processes solving chunks in parallel on this machine (default 1)")
+    where.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="run the chunks on Dask: a scheduler's address (tcp://HOST:PORT), or local:K for a "
+                            "LocalCluster of K workers (pip install 'dersim[dask]')")
+    sweep.add_argument("--chunk-lines", "--chunk-twists", dest="chunk_lines", type=_int_at_least("--chunk-lines", 1),
+                       default=5, help="lines (all incidences of one twist, flow, ...) per chunk (default 5)")
     sweep.add_argument("--device", default=None, help="Warp device (default: Warp's)")
-    add_profile_argument(sweep)
     return parser
 
 
-def add_scene_arguments(p: argparse.ArgumentParser) -> None:
+AXIS_HELP = " (a sweep axis: A:B:STEP, A,B,C or one value)"
+
+
+def add_scene_arguments(p: argparse.ArgumentParser, axes: bool = False) -> None:
+    """The options that describe a scene; with ``axes`` (``dersim sweep``) the numbers of
+    ``options.AXES`` take ranges, parsed later by ``sweep.parse_range``."""
+
+    def number(name, help_text):
+        if axes:
+            return dict(type=str, default=None, metavar="VALUES", help=help_text + AXIS_HELP)
+        return dict(type=_finite(name), default=None, help=help_text)
+
     p.add_argument("--case", default=None,
                    help="start from a named case or specimen (flexible-ribbon, eelgrass, cattail, "
                         "weightless-rod, daffodil, C1..C6, S1..S5); explicit options override it")
     p.add_argument("--section", choices=["ribbon", "circular"], default=None,
                    help="cross-section: picks the drag/lift law (default ribbon)")
-    p.add_argument("--lam", type=_finite("--lam"), default=None, help="lambda = (EI)_y/(EI)_x > 0 (default 0.0022)")
-    p.add_argument("--eta", type=_finite("--eta"), default=None, help="eta = (EI)_y/GJ > 0 (default 0.675)")
-    p.add_argument("--twist-deg", type=_finite("--twist-deg"), default=None,
-                   help="intrinsic twist tau0, total angle in degrees (default 360)")
-    p.add_argument("--psi0-deg", type=_finite("--psi0-deg"), default=None, help="root incidence psi0, degrees (default 0)")
-    p.add_argument("--W", type=_finite("--W"), default=None,
-                   help="weight W e_Z: W < 0 upright, W > 0 buoyant or hanging (default -1.93 when no load option is given)")
+    p.add_argument("--lam", **number("--lam", "lambda = (EI)_y/(EI)_x > 0 (default 0.0022)"))
+    p.add_argument("--eta", **number("--eta", "eta = (EI)_y/GJ > 0 (default 0.675)"))
+    p.add_argument("--twist-deg", **number("--twist-deg", "intrinsic twist tau0, total angle in degrees (default 360"
+                                                          + (r"; a sweep's 0:720:30)" if axes else ")")))
+    p.add_argument("--psi0-deg", **number("--psi0-deg", "root incidence psi0, degrees (default 0"
+                                                        + (r"; a sweep's 0:180:15)" if axes else ")")))
+    p.add_argument("--W", **number("--W", "weight W e_Z: W < 0 upright, W > 0 buoyant or hanging (default -1.93 "
+                                          "when no load option is given)"))
     p.add_argument("--body-force", type=_finite("--body-force"), nargs=3, metavar=("FX", "FY", "FZ"), default=None,
                    help="body force per unit length in the fixed frame (with --W: plus W e_Z)")
-    p.add_argument("--cauchy", type=_finite("--cauchy"), default=None,
-                   help="Cauchy number C_Y >= 0; 0 means no flow (default 30 when no load option is given)")
+    p.add_argument("--cauchy", **number("--cauchy", "Cauchy number C_Y >= 0; 0 means no flow (default 30 when no "
+                                                    "load option is given)"))
     p.add_argument("--moment", type=_finite("--moment"), nargs=3, metavar=("MX", "MY", "MZ"), default=None,
                    help="terminal moment at the free end, fixed frame")
     p.add_argument("--tip-force", type=_finite("--tip-force"), nargs=3, metavar=("PX", "PY", "PZ"), default=None,
@@ -177,47 +184,9 @@ def _twist_with_profile(profile, twist_deg):
 
 def scene_from_args(args):
     """The Scene that the options describe; the rule for loads is in the module docstring."""
-    from dersim.cases import get_case
-    from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment
-    from dersim.params import RodParams
-    from dersim.scene import Scene
+    from dersim.options import SceneOptions
 
-    rod_values = dict(DEFAULT_ROD)
-    loads = dict(DEFAULT_LOADS)
-    explicit = any(getattr(args, k) is not None for k in LOAD_OPTIONS)
-    if args.case is not None:
-        case = get_case(args.case)
-        rod_values.update(section=case.section.value, lam=case.lam, eta=case.eta, twist_deg=case.twist_deg)
-        loads = dict(W=case.W, cauchy=case.cauchy)
-    elif explicit:
-        loads = dict(W=0.0, cauchy=0.0)
-    for key in ("section", "lam", "eta", "twist_deg", "psi0_deg"):
-        if getattr(args, key) is not None:
-            rod_values[key] = getattr(args, key)
-    profile = read_profile(args)
-    twist = rod_values["twist_deg"]
-    if profile is not None and profile.has("twist_deg"):
-        twist = _twist_with_profile(profile, args.twist_deg)
-    rod = RodParams(lam=rod_values["lam"], eta=rod_values["eta"], twist_deg=twist,
-                    section=rod_values["section"], profile=profile)
-    if args.W is not None or args.body_force is not None:
-        body = list(args.body_force) if args.body_force is not None else [0.0, 0.0, 0.0]
-        body[2] += args.W if args.W is not None else 0.0
-    else:
-        body = [0.0, 0.0, loads["W"]]
-    cauchy = loads["cauchy"] if args.cauchy is None else args.cauchy
-    if cauchy < 0:
-        raise ValueError(f"--cauchy must be >= 0, got {cauchy}")
-    out = []
-    if any(v != 0.0 for v in body):
-        out.append(LoadBody(tuple(body)))
-    if cauchy > 0:
-        out.append(LoadAero(cauchy, AeroLaw.for_section(rod.section, args.lift)))
-    if args.moment is not None:
-        out.append(LoadTipMoment(tuple(args.moment)))
-    if args.tip_force is not None:
-        out.append(LoadTipForce(tuple(args.tip_force)))
-    return Scene(rod, rod_values["psi0_deg"], tuple(out))
+    return SceneOptions.from_args(args).scene()
 
 
 def versions() -> dict:
@@ -345,36 +314,52 @@ def cmd_buckling(args) -> int:
     return 0 if result.converged else 1
 
 
+SWEEP_DEFAULT_AXES = {"twist_deg": "0:720:30", "psi0_deg": "0:180:15"}
+
+
+def sweep_axes(args, options) -> dict:
+    """The grid's axes from the options given as ranges; twist and incidence default to the Fig. 5
+    grid (the twist not when a profile fixes it)."""
+    from dersim.options import AXES
+    from dersim.sweep import parse_range
+
+    axes = {}
+    profile_twist = options.profile is not None and options.profile.has("twist_deg")
+    for name in AXES:
+        text = getattr(args, name)
+        if name == "twist_deg" and profile_twist:
+            if text is not None:
+                raise ValueError(f"--twist-deg cannot be swept with a --profile whose twist_deg column fixes the "
+                                 f"twist (it ends at {options.profile.total_twist_deg:g} deg); leave --twist-deg out")
+            continue
+        if text is None:
+            text = SWEEP_DEFAULT_AXES.get(name)
+        if text is not None:
+            axes[name] = parse_range(text, "--" + name.replace("_", "-"))
+    if any(c < 0 for c in axes.get("cauchy", [])):
+        raise ValueError(f"--cauchy must be >= 0, got {args.cauchy}")
+    return axes
+
+
 def cmd_sweep(args) -> int:
     from tqdm import tqdm
 
-    from dersim.cases import get_case
-    from dersim.sweep import parse_range, run_sweep
+    from dersim.options import AXES, SceneOptions
+    from dersim.sweep import run_sweep
 
-    case = get_case(args.case)
-    profile = read_profile(args)
-    if profile is not None:
-        case = dataclasses.replace(case, profile=profile)
-    if profile is not None and profile.has("twist_deg"):
-        if args.twist_deg is not None:
-            raise ValueError(f"--twist-deg cannot be swept with a --profile whose twist_deg column fixes the twist "
-                             f"(it ends at {profile.total_twist_deg:g} deg); leave --twist-deg out")
-        twists = [profile.total_twist_deg]
-    else:
-        twists = parse_range(args.twist_deg if args.twist_deg is not None else "0:720:30", "--twist-deg")
-    psi0s = parse_range(args.psi0_deg, "--psi0-deg")
-    cauchys = parse_range(args.cauchy, "--cauchy") if args.cauchy is not None else [case.cauchy]
-    if any(c < 0 for c in cauchys):
-        raise ValueError(f"--cauchy must be >= 0, got {args.cauchy}")
+    # The axes are given as ranges: the scene options carry everything else.
+    fixed = argparse.Namespace(**{k: (None if k in AXES else v) for k, v in vars(args).items()})
+    options = SceneOptions.from_args(fixed)
+    axes = sweep_axes(args, options)
     if not 0.0 < args.tol < 1.0:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
-    total = len(twists) * len(psi0s) * len(cauchys)
-    with tqdm(total=total, desc=f"sweep {case.name}", unit="eq", disable=None) as bar:
+    total = math.prod(len(v) for v in axes.values())
+    with tqdm(total=total, desc=f"sweep {options.label}", unit="eq", disable=None) as bar:
         n = SWEEP_N if args.n is None and args.accuracy is None else args.n
-        counts = run_sweep(case, twists, psi0s, cauchys, n=n, accuracy=args.accuracy, method=args.method,
-                           tol=args.tol, out=args.out, chunk_twists=args.chunk_twists,
-                           workers=args.workers if args.workers > 1 else None, device=args.device,
-                           progress=bar.update)
+        counts = run_sweep(options, axes, n=n, accuracy=args.accuracy, method=args.method, tol=args.tol,
+                           out=args.out, chunk_lines=args.chunk_lines,
+                           workers=args.workers if args.workers > 1 else None, scheduler=args.scheduler,
+                           device=args.device, progress=bar.update)
     at = f" at N = {counts['n']}" if args.accuracy is not None and counts["written"] else ""
     print(f"{counts['written']} rows written{at}, {counts['skipped']} already in {args.out}, of {counts['points']}")
     return 0

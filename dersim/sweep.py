@@ -1,11 +1,13 @@
-"""Sweeps of equilibria over twist, incidence and flow speed, written durably and resumable.
+"""Sweeps of equilibria over any of the scene's numbers, written durably and resumable.
 
-A sweep is a grid of points (``twist_deg`` x ``psi0_deg`` x ``cauchy``) of one case. Points are
-grouped in chunks (a few twists, every incidence), and each chunk is solved as one batch: the
-rods of different twists share the launches, and each incidence starts from the equilibrium of
-the previous one (a warm start). Chunks can go to any ``concurrent.futures``-style executor
-(``ProcessPoolExecutor`` for both cores here, a Dask ``Client`` for a cluster): ``solve_chunk``
-is a plain top-level function of picklable arguments.
+A sweep is a grid: the product of axes (any of ``twist_deg``, ``psi0_deg``, ``cauchy``, ``W``,
+``lam``, ``eta``) given over one scene (``SceneOptions``: a case or none, and any options). The
+points that differ only in ``psi0`` form a line; chunks hold a few whole lines and each chunk is
+solved as one batch: the rods of different lines share the launches, and each incidence starts
+from the equilibrium of the previous one (a warm start). Chunks run in this process, on a pool of
+processes, on any ``concurrent.futures``-style executor, or on a Dask cluster (``--scheduler``):
+``solve_chunk`` is a plain top-level function of picklable arguments, and a chunk gives the same
+rows wherever it runs.
 
 Each finished row is appended to the CSV and flushed to disk at once, so an interrupted sweep
 loses only the chunk in flight; running the same command again skips the rows already written
@@ -17,6 +19,7 @@ from __future__ import annotations
 import csv
 import functools
 import io
+import itertools
 import json
 import math
 import os
@@ -28,6 +31,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from dersim.cases import Case
+from dersim.loads import LoadAero, LoadBody
+from dersim.options import AXES, SceneOptions
 from dersim.rod.model import check_resolution, min_edges
 from dersim.scene import Scene
 from threadpoolctl import threadpool_limits
@@ -35,17 +40,22 @@ from threadpoolctl import threadpool_limits
 from dersim.solvers.accuracy import ACCURACY_MARGIN, next_resolution, richardson, solve_to_accuracy
 from dersim.solvers.ladder import nested
 from dersim.solvers.solve import solve_batch
-from dersim.validate import check_finite, check_in
+from dersim.validate import check_finite, check_in, check_int
 
-COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "n", "method", "accuracy", "Mbar", "D", "error_estimate",
-           "tip_x", "tip_y", "tip_z", "converged", "residual", "iterations", "reason"]
+COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta", "n", "method", "accuracy", "Mbar", "D",
+           "error_estimate", "tip_x", "tip_y", "tip_z", "converged", "residual", "iterations", "reason"]
+# The columns that say which scene a row is (with the method and the resolution: its key).
+IDENTITY = ("case", "twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta")
+# The order of the grid: psi0 innermost (the warm-start chain of a line), twist next, so that a
+# chunk of lines holds neighbouring twists at the same values of the other axes.
+GRID_ORDER = ("cauchy", "W", "lam", "eta", "twist_deg", "psi0_deg")
 COMPANION = 2  # accuracy mode: each row's error comes from a second solve at N / COMPANION
 
 
 def row_key(row: dict) -> tuple:
-    """What identifies a row: its inputs, and the resolution asked for (``n``, or the accuracy)."""
-    return (row["case"], row["twist_deg"], row["psi0_deg"], row["cauchy"], row["method"],
-            f"accuracy={row['accuracy']}" if row["accuracy"] else f"n={row['n']}")
+    """What identifies a row: its scene, its method and the resolution asked for (``n``, or the accuracy)."""
+    return tuple(row[k] for k in IDENTITY) + (
+        row["method"], f"accuracy={row['accuracy']}" if row["accuracy"] else f"n={row['n']}")
 
 
 def parse_range(text: str, name: str) -> list[float]:
@@ -71,27 +81,64 @@ def parse_range(text: str, name: str) -> list[float]:
 
 @dataclass(frozen=True)
 class SweepPoint:
-    case: str
-    twist_deg: float
-    psi0_deg: float
-    cauchy: float
+    """One point of the grid: its axis values, ``(name, value)`` pairs in ``GRID_ORDER``."""
 
-    def key(self, n, method, accuracy=None):
-        return (self.case, f"{self.twist_deg:g}", f"{self.psi0_deg:g}", f"{self.cauchy:g}", method,
-                f"accuracy={accuracy:g}" if accuracy else f"n={n}")
+    values: tuple
+
+    @classmethod
+    def of(cls, **values) -> "SweepPoint":
+        return cls(tuple((k, float(values[k])) for k in GRID_ORDER if k in values))
+
+    def get(self, name: str, default=None):
+        return dict(self.values).get(name, default)
+
+    @property
+    def line(self) -> tuple:
+        """Everything but the incidence: the points of one line differ only in ``psi0``."""
+        return tuple(kv for kv in self.values if kv[0] != "psi0_deg")
 
 
-def scene_for(case: Case, point: SweepPoint) -> Scene:
-    """The case's rod at the point's twist, its weight, and flow only when ``cauchy > 0``."""
-    return case.scene(twist_deg=point.twist_deg, psi0_deg=point.psi0_deg, cauchy=point.cauchy)
+def scene_for(options: SceneOptions, point: SweepPoint) -> Scene:
+    """The scene of ``options`` with the point's axis values given over them."""
+    return options.with_(**dict(point.values)).scene()
 
 
-def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: float,
+def grid(axes: dict) -> list[SweepPoint]:
+    """Every point of the product of ``axes`` (name -> values), lines contiguous and each in
+    incidence order."""
+    unknown = [k for k in axes if k not in AXES]
+    if unknown:
+        raise ValueError(f"a sweep's axes are {list(AXES)}, got {unknown}")
+    names = [k for k in GRID_ORDER if k in axes]
+    values = [[float(v) for v in axes[k]] for k in names]
+    for name, vals in zip(names, values):
+        if not vals:
+            raise ValueError(f"the {name} axis has no values")
+        if len(set(vals)) != len(vals):
+            raise ValueError(f"the {name} axis repeats a value: {vals}")
+    return [SweepPoint(tuple(zip(names, combo))) for combo in itertools.product(*values)]
+
+
+def identity(options: SceneOptions, scene: Scene) -> dict:
+    """The identifying columns of a row, from the scene it solves."""
+    body = scene.load(LoadBody)
+    aero = scene.load(LoadAero)
+    return {"case": options.label, "twist_deg": f"{scene.rod.twist_deg:g}", "psi0_deg": f"{scene.psi0_deg:g}",
+            "cauchy": f"{aero.cauchy if aero is not None else 0.0:g}",
+            "W": f"{body.force[2] if body is not None else 0.0:g}", "lam": f"{scene.rod.lam:g}",
+            "eta": f"{scene.rod.eta:g}"}
+
+
+def _key(ident: dict, n, method, accuracy) -> tuple:
+    return tuple(ident[k] for k in IDENTITY) + (method, f"accuracy={accuracy:g}" if accuracy else f"n={n}")
+
+
+def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method: str, tol: float,
                 device: str | None = None, accuracy: float | None = None, results: dict | None = None) -> list[dict]:
     """Solve a chunk: one batch per incidence, each warm-started from the previous incidence.
 
-    ``points`` must be ordered by incidence within each (twist, cauchy) line; the lines are
-    batched together. Returns one row (dict of ``COLUMNS``) per point.
+    ``points`` holds whole lines (points that differ only in ``psi0``), each in incidence order;
+    the lines are batched together. Returns one row (dict of ``COLUMNS``) per point.
 
     With ``accuracy``, each row also gets its error: the batch is solved again at ``n / 2``,
     starting from its own equilibria, and Richardson's comparison of the two resolutions (second
@@ -104,35 +151,34 @@ def solve_chunk(case: Case, points: list[SweepPoint], n: int, method: str, tol: 
     # OpenBLAS's default pool fight over the cores (measured: the cattail sweep at N = 128 on 2
     # workers took 22 s with it, 9.5 s without; one process alone is not slower).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _solve_chunk(case, points, n, method, tol, device, accuracy, results)
+        return _solve_chunk(options, points, n, method, tol, device, accuracy, results)
 
 
-def _solve_chunk(case, points, n, method, tol, device, accuracy, keep):
+def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
     lines: dict[tuple, list[SweepPoint]] = {}
     for p in points:
-        lines.setdefault((p.twist_deg, p.cauchy), []).append(p)
+        lines.setdefault(p.line, []).append(p)
     keys = list(lines)
     depth = max(len(v) for v in lines.values())
     rows = {}
     previous = {}
     for k in range(depth):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
-        scenes = [scene_for(case, p) for _, p in batch]
+        scenes = [scene_for(options, p) for _, p in batch]
         # The neighbour in incidence: its strains are the same rod turned about e_Z onto the new clamp.
-        initial = [previous[key][0].state if key in previous else None for key, p in batch]
+        initial = [previous[key].state if key in previous else None for key, p in batch]
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device)
         for (key, p), r in zip(batch, results):
             if r.converged:
-                previous[key] = (r, p.psi0_deg)  # warm-start the next incidence from a converged neighbour only
+                previous[key] = r  # warm-start the next incidence from a converged neighbour only
         if accuracy is not None:
             results = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device)
-        for (key, p), r in zip(batch, results):
+        for (key, p), sc, r in zip(batch, scenes, results):
             if keep is not None:
                 keep[p] = r
             est = r.error_estimate
             rows[p] = {
-                "case": case.name, "twist_deg": f"{p.twist_deg:g}", "psi0_deg": f"{p.psi0_deg:g}",
-                "cauchy": f"{p.cauchy:g}", "W": f"{case.W:g}", "n": str(r.n), "method": method,
+                **identity(options, sc), "n": str(r.n), "method": method,
                 "accuracy": "" if accuracy is None else f"{accuracy:g}",
                 "Mbar": repr(r.root_bending_moment), "D": repr(r.drag),
                 "error_estimate": "" if est is None else f"{est:.2e}",
@@ -184,29 +230,38 @@ def _refine(scene, r, n, accuracy, *, method, tol, device):
     return again
 
 
-def pick_resolution(case: Case, twists, psi0s, cauchys, accuracy: float, *, method: str = "dr",
+def pick_resolution(options: SceneOptions, axes: dict, accuracy: float, *, method: str = "dr",
                     executor=None, device=None) -> int:
     """The N a sweep at ``accuracy`` runs at: the largest that ``solve_to_accuracy`` needs at the
-    corners of the grid (first and last twist, first, middle and last incidence, the fastest
-    flow), made even so that the rows' companion solves at N / 2 are on the ladder."""
-    t = sorted(set(twists))
-    p = sorted(set(psi0s))
-    probes = [SweepPoint(case.name, float(tw), float(ps), float(max(cauchys)))
-              for tw in {t[0], t[-1]} for ps in {p[0], p[len(p) // 2], p[-1]}]
-    args = [(case, pt, accuracy, method, device) for pt in probes]
+    corners of the grid (first and last twist, first, middle and last incidence) with the other
+    axes at their hardest (the fastest flow, the heaviest body force, the smallest ``lambda``, the
+    largest ``eta``), made even so that the rows' companion solves at N / 2 are on the ladder."""
+    hardest = {}
+    for name, pick in (("cauchy", max), ("W", lambda v: max(v, key=abs)), ("lam", min), ("eta", max)):
+        if name in axes:
+            hardest[name] = pick(axes[name])
+    twists = sorted(set(axes.get("twist_deg", []))) or [None]
+    psis = sorted(set(axes.get("psi0_deg", []))) or [None]
+    probes = []
+    for tw in {twists[0], twists[-1]}:
+        for ps in {psis[0], psis[len(psis) // 2], psis[-1]}:
+            values = dict(hardest, **({} if tw is None else {"twist_deg": tw}), **({} if ps is None else {"psi0_deg": ps}))
+            probes.append(SweepPoint.of(**values))
+    args = [(options, pt, accuracy, method, device) for pt in probes]
     if executor is None:
         needed = [_probe(*a) for a in args]
     else:
         needed = list(executor.map(_probe, *zip(*args)))
     # The companion solves at N / 2 must resolve the grid's largest twist too.
-    resolved = COMPANION * max(min_edges(scene_for(case, SweepPoint(case.name, float(tw), 0.0, 0.0))) for tw in t)
+    resolved = COMPANION * max(min_edges(scene_for(options, SweepPoint.of(**({} if tw is None else {"twist_deg": tw}))))
+                               for tw in twists)
     n = nested(max(max(needed), resolved))
     return n + n % 2
 
 
-def _probe(case, point, accuracy, method, device):
+def _probe(options, point, accuracy, method, device):
     with threadpool_limits(limits=1, user_api="blas"):
-        r = solve_to_accuracy(scene_for(case, point), accuracy, method=method, device=device)
+        r = solve_to_accuracy(scene_for(options, point), accuracy, method=method, device=device)
     return r.n
 
 
@@ -278,9 +333,13 @@ def _append(fh, rows) -> None:
 POOL_RESTARTS = 3  # a pool whose worker died is started again this many times before the sweep gives up
 
 
-def _results(chunks, run, executor, workers):
-    """Each chunk's rows, in chunk order, from this process, the given executor, or a pool of
-    ``workers`` processes that is started again (with the unfinished chunks) when a worker dies."""
+def _results(chunks, run, executor, workers, scheduler):
+    """Each chunk's rows: in chunk order from this process, the given executor or a pool of
+    ``workers`` processes (started again, with the unfinished chunks, when a worker dies); in the
+    order they finish from a Dask scheduler (``dask_results``)."""
+    if scheduler is not None:
+        yield from dask_results(chunks, run, scheduler)
+        return
     if executor is None and not workers:
         for ch in chunks:
             yield run(ch)
@@ -310,23 +369,88 @@ def _results(chunks, run, executor, workers):
             pool.shutdown(wait=False, cancel_futures=True)
 
 
-def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, method: str, tol: float, out: str,
-              accuracy: float | None = None, chunk_twists: int = 5, executor=None, workers: int | None = None,
-              device=None, progress=None) -> dict:
-    """Solve every point not already in ``out`` and append its row; returns counts.
+def parse_scheduler(text: str):
+    """``"local:K"`` (a ``LocalCluster`` of K worker processes for the run) or a scheduler's address
+    (``tcp://host:8786``, ``host:8786``)."""
+    text = str(text).strip()
+    if text.startswith("local"):
+        _, _, k = text.partition(":")
+        try:
+            workers = int(k)
+        except ValueError:
+            workers = 0
+        if workers < 1:
+            raise ValueError(f"--scheduler local:K needs K >= 1 worker processes, got {text!r}")
+        return ("local", workers)
+    if not text or " " in text:
+        raise ValueError(f"--scheduler must be local:K or a Dask scheduler's address (tcp://HOST:PORT), got {text!r}")
+    return ("address", text)
+
+
+def _dask():
+    try:
+        import distributed
+    except ImportError:
+        raise ValueError("--scheduler needs Dask's distributed scheduler: pip install 'dersim[dask]'") from None
+    return distributed
+
+
+def dask_results(chunks, run, scheduler):
+    """Each chunk's rows as it finishes on a Dask cluster (``parse_scheduler``).
+
+    Chunks are independent tasks (pure: the same chunk gives the same rows anywhere), so a worker
+    that dies costs only its chunks, which the scheduler computes again elsewhere (Dask's
+    ``allowed-failures``); the client writes each chunk's rows as they arrive."""
+    distributed = _dask()
+    kind, where = parse_scheduler(scheduler) if isinstance(scheduler, str) else scheduler
+    cluster = None
+    if kind == "local":
+        cluster = distributed.LocalCluster(n_workers=where, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=40)
+        client = distributed.Client(cluster)
+    else:
+        try:
+            client = distributed.Client(where, timeout="20s")
+        except OSError as exc:
+            raise ValueError(f"--scheduler {where!r}: no Dask scheduler answers there ({exc})") from None
+    try:
+        futures = [client.submit(run, ch, pure=False, key=f"dersim-chunk-{k}") for k, ch in enumerate(chunks)]
+        for future in distributed.as_completed(futures):
+            yield future.result()
+            future.release()
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: float, out: str,
+              accuracy: float | None = None, chunk_lines: int = 5, executor=None, workers: int | None = None,
+              scheduler=None, device=None, progress=None) -> dict:
+    """Solve every point of the grid not already in ``out`` and append its row; returns counts.
 
     Parameters
     ----------
+    options : SceneOptions or Case
+        The scene every point starts from (a ``Case`` means ``SceneOptions(case=case)``).
+    axes : dict
+        ``name -> values`` for any of ``AXES`` (``twist_deg``, ``psi0_deg``, ``cauchy``, ``W``,
+        ``lam``, ``eta``); the grid is their product, each value given over ``options``.
     n : int, optional
         Edges of every rod. Give ``n`` or ``accuracy``.
     accuracy : float, optional
         Relative error asked of ``Mbar`` and ``D``: N is picked by ``pick_resolution`` and each
         row carries its own Richardson estimate (``solve_chunk``); the counts report the N.
+    chunk_lines : int
+        Lines (points that differ only in ``psi0``, solved as a warm-start chain) per chunk.
     executor : concurrent.futures.Executor, optional
         Where chunks run; a worker that dies then fails the sweep (the rows finished are kept).
     workers : int, optional
         Run the chunks on a pool of this many processes, which the sweep starts again (and gives the
         unfinished chunks again) when a worker dies.
+    scheduler : str, optional
+        ``"local:K"`` or a Dask scheduler's address: the chunks run on that cluster
+        (``dask_results``), and their rows are written as they arrive.
     progress : callable, optional
         ``progress(rows_done)`` after each chunk.
 
@@ -334,54 +458,63 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, metho
     is refused. A failed write (a full disk) raises ``OSError`` with what to do: the rows before it
     are on disk, a half-written last line is dropped on resume.
     """
+    if isinstance(options, Case):
+        options = SceneOptions(case=options)
+    if not isinstance(options, SceneOptions):
+        raise ValueError(f"options must be a SceneOptions or a Case, got {type(options).__name__}")
     check_finite("tol", tol)
     if (n is None) == (accuracy is None):
         raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
-    if executor is not None and workers:
-        raise ValueError("give an executor or a number of workers, not both")
+    if sum(x is not None and x is not False for x in (executor, workers or None, scheduler)) > 1:
+        raise ValueError("give one of an executor, a number of workers and a scheduler")
+    if scheduler is not None and isinstance(scheduler, str):
+        scheduler = parse_scheduler(scheduler)
     if accuracy is not None:
         accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
         if method == "bvp":
             raise ValueError("a sweep's accuracy mode picks N for the discrete rod (method dr or newton); "
                              "the BVP sweeps at its own collocation tolerance (--tol)")
-    points = [SweepPoint(case.name, float(t), float(p), float(c)) for c in cauchys for t in twists for p in psi0s]
+    chunk_lines = check_int("chunk_lines", chunk_lines, 1)
+    points = grid(axes)
+    # Every point's scene is built (and so checked) before any work; it also gives the row's key.
+    scenes = [scene_for(options, p) for p in points]
     if n is not None and method != "bvp":
         # Refused before any work, with the N that would do.
-        check_resolution(scene_for(case, max(points, key=lambda p: abs(p.twist_deg))), n)
-    settings = {"case": case.name, "twist_deg": [float(t) for t in twists], "psi0_deg": [float(p) for p in psi0s],
-                "cauchy": [float(c) for c in cauchys], "n": n, "accuracy": accuracy, "method": method, "tol": tol,
-                "chunk_twists": chunk_twists}
-    if case.profile is not None:
-        settings["profile"] = case.profile.to_dict()
+        check_resolution(max(scenes, key=lambda sc: sc.rod.largest_twist_rate_deg()), n)
+    idents = [identity(options, sc) for sc in scenes]
+    settings = {"scene": options.to_dict(), "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
+                "n": n, "accuracy": accuracy, "method": method, "tol": tol, "chunk_lines": chunk_lines}
     _check_settings(out, settings)
     done = _read_done(out)
-    todo = [p for p in points if p.key(n, method, accuracy) not in done]
+    todo = [p for p, ident in zip(points, idents) if _key(ident, n, method, accuracy) not in done]
     if accuracy is not None and todo:
-        n = pick_resolution(case, twists, psi0s, cauchys, accuracy, method=method, executor=executor, device=device)
-    # Chunks: a few twists (and one flow speed) with all their incidences, in incidence order.
-    # They are cut from the whole grid, not from what is left, so a resumed chunk repeats the
-    # same warm-start chain and gives the same numbers as an uninterrupted run.
+        n = pick_resolution(options, axes, accuracy, method=method, executor=executor, device=device)
+    key_of = {p: _key(ident, n, method, accuracy) for p, ident in zip(points, idents)}
+    # Chunks: a few whole lines, cut from the whole grid, not from what is left, so a resumed chunk
+    # repeats the same warm-start chain and gives the same numbers as an uninterrupted run.
+    lines: dict[tuple, list[SweepPoint]] = {}
+    for p in points:
+        lines.setdefault(p.line, []).append(p)
+    ordered = list(lines.values())
     chunks = []
-    for c in cauchys:
-        for k in range(0, len(twists), chunk_twists):
-            group = {float(t) for t in twists[k:k + chunk_twists]}
-            pts = [p for p in points if p.cauchy == float(c) and p.twist_deg in group]
-            pts.sort(key=lambda p: (p.psi0_deg, p.twist_deg))
-            if any(p.key(n, method, accuracy) not in done for p in pts):
-                chunks.append(pts)
+    for k in range(0, len(ordered), chunk_lines):
+        pts = [p for line in ordered[k:k + chunk_lines] for p in line]
+        if any(key_of[p] not in done for p in pts):
+            chunks.append(pts)
     new_file = not os.path.exists(out) or os.path.getsize(out) == 0
     os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
     _write_settings(out, settings)
     written = 0
-    run = functools.partial(_run_chunk, case, n=n, method=method, tol=tol, device=device, accuracy=accuracy)
+    run = functools.partial(_run_chunk, options, n=n, method=method, tol=tol, device=device, accuracy=accuracy)
     try:
         with open(out, "a", newline="") as fh:
             if new_file:
                 fh.write(",".join(COLUMNS) + "\n")
                 fh.flush()
                 os.fsync(fh.fileno())
-            for rows in _results(chunks, run, executor, workers):
+            for rows in _results(chunks, run, executor, workers, scheduler):
                 rows = [r for r in rows if row_key(r) not in done]
+                done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
                 _append(fh, rows)
                 written += len(rows)
                 if progress is not None:
@@ -392,8 +525,9 @@ def run_sweep(case: Case, twists, psi0s, cauchys, *, n: int | None = None, metho
     return {"points": len(points), "skipped": len(points) - len(todo), "written": written, "n": n}
 
 
-def _run_chunk(case, points, *, n, method, tol, device, accuracy):
-    return solve_chunk(case, points, n, method, tol, device, accuracy)
+def _run_chunk(options, points, *, n, method, tol, device, accuracy):
+    return solve_chunk(options, points, n, method, tol, device, accuracy)
 
 
-__all__ = ["run_sweep", "solve_chunk", "pick_resolution", "parse_range", "row_key", "SweepPoint", "COLUMNS"]
+__all__ = ["run_sweep", "solve_chunk", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+           "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

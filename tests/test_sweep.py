@@ -46,9 +46,11 @@ def test_sweep_kill_and_resume_equals_uninterrupted(tmp_path):
     # A warm-started sweep point is the same equilibrium as a cold, direct solve of that point.
     from dersim.cases import get_case
     from dersim.solvers import solve
+    from dersim.options import SceneOptions
     from dersim.sweep import SweepPoint, scene_for
 
-    direct = solve(scene_for(get_case("weightless-rod"), SweepPoint("weightless-rod", 90.0, 40.0, 30.0)), 24, tol=1e-7)
+    point = SweepPoint.of(twist_deg=90.0, psi0_deg=40.0)
+    direct = solve(scene_for(SceneOptions(case=get_case("weightless-rod")), point), 24, tol=1e-7)
     row = next(r for r in rows if r["twist_deg"] == "90" and r["psi0_deg"] == "40")
     assert float(row["Mbar"]) == pytest.approx(direct.root_bending_moment, rel=1e-6)
 
@@ -92,27 +94,27 @@ def test_accuracy_sweep_rows_carry_estimates_that_hold_against_the_bvp(tmp_path)
     from dersim.solvers.bvp import solve_bvp
     from dersim.cases import get_case
     from dersim.solvers.accuracy import relative_change
+    from dersim.options import SceneOptions
     from dersim.sweep import SweepPoint, run_sweep, scene_for
 
     case = get_case("cattail")
     out = tmp_path / "acc.csv"
     accuracy = 2e-3
-    counts = run_sweep(case, [120.0, 480.0], [30.0, 60.0], [case.cauchy], accuracy=accuracy, method="dr",
-                       tol=1e-6, out=str(out), chunk_twists=2)
+    axes = {"twist_deg": [120.0, 480.0], "psi0_deg": [30.0, 60.0]}
+    counts = run_sweep(case, axes, accuracy=accuracy, method="dr", tol=1e-6, out=str(out), chunk_lines=2)
     rows = _rows(out)
     assert len(rows) == 4 and counts["n"] >= 48
     for row in rows:
         assert row["converged"] == "True" and row["accuracy"] == "0.002"
         est = float(row["error_estimate"])
         assert est <= accuracy / 2  # the margin the knob keeps (solvers.accuracy.ACCURACY_MARGIN)
-        ref = solve_bvp(scene_for(case, SweepPoint("cattail", float(row["twist_deg"]), float(row["psi0_deg"]),
-                                                   case.cauchy)), tol=1e-8)
+        point = SweepPoint.of(twist_deg=float(row["twist_deg"]), psi0_deg=float(row["psi0_deg"]))
+        ref = solve_bvp(scene_for(SceneOptions(case=case), point), tol=1e-8)
         err = max(relative_change(float(row["Mbar"]), ref.root_bending_moment),
                   relative_change(float(row["D"]), ref.drag))
         assert err <= accuracy
     # Resumed with the same accuracy, nothing is solved again.
-    again = run_sweep(case, [120.0, 480.0], [30.0, 60.0], [case.cauchy], accuracy=accuracy, method="dr",
-                      tol=1e-6, out=str(out), chunk_twists=2)
+    again = run_sweep(case, axes, accuracy=accuracy, method="dr", tol=1e-6, out=str(out), chunk_lines=2)
     assert again["written"] == 0 and again["skipped"] == 4
 
 
@@ -178,7 +180,7 @@ def test_a_full_disk_stops_the_sweep_with_its_rows_kept(tmp_path, monkeypatch):
     from dersim.cases import get_case
 
     case = get_case("weightless-rod")
-    args = ([0.0, 90.0, 180.0, 270.0], [0.0, 45.0, 90.0], [case.cauchy])
+    axes = {"twist_deg": [0.0, 90.0, 180.0, 270.0], "psi0_deg": [0.0, 45.0, 90.0]}
     out = tmp_path / "full.csv"
     real = sweep._append
     calls = {"n": 0}
@@ -186,18 +188,18 @@ def test_a_full_disk_stops_the_sweep_with_its_rows_kept(tmp_path, monkeypatch):
     def failing(fh, rows):
         calls["n"] += 1
         if calls["n"] == 3:
-            fh.write("weightless-rod,180,0,30,0,24,dr,,5.")  # half a row reaches the disk
+            fh.write("weightless-rod,180,0,30,0,1,1,24,dr,,5.")  # half a row reaches the disk
             fh.flush()
             raise OSError(errno.ENOSPC, "No space left on device")
         real(fh, rows)
 
     monkeypatch.setattr(sweep, "_append", failing)
     with pytest.raises(OSError) as info:
-        sweep.run_sweep(case, *args, n=24, method="dr", tol=1e-7, out=str(out), chunk_twists=1)
+        sweep.run_sweep(case, axes, n=24, method="dr", tol=1e-7, out=str(out), chunk_lines=1)
     assert "No space left on device" in str(info.value) and "6 rows written before it are kept" in str(info.value)
     assert len(_rows(out)) == 6 + 1  # six whole rows and the torn one
     monkeypatch.setattr(sweep, "_append", real)
-    counts = sweep.run_sweep(case, *args, n=24, method="dr", tol=1e-7, out=str(out), chunk_twists=1)
+    counts = sweep.run_sweep(case, axes, n=24, method="dr", tol=1e-7, out=str(out), chunk_lines=1)
     assert counts["skipped"] == 6 and counts["written"] == 6
     rows = _rows(out)
     assert len(rows) == 12 == len({(r["twist_deg"], r["psi0_deg"]) for r in rows})
