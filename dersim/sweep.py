@@ -406,7 +406,7 @@ def dask_results(chunks, run, scheduler):
     cluster = None
     if kind == "local":
         cluster = distributed.LocalCluster(n_workers=where, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=40)
+                                           dashboard_address=":0", silence_logs=40)
         client = distributed.Client(cluster)
     else:
         try:

@@ -229,3 +229,46 @@ def test_a_resume_with_other_arguments_is_refused(tmp_path):
 
 def _cli(*args):
     return subprocess.run([sys.executable, "-m", "dersim.cli", *args], capture_output=True, text=True, timeout=600)
+
+
+def test_any_axis_without_a_case(tmp_path):
+    """The issue's command: no --case, the rod and the loads given, four axes at once."""
+    from dersim.options import SceneOptions
+    from dersim.solvers import solve
+
+    out = tmp_path / "x.csv"
+    res = _cli("sweep", "--lam", "0.01", "--eta", "0.8", "--W", "-3", "--section", "ribbon", "--twist-deg", "0:360:90",
+               "--psi0-deg", "0:90:45", "--cauchy", "10,30", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    rows = _rows(out)
+    assert len(rows) == 5 * 3 * 2
+    assert {(r["lam"], r["eta"], r["W"], r["case"]) for r in rows} == {("0.01", "0.8", "-3", "custom")}
+    assert {r["cauchy"] for r in rows} == {"10", "30"} and all(r["converged"] == "True" for r in rows)
+    # A row is the equilibrium of that scene solved on its own (W and the flow, nothing else).
+    row = next(r for r in rows if r["twist_deg"] == "270" and r["psi0_deg"] == "45" and r["cauchy"] == "30")
+    scene = SceneOptions(lam=0.01, eta=0.8, W=-3.0, section="ribbon", twist_deg=270.0, psi0_deg=45.0,
+                         cauchy=30.0).scene()
+    direct = solve(scene, 48, tol=1e-6)
+    assert float(row["Mbar"]) == pytest.approx(direct.root_bending_moment, rel=1e-5)
+    assert float(row["D"]) == pytest.approx(direct.drag, rel=1e-5)
+
+
+def test_weight_and_stiffness_axes_over_a_case(tmp_path):
+    from dersim.options import SceneOptions
+    from dersim.solvers import solve
+
+    out = tmp_path / "w.csv"
+    res = _cli("sweep", "--case", "eelgrass", "--W", "10,20", "--lam", "0.0019,0.005", "--twist-deg", "0,180",
+               "--psi0-deg", "0,30", "--n", "24", "--out", str(out))
+    assert res.returncode == 0, res.stderr
+    rows = _rows(out)
+    assert len(rows) == 16 and {r["case"] for r in rows} == {"eelgrass"}
+    assert {(r["W"], r["lam"]) for r in rows} == {(w, lam) for w in ("10", "20") for lam in ("0.0019", "0.005")}
+    row = next(r for r in rows if r["W"] == "10" and r["lam"] == "0.005" and r["twist_deg"] == "180"
+               and r["psi0_deg"] == "30")
+    direct = solve(SceneOptions(case="eelgrass", W=10.0, lam=0.005, twist_deg=180.0, psi0_deg=30.0).scene(), 24)
+    assert float(row["Mbar"]) == pytest.approx(direct.root_bending_moment, rel=1e-5)
+    # The eelgrass case's flow stays (an explicit --W replaces only its weight).
+    assert row["cauchy"] == "30" and float(row["D"]) > 0.0
+    bad = _cli("sweep", "--case", "eelgrass", "--lam", "0,1", "--n", "24", "--out", str(tmp_path / "bad.csv"))
+    assert bad.returncode == 2 and "lam" in bad.stderr
