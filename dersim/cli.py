@@ -114,6 +114,23 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--chunk-lines", "--chunk-twists", dest="chunk_lines", type=_int_at_least("--chunk-lines", 1),
                        default=5, help="lines (all incidences of one twist, flow, ...) per chunk (default 5)")
     sweep.add_argument("--device", default=None, help="Warp device (default: Warp's)")
+    plot = sub.add_parser("plot", help="draw what sweep CSVs hold: the Fig. 5 kind, a heat map, a rose (matplotlib)")
+    plot.add_argument("files", nargs="+", metavar="FILE.csv", help="sweep files (one curve per case and per varying axis)")
+    plot.add_argument("--kind", choices=["extreme", "heatmap", "rose"], default="extreme",
+                      help="extreme: a quantity maximised over --over against --x (Fig. 5); heatmap: over --x and --y; "
+                           "rose: against psi0, a curve per --by (Fig. 3a/b) (default extreme)")
+    plot.add_argument("--quantity", default="Mbar", choices=["Mbar", "D", "tip_x", "tip_y", "tip_z", "error_estimate",
+                                                              "iterations"], help="what to draw (default Mbar)")
+    plot.add_argument("--x", default=None, help="horizontal axis (default twist_deg)")
+    plot.add_argument("--y", default=None, help="vertical axis of a heat map (default psi0_deg)")
+    plot.add_argument("--over", default="psi0_deg", help="the axis an extreme is taken over (default psi0_deg)")
+    plot.add_argument("--min", dest="minimum", action="store_true", help="the smallest instead of the largest")
+    plot.add_argument("--by", default=None, help="one curve per value of this axis (rose: default twist_deg)")
+    plot.add_argument("--at", action="append", default=[], metavar="AXIS=VALUE",
+                      help="keep only the rows with this value of an axis (repeatable)")
+    plot.add_argument("--title", default=None, help="a title above the picture")
+    plot.add_argument("--out", default=None, metavar="PNG|SVG",
+                      help="the picture (default: the first file's name with _KIND.png)")
     return parser
 
 
@@ -365,11 +382,31 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_plot(args) -> int:
+    from pathlib import Path
+
+    from dersim.plot import plot_sweep
+
+    at = {}
+    for item in args.at:
+        name, sep, value = item.partition("=")
+        if not sep or not value:
+            raise ValueError(f"--at must be AXIS=VALUE, got {item!r}")
+        at[name.strip()] = value.strip()
+    out = args.out or str(Path(args.files[0]).with_suffix("")) + f"_{args.kind}.png"
+    path = plot_sweep(args.files, out, kind=args.kind, quantity=args.quantity, x=args.x, y=args.y, over=args.over,
+                      minimum=args.minimum, by=args.by, at=at, title=args.title)
+    print(f"plot: {path}")
+    return 0
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
-        return {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep}[args.command](args)
+        commands = {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep,
+                    "plot": cmd_plot}
+        return commands[args.command](args)
     except ValueError as exc:  # bad input
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 2

@@ -1,7 +1,7 @@
 """Every scene script in its quick mode: it runs, its check passes, and its files say what it shows.
 
 Each scene runs once (``python scenes/NAME.py --quick --out TMP``, in a subprocess, as a user would
-run it) and the tests then read its CSV/JSON numbers, its pictures and its VTK files. The nine
+run it) and the tests then read its CSV/JSON numbers, its pictures and its VTK files. The ten
 quick runs take about 50 s together on a 2-core machine. matplotlib is optional: the tests of
 the plots skip without it, and one test checks that a scene then says why it skipped them.
 """
@@ -222,10 +222,21 @@ def test_organs(outputs):
     assert abs(float(got["curved_stem_rest"]["Mbar"])) < 1e-6
 
 
+def test_sweep_figures(outputs):
+    """dersim sweep and dersim plot as the README runs them: every file and picture is there."""
+    proc, out = outputs("sweep_figures")
+    assert "$ dersim sweep --case flexible-ribbon" in proc.stdout and "$ dersim plot" in proc.stdout
+    fig5 = rows(out / "data" / "fig5-flexible-ribbon.csv")
+    assert len(fig5) == 9 * 5 and {r["case"] for r in fig5} == {"flexible-ribbon"}
+    for name in ("sweep_fig3a_rods.png", "sweep_fig3b_ribbons.png", "sweep_heatmap_flexible_ribbon.png"):
+        assert (out / name).is_file()
+
+
 # --- the optional plots ----------------------------------------------------------------------
 
 PLOTS = {"cantilever_fig2a": "fig2a_cantilever.png", "curvature_maps": "fig4ef_curvature_maps.png",
-         "root_moment_fig5": "fig5_root_moment.png", "drag_fig3": "fig3_drag.png"}
+         "root_moment_fig5": "fig5_root_moment.png", "drag_fig3": "fig3_drag.png",
+         "sweep_figures": "sweep_fig5.png"}
 
 
 @pytest.mark.parametrize("scene", sorted(PLOTS))

@@ -1,0 +1,281 @@
+"""Pictures of what a sweep holds (``dersim plot FILE.csv ...``), with matplotlib.
+
+Three kinds, each readable without the CSV (axes with units, the fixed parameters in the title,
+the rows left out in a footnote):
+
+* ``extreme`` (the paper's Fig. 5): a quantity maximised (or minimised) over one axis, against
+  another, one curve per case and per value of every other axis that varies;
+* ``heatmap``: a quantity over two axes;
+* ``rose`` (the paper's Fig. 3a/b): a quantity against ``psi0`` in polar form, one curve per value
+  of another axis (the twist by default).
+
+Rows that did not converge are left out and counted. An axis other than those plotted that varies
+must be fixed with ``at`` (``--at cauchy=30``) for a heat map or a rose; the error says which.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import textwrap
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["read_rows", "plot_sweep", "extreme_curves", "KINDS", "QUANTITIES", "LABELS"]
+
+KINDS = ("extreme", "heatmap", "rose")
+AXIS_COLUMNS = ("twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta")
+QUANTITIES = ("Mbar", "D", "tip_x", "tip_y", "tip_z", "error_estimate", "iterations")
+LABELS = {
+    "twist_deg": "natural twist tau0 [deg]",
+    "psi0_deg": "root incidence psi0 [deg]",
+    "cauchy": "Cauchy number C_Y = rho U^2 L^3 d / (2 (EI)_y) [-]",
+    "W": "weight W = m g L^2 / (EI)_y [-]",
+    "lam": "lambda = (EI)_y / (EI)_x [-]",
+    "eta": "eta = (EI)_y / GJ [-]",
+    "Mbar": "root bending moment Mbar = M(0) L / (EI)_y [-]",
+    "D": "drag D L^2 / (EI)_y [-]",
+    "tip_x": "tip X / L [-]",
+    "tip_y": "tip Y / L [-]",
+    "tip_z": "tip Z / L [-]",
+    "error_estimate": "estimated relative error of Mbar and D [-]",
+    "iterations": "solver iterations",
+}
+SHORT = {"twist_deg": "tau0", "psi0_deg": "psi0", "cauchy": "C_Y", "W": "W", "lam": "lambda", "eta": "eta"}
+
+
+def read_rows(paths) -> tuple[list[dict], list[str]]:
+    """The rows of one or more sweep CSVs (each a ``dict`` of strings), and notes about each file's
+    settings (its scene options beyond the columns: section, lift, profile)."""
+    rows, notes = [], []
+    for path in paths:
+        path = Path(path)
+        try:
+            with open(path, newline="") as fh:
+                reader = csv.DictReader(fh)
+                got = [r for r in reader if r.get("Mbar")]
+                header = reader.fieldnames or []
+        except OSError as exc:
+            raise ValueError(f"sweep file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+        missing = [c for c in ("case", *AXIS_COLUMNS, "Mbar", "converged") if c not in header]
+        if missing:
+            raise ValueError(f"{str(path)!r} is not a dersim sweep file (no column {missing[0]!r})")
+        rows += got
+        settings = Path(str(path) + ".settings.json")
+        if settings.exists():
+            scene = json.loads(settings.read_text()).get("scene", {})
+            extra = [f"{k} = {v}" for k, v in scene.items() if k in ("section", "lift")]
+            if "profile" in scene:
+                extra.append(f"profile {scene['profile'].get('source', '')}")
+            if extra:
+                notes.append(", ".join(extra))
+    if not rows:
+        raise ValueError("the sweep files hold no rows")
+    return rows, notes
+
+
+def _value(row, name):
+    text = row.get(name, "")
+    return float(text) if text not in ("", None) else math.nan
+
+
+def _varying(rows, names):
+    return [n for n in names if len({r[n] for r in rows}) > 1]
+
+
+def _select(rows, at: dict):
+    for name, value in at.items():
+        if name not in AXIS_COLUMNS + ("case",):
+            raise ValueError(f"--at names an axis ({', '.join(AXIS_COLUMNS)}) or case, got {name!r}")
+        if name == "case":
+            rows = [r for r in rows if r["case"] == value]
+        else:
+            rows = [r for r in rows if math.isclose(float(r[name]), float(value), rel_tol=1e-9, abs_tol=1e-12)]
+        if not rows:
+            raise ValueError(f"no row has {name} = {value}")
+    return rows
+
+
+def _fixed_text(rows, plotted) -> str:
+    parts = []
+    for name in ("case",) + AXIS_COLUMNS + ("n", "method", "accuracy"):
+        if name in plotted or name not in rows[0]:
+            continue
+        values = {r[name] for r in rows}
+        if len(values) == 1 and next(iter(values)) != "":
+            parts.append(f"{SHORT.get(name, name)} = {next(iter(values))}")
+    return ", ".join(parts)
+
+
+def _curve_label(key, names):
+    return ", ".join(f"{SHORT.get(n, n) if n != 'case' else ''}{'' if n == 'case' else ' = '}{v}"
+                     for n, v in zip(names, key)).strip(", ")
+
+
+def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: str | None = None,
+               y: str | None = None, over: str = "psi0_deg", minimum: bool = False, by: str | None = None,
+               at: dict | None = None, title: str | None = None) -> Path:
+    """Draw the sweep(s) in ``paths`` to ``out`` (``.png`` or ``.svg``); returns the path.
+
+    ``extreme``: ``quantity`` maximised (``minimum``: minimised) over ``over``, against ``x``
+    (default ``twist_deg``). ``heatmap``: ``quantity`` over ``x`` and ``y`` (default ``twist_deg``,
+    ``psi0_deg``). ``rose``: ``quantity`` against ``psi0`` in polar form, a curve per value of ``by``
+    (default ``twist_deg``). ``at`` fixes other axes (``{"cauchy": 30}``).
+    """
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        matplotlib.rcParams["svg.fonttype"] = "none"  # an SVG keeps its words as text
+        import matplotlib.pyplot as plt
+    except ImportError:
+        raise ValueError("dersim plot needs matplotlib: pip install 'dersim[plot]'") from None
+    if kind not in KINDS:
+        raise ValueError(f"--kind must be one of {list(KINDS)}, got {kind!r}")
+    if quantity not in QUANTITIES:
+        raise ValueError(f"--quantity must be one of {list(QUANTITIES)}, got {quantity!r}")
+    out = Path(out)
+    if out.suffix.lower() not in (".png", ".svg"):
+        raise ValueError(f"the picture must be .png or .svg, got {str(out)!r}")
+    rows, notes = read_rows(paths)
+    notes = list(dict.fromkeys(notes))  # the files' settings, each distinct one once
+    rows = _select(rows, at or {})
+    good = [r for r in rows if r["converged"] == "True" and math.isfinite(_value(r, quantity))]
+    left_out = len(rows) - len(good)
+    if not good:
+        raise ValueError(f"no converged row with a {quantity} to plot")
+    fig = {"extreme": _extreme, "heatmap": _heatmap, "rose": _rose}[kind](
+        plt, good, quantity=quantity, x=x, y=y, over=over, minimum=minimum, by=by)
+    footer = [f"{len(good)} equilibria from {len(paths)} file(s)"]
+    if left_out:
+        footer.append(f"{left_out} rows left out (not converged)")
+    footer += notes
+    lines = textwrap.wrap("; ".join(footer), width=int(14 * fig.get_figwidth()))
+    fig.text(0.01, 0.005, "\n".join(lines), fontsize=7, color="0.35", ha="left", va="bottom")
+    bottom = 0.012 + 0.022 * len(lines)
+    top = 1.0
+    if title:
+        fig.suptitle(title, fontsize=11)
+        top = 0.93
+    fig.tight_layout(rect=(0, bottom, 1, top))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, out)  # a half-drawn picture never takes the name
+    return out
+
+
+def _check_axis(name, rows, what):
+    if name not in AXIS_COLUMNS:
+        raise ValueError(f"--{what} must be one of {list(AXIS_COLUMNS)}, got {name!r}")
+    if len({r[name] for r in rows}) < 2:
+        raise ValueError(f"--{what} {name} has one value in the sweep; nothing to plot against it")
+
+
+def extreme_curves(rows, *, quantity: str = "Mbar", x: str = "twist_deg", over: str = "psi0_deg",
+                   minimum: bool = False, by: str | None = None) -> dict:
+    """What the ``extreme`` picture draws: ``{label: (xs, ys, at)}`` with ``ys`` the largest (or
+    smallest) ``quantity`` over ``over`` at each ``x`` and ``at`` the ``over`` value where it is, one
+    curve per case and per value of every other axis that varies (or of ``by``)."""
+    _check_axis(x, rows, "x")
+    _check_axis(over, rows, "over")
+    others = [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over)]
+    curves = _varying(rows, others) if by is None else [by]
+    groups = defaultdict(lambda: defaultdict(list))
+    for r in rows:
+        groups[tuple(r[n] for n in curves)][_value(r, x)].append((_value(r, quantity), _value(r, over)))
+    pick = min if minimum else max
+    out = {}
+    for key in sorted(groups, key=lambda k: [float(v) if _isnum(v) else v for v in k]):
+        xs = sorted(groups[key])
+        best = [pick(groups[key][v]) for v in xs]
+        out[_curve_label(key, curves)] = (xs, [b[0] for b in best], [b[1] for b in best])
+    return out
+
+
+def _extreme(plt, rows, *, quantity, x, over, minimum, by, **_):
+    x = x or "twist_deg"
+    curves = extreme_curves(rows, quantity=quantity, x=x, over=over, minimum=minimum, by=by)
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    for label, (xs, ys, _) in curves.items():
+        ax.plot(xs, ys, "o-", ms=3, label=label or None)
+    word = "smallest" if minimum else "largest"
+    ax.set_xlabel(LABELS[x])
+    ax.set_ylabel(f"{LABELS[quantity]}\n({word} over {SHORT[over]})")
+    ax.grid(alpha=0.3)
+    if any(curves):
+        ax.legend(fontsize=8)
+    varying = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over)]) if by is None else [by]
+    fixed = _fixed_text(rows, (x, over, *varying))
+    ax.set_title(f"{'min' if minimum else 'max'} over {SHORT[over]} of {quantity}" + (f"  ({fixed})" if fixed else ""),
+                 fontsize=9)
+    return fig
+
+
+def _isnum(v):
+    try:
+        float(v)
+        return True
+    except ValueError:
+        return False
+
+
+def _heatmap(plt, rows, *, quantity, x, y, **_):
+    x, y = x or "twist_deg", y or "psi0_deg"
+    _check_axis(x, rows, "x")
+    _check_axis(y, rows, "y")
+    rest = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, y)])
+    if rest:
+        raise ValueError(f"a heat map shows two axes; {rest[0]} varies too: fix it with --at {rest[0]}=VALUE")
+    xs = sorted({_value(r, x) for r in rows})
+    ys = sorted({_value(r, y) for r in rows})
+    grid = np.full((len(ys), len(xs)), np.nan)
+    for r in rows:
+        grid[ys.index(_value(r, y)), xs.index(_value(r, x))] = _value(r, quantity)
+    fig, ax = plt.subplots(figsize=(7.5, 5.0))
+    mesh = ax.pcolormesh(_edges(xs), _edges(ys), grid, cmap="viridis", shading="flat")
+    bar = fig.colorbar(mesh, ax=ax)
+    bar.set_label(LABELS[quantity], fontsize=8)
+    ax.set_xlabel(LABELS[x])
+    ax.set_ylabel(LABELS[y])
+    fixed = _fixed_text(rows, (x, y))
+    ax.set_title(f"{quantity}" + (f"  ({fixed})" if fixed else ""), fontsize=9)
+    return fig
+
+
+def _edges(values):
+    v = np.asarray(values, dtype=float)
+    if v.size == 1:
+        return np.array([v[0] - 0.5, v[0] + 0.5])
+    mid = 0.5 * (v[1:] + v[:-1])
+    return np.concatenate([[v[0] - (mid[0] - v[0])], mid, [v[-1] + (v[-1] - mid[-1])]])
+
+
+def _rose(plt, rows, *, quantity, by, **_):
+    by = by or "twist_deg"
+    _check_axis("psi0_deg", rows, "x")
+    rest = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in ("psi0_deg", by)])
+    if rest:
+        raise ValueError(f"a rose shows psi0 and one more axis ({by}); {rest[0]} varies too: fix it with "
+                         f"--at {rest[0]}=VALUE")
+    groups = defaultdict(list)
+    for r in rows:
+        groups[r[by]].append((_value(r, "psi0_deg"), _value(r, quantity)))
+    fig = plt.figure(figsize=(7.8, 6.0))
+    ax = fig.add_subplot(projection="polar")
+    for key in sorted(groups, key=lambda k: float(k) if _isnum(k) else k):
+        pts = sorted(groups[key])
+        ang = [p for p, _ in pts]
+        val = [v for _, v in pts]
+        if len(ang) > 2 and abs(ang[-1] + (ang[1] - ang[0]) - ang[0] - 360.0) < 1e-6:
+            ang, val = ang + [ang[0] + 360.0], val + [val[0]]  # close a full turn
+        ax.plot(np.radians(ang), val, "o-", ms=2.5, label=f"{SHORT.get(by, by)} = {key}")
+    ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.12, 0.5))
+    fixed = _fixed_text(rows, ("psi0_deg", by))
+    ax.set_title(f"{LABELS[quantity]} against psi0 [deg]" + (f"\n({fixed})" if fixed else ""), fontsize=9, pad=18)
+    return fig
