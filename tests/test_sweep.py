@@ -272,3 +272,24 @@ def test_weight_and_stiffness_axes_over_a_case(tmp_path):
     assert row["cauchy"] == "30" and float(row["D"]) > 0.0
     bad = _cli("sweep", "--case", "eelgrass", "--lam", "0,1", "--n", "24", "--out", str(tmp_path / "bad.csv"))
     assert bad.returncode == 2 and "lam" in bad.stderr
+
+
+def test_warm_starts_that_do_not_settle_are_solved_again(tmp_path):
+    """Measured in a 102,638-point sweep (docs/sweeps.md): the untwisted flexible ribbon at C_Y = 40,
+    warm-started along psi0, reached psi0 = 120 deg on a branch with no stable state near, and the
+    relaxation circled for its 200,000 steps (residual 3e-3). A warm start that has not settled after
+    WARM_STEPS is relaxed again from the straight rod, and a push off an unstable state that does
+    not settle is tried on the other side: every row converges, each in a bounded number of steps."""
+    from dersim.options import SceneOptions
+    from dersim.solvers.solve import WARM_STEPS
+    from dersim.sweep import run_sweep
+
+    out = tmp_path / "ribbon.csv"
+    axes = {"twist_deg": [0.0, 10.0, 20.0, 30.0, 40.0], "psi0_deg": [5.0 * k for k in range(37)],
+            "cauchy": [40.0, 76.0]}
+    run_sweep(SceneOptions(case="flexible-ribbon"), axes, accuracy=1e-3, method="dr", tol=1e-6, out=str(out))
+    rows = _rows(out)
+    assert len(rows) == 5 * 37 * 2
+    assert all(r["converged"] == "True" for r in rows), [(r["psi0_deg"], r["cauchy"]) for r in rows
+                                                         if r["converged"] != "True"]
+    assert max(int(r["iterations"]) for r in rows) < 10 * WARM_STEPS

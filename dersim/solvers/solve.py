@@ -40,6 +40,12 @@ __all__ = ["solve", "solve_batch", "METHODS", "ESCAPE_TRIES"]
 
 METHODS = ("dr", "newton", "bvp")
 ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported unstable
+# A relaxation from a neighbour's equilibrium settles in tens to a few hundred steps (docs/solvers.md:
+# 51-80 from the straight rod at tol 1e-6). One that has not settled after WARM_STEPS was carried by
+# its start into a region without a nearby stable state (measured: an untwisted ribbon at C_Y >= 40
+# warm-started along psi0 past 115 deg circled for 200,000 steps at a residual of 3e-3, where a start
+# from the straight rod converges in a few hundred); it is solved again from the straight rod.
+WARM_STEPS = 5000
 BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked
 
 
@@ -110,8 +116,7 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, devic
     t_model = time.perf_counter() - t0
     t0 = time.perf_counter()
     if method == "dr":
-        q0 = np.stack([st.q if st is not None else RodState.straight(sc, n).q for st, sc in zip(starts, scenes)])
-        outcomes = ladder.relax_rods(model, q0, opts, progress=progress)
+        outcomes = _relax_from(model, scenes, starts, opts, progress)
     else:
         outcomes = ladder.newton_rods(model, starts, tol=tol, max_iter=max_iter, relax_options=opts)
     t_solve = time.perf_counter() - t0
@@ -129,6 +134,30 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, devic
     if check_stability:
         results = _stabilise(model, results, opts)
     return results
+
+
+def _relax_from(model, scenes, starts, opts, progress):
+    """Relax every rod from its start; warm-started rods get ``WARM_STEPS`` and, if they do not
+    settle there, are relaxed again from the straight rod with the whole budget."""
+    n = model.n
+    straight = [RodState.straight(sc, n).q for sc in scenes]
+    warm = np.array([st is not None for st in starts])
+    q0 = np.stack([st.q if st is not None else q for st, q in zip(starts, straight)])
+    if not warm.any() or opts.max_iter <= WARM_STEPS:
+        return ladder.relax_rods(model, q0, opts, progress=progress)
+    first = ladder.relax_rods(model, q0, replace(opts, max_iter=WARM_STEPS), progress=progress)
+    again = np.array([b for b, o in enumerate(first) if not o.status.converged], dtype=int)
+    if not again.size:
+        return first
+    cold = ladder.relax_rods(model, np.stack([straight[b] for b in again]), opts, rods=again)
+    for b, o in zip(again, cold):
+        if warm[b]:
+            o.reason += (f"; the warm start had not settled after {WARM_STEPS} steps (residual "
+                         f"{first[b].residual:.1e}), so it was relaxed again from the straight rod")
+        o.iterations += first[b].iterations
+        o.relax_steps += first[b].relax_steps
+        first[b] = o
+    return first
 
 
 def _stabilise(model, results, opts):
@@ -154,8 +183,7 @@ def _stabilise(model, results, opts):
         # Damped motion from the state pushed along its unstable mode settles on a stable state.
         t0 = time.perf_counter()
         unstable = np.array(unstable)
-        kicked = np.stack([stability.kick(results[b].state.q, results[b].stability.mode) for b in unstable])
-        outcomes = ladder.relax_rods(model, kicked, opts, rods=unstable)
+        outcomes = _escape(model, [results[b] for b in unstable], unstable, opts)
         again = measure(model, np.stack([o.q for o in outcomes]), method=results[unstable[0]].method,
                         status=[o.status for o in outcomes], reason=[o.reason for o in outcomes],
                         iterations=[o.iterations for o in outcomes], residual=[o.residual for o in outcomes],
@@ -168,6 +196,31 @@ def _stabilise(model, results, opts):
                 todo.append(b)
         todo = np.array(todo, dtype=int)
     return results
+
+
+def _escape(model, olds, rods, opts):
+    """Relax unstable equilibria pushed along their unstable mode. A push that has not settled after
+    ``2 WARM_STEPS`` is tried on the other side (the flow can carry a rod into a region with no
+    stable state near: measured on the untwisted ribbon at C_Y = 40, psi0 = 120 deg, where one side
+    circles for 200,000 steps and the other settles in a few hundred); if neither settles, the first
+    side gets the whole budget."""
+    budget = replace(opts, max_iter=min(opts.max_iter, 2 * WARM_STEPS))
+    push = lambda sign, ks: np.stack([stability.kick(olds[k].state.q, olds[k].stability.mode, sign=sign)  # noqa: E731
+                                      for k in ks])
+    everyone = np.arange(len(olds))
+    outcomes = ladder.relax_rods(model, push(1.0, everyone), budget, rods=rods)
+    spent = [o.iterations for o in outcomes]
+    for sign, options, note in ((-1.0, budget, "pushed the other way (the first push had not settled)"),
+                                (1.0, opts, "pushed again with the whole budget (neither side had settled)")):
+        left = np.array([k for k, o in enumerate(outcomes) if not o.status.converged], dtype=int)
+        if not left.size or budget.max_iter >= opts.max_iter:
+            break
+        for k, o in zip(left, ladder.relax_rods(model, push(sign, left), options, rods=rods[left])):
+            o.reason += f"; {note}"
+            spent[k] += o.iterations
+            o.iterations = spent[k]
+            outcomes[k] = o
+    return outcomes
 
 
 def _escaped(old: Result, r: Result, seconds: float) -> Result:

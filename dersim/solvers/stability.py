@@ -119,15 +119,15 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     return out
 
 
-def kick(q: np.ndarray, mode: np.ndarray) -> np.ndarray:
+def kick(q: np.ndarray, mode: np.ndarray, sign: float = 1.0) -> np.ndarray:
     """The strains pushed along ``mode`` so that the largest curvature changes by ``KICK``.
 
-    The sign is fixed (the largest bending component positive) so that a repeated solve leaves an
-    unstable state to the same side.
+    The sign is fixed (the largest bending component positive, times ``sign``) so that a repeated
+    solve leaves an unstable state to the same side.
     """
     bend = mode[:, :2]
     k = np.unravel_index(np.argmax(np.abs(bend)), bend.shape)
     size = bend[k]
     if size == 0.0:
         size = np.max(np.abs(mode)) or 1.0
-    return q + (KICK / size) * mode
+    return q + (sign * KICK / size) * mode
