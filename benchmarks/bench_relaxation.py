@@ -34,10 +34,10 @@ from dersim.cases import CASES  # noqa: E402
 from dersim.rod.forces import Evaluator  # noqa: E402
 from dersim.rod.model import RodModel  # noqa: E402
 from dersim.rod.state import RodState  # noqa: E402
-from dersim.solvers import solve, solve_batch  # noqa: E402
+from dersim.solvers import solve  # noqa: E402
 from dersim.solvers.relax import RelaxOptions, relax_model  # noqa: E402
 from dersim.solvers.stability import assess  # noqa: E402
-from dersim.solvers.stiffness import jacobian, lowest_dense  # noqa: E402
+from dersim.solvers.stiffness import jacobian  # noqa: E402
 
 NS = (50, 100, 200, 400, 1000)
 TOL = 1e-6

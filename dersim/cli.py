@@ -20,7 +20,6 @@ Either way the resolved scene is printed with the result.
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import math
 import sys
@@ -191,14 +190,6 @@ def read_profile(args):
     return Profile.read_csv(args.profile)
 
 
-def _twist_with_profile(profile, twist_deg):
-    """The uniform twist to give RodParams next to ``profile``: 0 when its ``twist_deg`` column
-    fixes the twist (an explicit --twist-deg that disagrees is refused by RodParams)."""
-    if profile is not None and profile.has("twist_deg"):
-        return 0.0 if twist_deg is None else twist_deg
-    return twist_deg
-
-
 def scene_from_args(args):
     """The Scene that the options describe; the rule for loads is in the module docstring."""
     from dersim.options import SceneOptions
@@ -317,10 +308,9 @@ def cmd_buckling(args) -> int:
     from dersim.buckling import critical_weight
     from dersim.params import RodParams
 
-    profile = read_profile(args)
-    twist = _twist_with_profile(profile, args.twist_deg if args.twist_deg != 0.0 else None)
-    rod = RodParams(lam=args.lam, eta=args.eta, twist_deg=0.0 if twist is None else twist, section=args.section,
-                    profile=profile)
+    # A profile's twist_deg column replaces the default 0 (RodParams refuses a twist that disagrees).
+    rod = RodParams(lam=args.lam, eta=args.eta, twist_deg=args.twist_deg, section=args.section,
+                    profile=read_profile(args))
     result = critical_weight(rod, args.n, psi0_deg=args.psi0_deg)
     if args.json:
         out = result.to_dict()

@@ -60,7 +60,7 @@ class SceneOptions:
         """From an ``argparse`` namespace with the scene options (``cli.add_scene_arguments``)."""
         values = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(cls)}
         values["lift"] = values["lift"] or "physical"
-        profile_path = getattr(args, "profile", None)
+        profile_path = values["profile"]
         values["profile"] = Profile.read_csv(profile_path) if profile_path is not None else None
         for vec in ("body_force", "moment", "tip_force"):
             if values[vec] is not None:

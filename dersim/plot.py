@@ -184,8 +184,7 @@ def extreme_curves(rows, *, quantity: str = "Mbar", x: str = "twist_deg", over: 
     curve per case and per value of every other axis that varies (or of ``by``)."""
     _check_axis(x, rows, "x")
     _check_axis(over, rows, "over")
-    others = [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over)]
-    curves = _varying(rows, others) if by is None else [by]
+    curves = _curve_axes(rows, x, over, by)
     groups = defaultdict(lambda: defaultdict(list))
     for r in rows:
         groups[tuple(r[n] for n in curves)][_value(r, x)].append((_value(r, quantity), _value(r, over)))
@@ -196,6 +195,13 @@ def extreme_curves(rows, *, quantity: str = "Mbar", x: str = "twist_deg", over: 
         best = [pick(groups[key][v]) for v in xs]
         out[_curve_label(key, curves)] = (xs, [b[0] for b in best], [b[1] for b in best])
     return out
+
+
+def _curve_axes(rows, x, over, by):
+    """The columns that tell the curves of an ``extreme`` picture apart."""
+    if by is not None:
+        return [by]
+    return _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over)])
 
 
 def _extreme(plt, rows, *, quantity, x, over, minimum, by, **_):
@@ -210,8 +216,7 @@ def _extreme(plt, rows, *, quantity, x, over, minimum, by, **_):
     ax.grid(alpha=0.3)
     if any(curves):
         ax.legend(fontsize=8)
-    varying = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over)]) if by is None else [by]
-    fixed = _fixed_text(rows, (x, over, *varying))
+    fixed = _fixed_text(rows, (x, over, *_curve_axes(rows, x, over, by)))
     ax.set_title(f"{'min' if minimum else 'max'} over {SHORT[over]} of {quantity}" + (f"  ({fixed})" if fixed else ""),
                  fontsize=9)
     return fig

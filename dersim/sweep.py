@@ -465,7 +465,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     check_finite("tol", tol)
     if (n is None) == (accuracy is None):
         raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
-    if sum(x is not None and x is not False for x in (executor, workers or None, scheduler)) > 1:
+    if sum(x is not None for x in (executor, workers or None, scheduler)) > 1:
         raise ValueError("give one of an executor, a number of workers and a scheduler")
     if scheduler is not None and isinstance(scheduler, str):
         scheduler = parse_scheduler(scheduler)

@@ -11,7 +11,7 @@ import scipy.optimize
 
 from dersim.buckling import GREENHILL, critical_weight, post_buckling, stiffness_eigenvalues, straight_stiffness
 from dersim.params import RodParams
-from dersim.solvers.bvp import critical_weight_bvp, solve_bvp
+from dersim.solvers.bvp import critical_weight_bvp
 
 GREENHILL_PUBLISHED = 7.837  # docs/physics.md, "Verification"
 

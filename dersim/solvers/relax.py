@@ -30,8 +30,7 @@ only checks between launches whether every rod of the batch has stopped.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 import warp as wp
