@@ -30,8 +30,10 @@ def default_scene() -> Scene:
 
 def main(ns=(50, 100, 200, 1000)) -> str:
     scene = default_scene()
-    for method in ("dr", "newton"):  # compile the kernels outside the timings
-        solve(scene, 16, method=method, tol=1e-3)
+    # Compile the kernels and import what the solvers import lazily (Newton's coarse-to-fine ladder
+    # resamples with scipy.interpolate, 0.26 s the first time) outside the timings.
+    for method in ("dr", "newton"):
+        solve(scene, 40, method=method, tol=1e-3)
     rows = []
     for n in ns:
         for method in ("dr", "newton"):

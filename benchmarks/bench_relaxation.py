@@ -224,9 +224,9 @@ def stability_table() -> list[str]:
 
 def main():
     sc = scenes()
-    for scene in sc.values():  # compile and warm up outside the timings
+    for scene in sc.values():  # compile and warm up outside the timings (N = 40: Newton's ladder resamples)
         solve(scene, 20, tol=1e-3)
-        solve(scene, 20, method="newton", tol=1e-3)
+        solve(scene, 40, method="newton", tol=1e-3)
     sections = [
         ("## Steps and solver time against N", [
             f"Pseudo-time steps / solver time (the relaxation stage alone) to `tol = {TOL:g}` from the straight rod,",
