@@ -63,12 +63,14 @@ class RodWork:
     j2: wp.array(dtype=wp.vec3d)
     j3: wp.array(dtype=wp.vec3d)
     fe: wp.array(dtype=wp.vec3d)  # each edge's load (at its midpoint) [C N]
+    s: wp.array(dtype=wp.vec3d)  # force carried across each vertex, S_i [C N]
+    m: wp.array(dtype=wp.vec3d)  # moment carried across each vertex (about x_i), M_i [C N]
 
 
 def work_arrays(count: int, n: int, device) -> RodWork:
     w = RodWork()
     w.x = wp.zeros(count * (n + 1), dtype=wp.vec3d, device=device)
-    for name in ("t", "d1", "d2", "j1", "j2", "j3", "fe"):
+    for name in ("t", "d1", "d2", "j1", "j2", "j3", "fe", "s", "m"):
         setattr(w, name, wp.zeros(count * n, dtype=wp.vec3d, device=device))
     return w
 
@@ -133,6 +135,8 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
         f = w.fe[cb + i]
         M = M + wp.cross(w.t[cb + i], S + f * half) * h
         S = S + f
+        w.s[cb + i] = S
+        w.m[cb + i] = M
         l = h
         if i == 0:
             l = half * h
@@ -198,5 +202,6 @@ class Evaluator:
         wp.launch(_forces_kernel, dim=C, device=self.model.device,
                   inputs=[self.model.arrays, buf["rods"], buf["lf"], buf["q"], buf["work"], buf["g"],
                           buf["res"], buf["floor"], buf["force"], buf["moment"]])
-        return (buf["g"].numpy().reshape(C, n, 3), buf["res"].numpy(), buf["floor"].numpy(),
-                buf["force"].numpy(), buf["moment"].numpy())
+        # .numpy() of a CPU array is a view of the buffer, which the next call overwrites: copies.
+        return (buf["g"].numpy().reshape(C, n, 3).copy(), buf["res"].numpy().copy(), buf["floor"].numpy().copy(),
+                buf["force"].numpy().copy(), buf["moment"].numpy().copy())

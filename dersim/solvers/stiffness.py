@@ -1,51 +1,187 @@
-"""The stiffness of the discrete rod in its own coordinates, and its low end.
+"""The stiffness of the discrete rod in its own coordinates: one operator, exact, O(N) per product.
 
 ``K = -dG/dq`` (``rod.forces``), with ``q`` the vertex strains. It is dense (a change at one vertex
-turns everything beyond it) but dominated by its diagonal elastic part ``l_i (EI)_k``: scaled by
-masses ``M`` from that diagonal (``RodModel.masses``), ``M^-1/2 K M^-1/2`` has a spectrum that does
-not depend on ``N`` or ``lambda`` (with the loads' full Gershgorin bound in ``M``, it lies in
-``(0, 1]``). For conservative loads (weight, a dead tip force) ``K`` is the Hessian of the total
-potential: symmetric.
+turns everything beyond it) but its product with a vector costs one sweep along the rod
+(``rod.tangent``, a hand linearisation of the force sweeps, exact to round-off). It is dominated
+by its diagonal elastic part ``D = diag(l_i (EI)_k)``: ``D^-1 K`` is the identity plus the loads'
+part, an integral operator whose spectrum clusters at 0, so Krylov methods on it converge in a
+number of products that does not grow with ``N`` (docs/solvers.md). For conservative loads
+(weight, a dead tip force) ``K`` is the Hessian of the total potential: symmetric.
 
-What this module gives (used by Newton, the stability check and buckling):
+``Stiffness`` is built once per state (a batch of states of a model's rods) and serves Newton, the
+stability check, the escape from unstable states and continuation:
 
-* ``jacobian``: ``dG/dq`` by central differences of the force kernel, ``6 N`` perturbed copies of
-  each rod evaluated in launches of many copies (``O(N^2)`` work, ``O(N)`` memory per copy);
-* ``jvp``: ``dG/dq`` times vectors by a directional central difference, two evaluations each;
-* ``inertia``: the number of eigenvalues of a symmetric ``K`` below ``-sigma`` relative to ``M``,
-  exactly, by an ``LDL^T`` factorisation of ``K + sigma M`` (Sylvester's law of inertia);
-* ``lowest_dense``: the eigenvalues of the mass-scaled stiffness with the smallest real part;
-* ``lowest_krylov``: the same without forming ``K``, by a Lanczos (symmetric) or Arnoldi
-  iteration on the mass-scaled operator, every rod of a batch advanced in one launch per step.
+* ``matvec`` (``K v``), ``rmatvec`` (``K^T v``), many vectors of many states in one launch;
+* ``dense``: ``K`` itself from ``3N`` products (one launch), where a dense matrix is wanted;
+* ``G``, ``residual``, ``floor``, ``root_force``, ``root_moment`` at the state (the same sweep);
+* ``clamp_turn``: ``dG/dpsi0``, the forces' change when the clamp turns about ``e_Z``.
+
+``jacobian_fd`` (central differences of the force kernel) is kept as the independent reference the
+tests hold the operator to.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import warp as wp
 
-from dersim.rod.forces import Evaluator
+from dersim.rod.forces import Evaluator, work_arrays
+from dersim.rod.model import vertex_lengths
+from dersim.rod.tangent import _jvp_kernel, _linearize_kernel, _vjp_kernel, linear_arrays
 
-__all__ = ["jacobian", "jvp", "inertia", "lowest_dense", "lowest_krylov", "FD_STEP", "COPY_BUDGET"]
+__all__ = ["Stiffness", "elastic_diagonal", "jacobian_fd", "FD_STEP", "COPY_BUDGET"]
 
-# Central-difference step in the strains (per unit length). G is smooth in q except at the corners
-# of the ribbon's |cos psi| drag law; its third derivative is O(load), so the truncation error is
-# ~1e-12 of the load and the round-off ~eps |M| / FD_STEP ~ 1e-10.
+# Central-difference step in the strains (per unit length) of the reference Jacobian.
 FD_STEP = 1e-6
-# Largest number of perturbed copies evaluated in one launch (each needs ~10 N vec3d of scratch).
-COPY_BUDGET = 2_000_000  # vertices per launch, i.e. about 0.5 GB of scratch
+# Largest number of perturbed copies (or product vectors) in one launch (each needs ~10 N vec3d).
+COPY_BUDGET = 2_000_000
 
 
-def jacobian(evaluator: Evaluator, q: np.ndarray, rods=None, load_factor=1.0, *, eps: float = FD_STEP) -> np.ndarray:
-    """``dG/dq`` of each state, dense, shape ``(C, 3N, 3N)`` (rows: components of ``G``).
+def elastic_diagonal(model, rods=None) -> np.ndarray:
+    """``D = l_i (EI)_k`` per DOF, shape ``(B, N, 3)``: the rod's own elastic stiffness."""
+    rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
+    return vertex_lengths(model.n)[None, :, None] * model.stiffness[rods]
+
+
+class Stiffness:
+    """``K = -dG/dq`` of ``C`` states of rods of ``model``, linearised once.
 
     Parameters
     ----------
-    evaluator : Evaluator
+    model : RodModel
     q : ndarray, shape (C, N, 3)
-    rods : array_like of int, optional
+        The states' strains.
+    rods : array_like of int, shape (C,), optional
         The model rod of each state (default ``0..C-1``).
-    load_factor : float or array (C,)
+    load_factor : float or ndarray (C,)
+        Multiplies every load.
+
+    Attributes
+    ----------
+    G : ndarray, shape (C, N, 3)
+        The generalized forces at the states.
+    residual, floor : ndarray, shape (C,)
+        ``rod.forces``' residual and its float64 floor.
+    root_force, root_moment : ndarray, shape (C, 3)
+    symmetric : ndarray of bool, shape (C,)
+        Whether the state's loads are conservative (``K`` symmetric).
+    diagonal : ndarray, shape (C, N, 3)
+        The elastic diagonal ``D`` (``elastic_diagonal``).
     """
+
+    def __init__(self, model, q, rods=None, load_factor=1.0):
+        q = np.ascontiguousarray(q, dtype=float)
+        if q.ndim == 2:
+            q = q[None]
+        C, n = q.shape[0], model.n
+        if q.shape[1:] != (n, 3):
+            raise ValueError(f"the strains have shape {q.shape[1:]}, the model's rods ({n}, 3)")
+        self.model, self.n, self.count = model, n, C
+        self.rods = np.arange(C) if rods is None else np.asarray(rods, dtype=int)
+        self.q = q
+        self.load_factor = np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)).copy()
+        self.symmetric = np.asarray(model.symmetric)[self.rods]
+        self.diagonal = elastic_diagonal(model, self.rods)
+        dev = model.device
+        self._dev = dev
+        self._rod_of = wp.array(self.rods.astype(np.int32), dtype=int, device=dev)
+        self._work = work_arrays(C, n, dev)
+        self._lin = linear_arrays(C, n, dev)
+        g = wp.zeros(C * n, dtype=wp.vec3d, device=dev)
+        res = wp.zeros(C, dtype=wp.float64, device=dev)
+        floor = wp.zeros(C, dtype=wp.float64, device=dev)
+        force = wp.zeros(C, dtype=wp.vec3d, device=dev)
+        moment = wp.zeros(C, dtype=wp.vec3d, device=dev)
+        wp.launch(_linearize_kernel, dim=C, device=dev,
+                  inputs=[model.arrays, self._rod_of, wp.array(self.load_factor, dtype=wp.float64, device=dev),
+                          wp.array(q.reshape(-1, 3), dtype=wp.vec3d, device=dev), self._work, self._lin, g,
+                          res, floor, force, moment])
+        self.G = g.numpy().reshape(C, n, 3)
+        self.residual, self.floor = res.numpy(), floor.numpy()
+        self.root_force, self.root_moment = force.numpy(), moment.numpy()
+        self._buffers = {}
+
+    @property
+    def size(self) -> int:
+        """Unknowns per state, ``3N``."""
+        return 3 * self.n
+
+    def _buf(self, k):
+        if k not in self._buffers:
+            if len(self._buffers) > 4:
+                self._buffers.clear()
+            dev, n = self._dev, self.n
+            self._buffers[k] = dict(
+                state=wp.zeros(k, dtype=int, device=dev), v=wp.zeros(k * n, dtype=wp.vec3d, device=dev),
+                theta=wp.zeros(k, dtype=wp.vec3d, device=dev), turn=wp.zeros(k * n, dtype=wp.vec3d, device=dev),
+                out=wp.zeros(k * n, dtype=wp.vec3d, device=dev))
+        return self._buffers[k]
+
+    def _vectors(self, V, states):
+        V = np.asarray(V, dtype=float)
+        k = V.shape[0]
+        V = np.ascontiguousarray(V.reshape(k, self.n, 3))
+        if states is None:
+            if k != self.count:
+                raise ValueError(f"{k} vectors for {self.count} states: say which state each belongs to")
+            states = np.arange(k)
+        return V, np.asarray(states, dtype=np.int32), k
+
+    def matvec(self, V, states=None, *, clamp_turn=None) -> np.ndarray:
+        """``K v`` for each vector ``V[k]`` (shape ``(K, N, 3)`` or ``(K, 3N)``) of state ``states[k]``
+        (default: one vector per state). ``clamp_turn (K,)`` adds the clamp turned by that angle about
+        ``e_Z`` (``-dG/dpsi0`` per radian). Returns the shape of ``V``. One launch."""
+        shape = np.shape(V)
+        V, states, k = self._vectors(V, states)
+        buf = self._buf(k)
+        buf["state"].assign(states)
+        buf["v"].assign(V.reshape(-1, 3))
+        theta = np.zeros((k, 3))
+        if clamp_turn is not None:
+            theta[:, 2] = np.broadcast_to(np.asarray(clamp_turn, dtype=float), (k,))
+        buf["theta"].assign(theta)
+        wp.launch(_jvp_kernel, dim=k, device=self._dev,
+                  inputs=[self.model.arrays, self._rod_of, buf["state"], self._work, self._lin, buf["v"],
+                          buf["theta"], buf["turn"], buf["out"]])
+        return buf["out"].numpy().reshape(shape).copy()  # .numpy() of a CPU array is a view of the buffer
+
+    def rmatvec(self, V, states=None) -> np.ndarray:
+        """``K^T v`` for each vector (as ``matvec``). One launch."""
+        shape = np.shape(V)
+        V, states, k = self._vectors(V, states)
+        buf = self._buf(k)
+        buf["state"].assign(states)
+        buf["v"].assign(V.reshape(-1, 3))
+        buf["turn"].zero_()
+        wp.launch(_vjp_kernel, dim=k, device=self._dev,
+                  inputs=[self.model.arrays, self._rod_of, buf["state"], self._work, self._lin, buf["v"],
+                          buf["turn"], buf["out"]])
+        return buf["out"].numpy().reshape(shape).copy()  # .numpy() of a CPU array is a view of the buffer
+
+    def clamp_turn(self) -> np.ndarray:
+        """``dG/dpsi0`` of each state (per radian of the clamp's incidence), shape ``(C, N, 3)``."""
+        return -self.matvec(np.zeros((self.count, self.n, 3)), clamp_turn=np.ones(self.count))
+
+    def dense(self, states=None) -> np.ndarray:
+        """``K`` of each state (all, or those listed), shape ``(S, 3N, 3N)``: ``3N`` products per
+        state in launches of at most ``COPY_BUDGET`` vertices."""
+        states = np.arange(self.count) if states is None else np.asarray(states, dtype=int)
+        m = self.size
+        out = np.empty((len(states), m, m))
+        per_launch = max(1, COPY_BUDGET // (self.n * m))
+        eye = np.eye(m)
+        for start in range(0, len(states), per_launch):
+            block = states[start:start + per_launch]
+            V = np.tile(eye, (len(block), 1))
+            cols = self.matvec(V, np.repeat(block, m)).reshape(len(block), m, m)
+            out[start:start + len(block)] = np.swapaxes(cols, 1, 2)
+        return out
+
+
+def jacobian_fd(evaluator: Evaluator, q: np.ndarray, rods=None, load_factor=1.0, *, eps: float = FD_STEP) -> np.ndarray:
+    """``dG/dq`` of each state by central differences, dense, shape ``(C, 3N, 3N)`` (rows: components
+    of ``G``): the reference ``Stiffness`` is tested against. Its error is about ``eps^2 |G'''|``
+    (truncation) plus ``eps_64 |M| / eps`` (round-off), about 1e-10 of the load."""
     q = np.asarray(q, dtype=float)
     C, n = q.shape[0], q.shape[1]
     rods = np.arange(C) if rods is None else np.asarray(rods)
@@ -68,6 +204,9 @@ def jacobian(evaluator: Evaluator, q: np.ndarray, rods=None, load_factor=1.0, *,
         G = G.reshape(len(idx), 2, m)
         J[state, :, dof] = (G[:, 0] - G[:, 1]) / (2.0 * eps)
     return J
+
+
+jacobian = jacobian_fd  # TEMP while callers move to Stiffness
 
 
 def jvp(evaluator: Evaluator, q: np.ndarray, V: np.ndarray, rods=None, load_factor=1.0, *, eps: float = FD_STEP):
