@@ -25,6 +25,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
+from dersim.rod.buffers import HostArray, record
 from dersim.rod.forces import Evaluator, work_arrays
 from dersim.rod.model import vertex_lengths
 from dersim.rod.tangent import _jvp_kernel, _linearize_kernel, _vjp_kernel, linear_arrays
@@ -44,7 +45,7 @@ def elastic_diagonal(model, rods=None) -> np.ndarray:
 
 
 class Stiffness:
-    """``K = -dG/dq`` of ``C`` states of rods of ``model``, linearised once.
+    """``K = -dG/dq`` of ``C`` states of rods of ``model``, linearised once (and again by ``update``).
 
     Parameters
     ----------
@@ -67,39 +68,52 @@ class Stiffness:
         Whether the state's loads are conservative (``K`` symmetric).
     diagonal : ndarray, shape (C, N, 3)
         The elastic diagonal ``D`` (``elastic_diagonal``).
+    products : int
+        Vectors multiplied so far (``matvec`` and ``rmatvec``; ``dense`` counts ``3N`` per state).
     """
 
     def __init__(self, model, q, rods=None, load_factor=1.0):
-        q = np.ascontiguousarray(q, dtype=float)
+        q = np.asarray(q, dtype=float)
         if q.ndim == 2:
             q = q[None]
         C, n = q.shape[0], model.n
-        if q.shape[1:] != (n, 3):
-            raise ValueError(f"the strains have shape {q.shape[1:]}, the model's rods ({n}, 3)")
         self.model, self.n, self.count = model, n, C
         self.rods = np.arange(C) if rods is None else np.asarray(rods, dtype=int)
-        self.q = q
-        self.load_factor = np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)).copy()
+        if self.rods.shape != (C,):
+            raise ValueError(f"rods must name one model rod per state ({C}), got {self.rods.shape[0]}")
         self.symmetric = np.asarray(model.symmetric)[self.rods]
         self.diagonal = elastic_diagonal(model, self.rods)
+        self.products = 0
         dev = model.device
         self._dev = dev
-        self._rod_of = wp.array(self.rods.astype(np.int32), dtype=int, device=dev)
+        self._rod_of = HostArray(C, int, dev)
+        self._rod_of.write(self.rods.astype(np.int32))
+        self._lf = HostArray(C, wp.float64, dev)
+        self._q = HostArray(C * n, wp.vec3d, dev, shape=(C, n, 3))
+        self._g = HostArray(C * n, wp.vec3d, dev, shape=(C, n, 3))
+        self._res, self._floor = HostArray(C, wp.float64, dev), HostArray(C, wp.float64, dev)
+        self._force, self._moment = HostArray(C, wp.vec3d, dev), HostArray(C, wp.vec3d, dev)
         self._work = work_arrays(C, n, dev)
         self._lin = linear_arrays(C, n, dev)
-        g = wp.zeros(C * n, dtype=wp.vec3d, device=dev)
-        res = wp.zeros(C, dtype=wp.float64, device=dev)
-        floor = wp.zeros(C, dtype=wp.float64, device=dev)
-        force = wp.zeros(C, dtype=wp.vec3d, device=dev)
-        moment = wp.zeros(C, dtype=wp.vec3d, device=dev)
-        wp.launch(_linearize_kernel, dim=C, device=dev,
-                  inputs=[model.arrays, self._rod_of, wp.array(self.load_factor, dtype=wp.float64, device=dev),
-                          wp.array(q.reshape(-1, 3), dtype=wp.vec3d, device=dev), self._work, self._lin, g,
-                          res, floor, force, moment])
-        self.G = g.numpy().reshape(C, n, 3)
-        self.residual, self.floor = res.numpy(), floor.numpy()
-        self.root_force, self.root_moment = force.numpy(), moment.numpy()
+        self._linearize = record(_linearize_kernel, C, [
+            model.arrays, self._rod_of.array, self._lf.array, self._q.array, self._work, self._lin, self._g.array,
+            self._res.array, self._floor.array, self._force.array, self._moment.array], dev)
         self._buffers = {}
+        self.update(q, load_factor)
+
+    def update(self, q, load_factor=None) -> "Stiffness":
+        """Linearise again at new strains ``q (C, N, 3)`` of the same rods (and load factors)."""
+        q = np.asarray(q, dtype=float).reshape(self.count, self.n, 3)
+        if load_factor is not None:
+            self.load_factor = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,)).copy()
+        self.q = q.copy()
+        self._lf.write(self.load_factor)
+        self._q.write(q)
+        self._linearize.launch()
+        self.G = self._g.read()
+        self.residual, self.floor = self._res.read(), self._floor.read()
+        self.root_force, self.root_moment = self._force.read().reshape(-1, 3), self._moment.read().reshape(-1, 3)
+        return self
 
     @property
     def size(self) -> int:
@@ -107,56 +121,53 @@ class Stiffness:
         return 3 * self.n
 
     def _buf(self, k):
+        """Buffers and recorded launches for ``k`` vectors."""
         if k not in self._buffers:
-            if len(self._buffers) > 4:
+            if len(self._buffers) > 6:
                 self._buffers.clear()
             dev, n = self._dev, self.n
-            self._buffers[k] = dict(
-                state=wp.zeros(k, dtype=int, device=dev), v=wp.zeros(k * n, dtype=wp.vec3d, device=dev),
-                theta=wp.zeros(k, dtype=wp.vec3d, device=dev), turn=wp.zeros(k * n, dtype=wp.vec3d, device=dev),
-                out=wp.zeros(k * n, dtype=wp.vec3d, device=dev))
+            b = dict(state=HostArray(k, int, dev), v=HostArray(k * n, wp.vec3d, dev),
+                     theta=HostArray(k, wp.vec3d, dev), turn=HostArray(k * n, wp.vec3d, dev),
+                     out=HostArray(k * n, wp.vec3d, dev))
+            common = [self.model.arrays, self._rod_of.array, b["state"].array, self._work, self._lin, b["v"].array]
+            b["jvp"] = record(_jvp_kernel, k, common + [b["theta"].array, b["turn"].array, b["out"].array], dev)
+            b["vjp"] = record(_vjp_kernel, k, common + [b["turn"].array, b["out"].array], dev)
+            self._buffers[k] = b
         return self._buffers[k]
 
-    def _vectors(self, V, states):
+    def _load(self, V, states):
         V = np.asarray(V, dtype=float)
         k = V.shape[0]
-        V = np.ascontiguousarray(V.reshape(k, self.n, 3))
+        if V.size != k * self.size:
+            raise ValueError(f"vectors must have 3N = {self.size} entries each, got shape {V.shape}")
         if states is None:
             if k != self.count:
                 raise ValueError(f"{k} vectors for {self.count} states: say which state each belongs to")
             states = np.arange(k)
-        return V, np.asarray(states, dtype=np.int32), k
+        buf = self._buf(k)
+        buf["state"].write(np.asarray(states, dtype=np.int32))
+        buf["v"].write(V)
+        self.products += k
+        return buf, k
 
     def matvec(self, V, states=None, *, clamp_turn=None) -> np.ndarray:
         """``K v`` for each vector ``V[k]`` (shape ``(K, N, 3)`` or ``(K, 3N)``) of state ``states[k]``
         (default: one vector per state). ``clamp_turn (K,)`` adds the clamp turned by that angle about
         ``e_Z`` (``-dG/dpsi0`` per radian). Returns the shape of ``V``. One launch."""
-        shape = np.shape(V)
-        V, states, k = self._vectors(V, states)
-        buf = self._buf(k)
-        buf["state"].assign(states)
-        buf["v"].assign(V.reshape(-1, 3))
+        buf, k = self._load(V, states)
         theta = np.zeros((k, 3))
         if clamp_turn is not None:
             theta[:, 2] = np.broadcast_to(np.asarray(clamp_turn, dtype=float), (k,))
-        buf["theta"].assign(theta)
-        wp.launch(_jvp_kernel, dim=k, device=self._dev,
-                  inputs=[self.model.arrays, self._rod_of, buf["state"], self._work, self._lin, buf["v"],
-                          buf["theta"], buf["turn"], buf["out"]])
-        return buf["out"].numpy().reshape(shape).copy()  # .numpy() of a CPU array is a view of the buffer
+        buf["theta"].write(theta)
+        buf["jvp"].launch()
+        return buf["out"].read().reshape(np.shape(V))
 
     def rmatvec(self, V, states=None) -> np.ndarray:
         """``K^T v`` for each vector (as ``matvec``). One launch."""
-        shape = np.shape(V)
-        V, states, k = self._vectors(V, states)
-        buf = self._buf(k)
-        buf["state"].assign(states)
-        buf["v"].assign(V.reshape(-1, 3))
-        buf["turn"].zero_()
-        wp.launch(_vjp_kernel, dim=k, device=self._dev,
-                  inputs=[self.model.arrays, self._rod_of, buf["state"], self._work, self._lin, buf["v"],
-                          buf["turn"], buf["out"]])
-        return buf["out"].numpy().reshape(shape).copy()  # .numpy() of a CPU array is a view of the buffer
+        buf, k = self._load(V, states)
+        buf["turn"].zero()
+        buf["vjp"].launch()
+        return buf["out"].read().reshape(np.shape(V))
 
     def clamp_turn(self) -> np.ndarray:
         """``dG/dpsi0`` of each state (per radian of the clamp's incidence), shape ``(C, N, 3)``."""
