@@ -34,6 +34,7 @@ import numpy as np
 import warp as wp
 
 from dersim.loads.aero import aero_force
+from dersim.rod.buffers import HostArray, record
 from dersim.rod.kinematics import vertex_turn
 from dersim.rod.model import AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays
 
@@ -167,41 +168,51 @@ class Evaluator:
     """Generalized forces of many states of a model's rods in one launch each call.
 
     The states are copies: state ``c`` belongs to rod ``rods[c]`` (several copies of a rod at
-    perturbed strains give its Jacobian, ``solvers.stiffness``). Device arrays are kept and reused
-    while the number of copies repeats.
+    perturbed strains give its Jacobian by differences, ``solvers.stiffness.jacobian_fd``). Device
+    arrays and a recorded launch are kept per number of copies (``rod.buffers``);
+    ``Evaluator.of(model)`` is the model's own, shared.
     """
 
     def __init__(self, model):
         self.model = model
         self._arrays = {}
 
+    @classmethod
+    def of(cls, model) -> "Evaluator":
+        """The evaluator kept with ``model`` (built on first use)."""
+        ev = getattr(model, "_evaluator", None)
+        if ev is None:
+            ev = cls(model)
+            model._evaluator = ev
+        return ev
+
     def _buffers(self, count):
         if count not in self._arrays:
-            if len(self._arrays) > 4:
+            if len(self._arrays) > 6:
                 self._arrays.clear()
             dev = self.model.device
             n = self.model.n
-            self._arrays[count] = dict(
-                rods=wp.zeros(count, dtype=int, device=dev), lf=wp.zeros(count, dtype=wp.float64, device=dev),
-                q=wp.zeros(count * n, dtype=wp.vec3d, device=dev), g=wp.zeros(count * n, dtype=wp.vec3d, device=dev),
-                work=work_arrays(count, n, dev), res=wp.zeros(count, dtype=wp.float64, device=dev),
-                floor=wp.zeros(count, dtype=wp.float64, device=dev),
-                force=wp.zeros(count, dtype=wp.vec3d, device=dev), moment=wp.zeros(count, dtype=wp.vec3d, device=dev))
+            b = dict(rods=HostArray(count, int, dev), lf=HostArray(count, wp.float64, dev),
+                     q=HostArray(count * n, wp.vec3d, dev), g=HostArray(count * n, wp.vec3d, dev, shape=(count, n, 3)),
+                     work=work_arrays(count, n, dev), res=HostArray(count, wp.float64, dev),
+                     floor=HostArray(count, wp.float64, dev), force=HostArray(count, wp.vec3d, dev),
+                     moment=HostArray(count, wp.vec3d, dev))
+            b["launch"] = record(_forces_kernel, count, [
+                self.model.arrays, b["rods"].array, b["lf"].array, b["q"].array, b["work"], b["g"].array,
+                b["res"].array, b["floor"].array, b["force"].array, b["moment"].array], dev)
+            self._arrays[count] = b
         return self._arrays[count]
 
     def __call__(self, q, rods=None, load_factor=1.0):
         """``G`` at strains ``q (C, N, 3)``; returns ``(G (C, N, 3), residual (C,), floor (C,),
-        root force (C, 3), root moment (C, 3))``."""
-        q = np.ascontiguousarray(q, dtype=float)
-        C, n = q.shape[0], self.model.n
+        root force (C, 3), root moment (C, 3))``, copies."""
+        q = np.asarray(q, dtype=float)
+        C = q.shape[0]
         rods = np.arange(C) if rods is None else np.asarray(rods)
         buf = self._buffers(C)
-        buf["rods"].assign(rods.astype(np.int32))
-        buf["lf"].assign(np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)).copy())
-        buf["q"].assign(q.reshape(-1, 3))
-        wp.launch(_forces_kernel, dim=C, device=self.model.device,
-                  inputs=[self.model.arrays, buf["rods"], buf["lf"], buf["q"], buf["work"], buf["g"],
-                          buf["res"], buf["floor"], buf["force"], buf["moment"]])
-        # .numpy() of a CPU array is a view of the buffer, which the next call overwrites: copies.
-        return (buf["g"].numpy().reshape(C, n, 3).copy(), buf["res"].numpy().copy(), buf["floor"].numpy().copy(),
-                buf["force"].numpy().copy(), buf["moment"].numpy().copy())
+        buf["rods"].write(rods.astype(np.int32))
+        buf["lf"].write(np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)))
+        buf["q"].write(q)
+        buf["launch"].launch()
+        return (buf["g"].read(), buf["res"].read(), buf["floor"].read(), buf["force"].read().reshape(C, 3),
+                buf["moment"].read().reshape(C, 3))

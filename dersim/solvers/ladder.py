@@ -1,15 +1,12 @@
-"""How each discrete-rod method gets from its start to the equilibrium: retries, the coarse-to-fine
-ladder and the fallbacks, in one place.
+"""How each discrete-rod method gets from its start to the equilibrium: retries and fallbacks, in
+one place, and the nested resolutions of the accuracy knob.
 
 * ``dr``: one relaxation from the start (the straight rod, or a warm start). Its step count does
   not depend on ``N`` (docs/solvers.md), so there is no ladder. A rod that blows up is relaxed
   again from its start with half the largest step and twice the load stages, up to
   ``RECOVERY_TRIES`` times.
-* ``newton``: a warm start goes to Newton at ``N`` directly; a cold start (or a warm one Newton
-  cannot finish) climbs the ladder: Newton from the straight rod at ``N0 = N / 2^k`` (at least
-  ``LADDER_MIN`` edges, and as many as resolve the natural twist: ``rod.model.min_edges``), then Newton at each
-  doubling from the coarser equilibrium's resampled strains. A rod Newton cannot finish is relaxed
-  (``dr``) and Newton polishes the relaxed state.
+* ``newton``: Newton-Krylov from the start (a warm start, or the straight rod) at ``N`` itself; a
+  rod Newton cannot finish is relaxed (``dr``) and Newton polishes the relaxed state.
 
 Each function returns ``Outcome``s: the strains, a ``Status``, the iterations, residual, floor and
 the reason in words.
@@ -22,17 +19,19 @@ from dataclasses import replace
 import numpy as np
 
 from dersim.results import Status
-from dersim.rod.model import RodModel, min_edges
+from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.solvers.newton import newton_model
 from dersim.solvers.relax import Outcome, RelaxOptions, relax_model
 
-__all__ = ["relax_rods", "newton_rods", "ladder_start", "nested", "RECOVERY_TRIES", "LADDER_MIN"]
+__all__ = ["relax_rods", "newton_rods", "nested", "RECOVERY_TRIES", "LADDER_MIN"]
 
 RECOVERY_TRIES = 2
-LADDER_MIN = 12  # the coarsest rod of the Newton ladder
+# The accuracy knob's resolutions are n0 2^k with n0 in [LADDER_MIN, LADDER_MAX], so that a rod and
+# its half share every second vertex (``nested``).
+LADDER_MIN = 12
 LADDER_MAX = 24
-WARM_ITER = 15  # Newton steps a warm start gets before the rod climbs the ladder instead
+WARM_ITER = 15  # Newton steps a warm start gets before Newton starts again from the straight rod
 NEWTON_ITER = 60
 
 
@@ -68,76 +67,53 @@ def nested(n: int) -> int:
         m += 1
 
 
-def ladder_start(n: int, fewest: int = 2) -> int:
-    """The coarse ``N0`` that doubles up to ``n`` exactly, with at least ``LADDER_MIN`` edges and
-    ``fewest`` (what resolves the natural twist: a coarser rod is a different rod), or ``n`` itself."""
-    lower = max(LADDER_MIN, fewest)
-    k = n
-    while k % 2 == 0 and k // 2 >= lower:
-        k //= 2
-    return k if k <= 3 * lower else n
-
-
 def _newton(model, starts, tol, max_iter, rods):
     return newton_model(model, starts, tol=tol, max_iter=max_iter, rods=rods)
 
 
-def _level(model: RodModel, rods, level: int) -> tuple[RodModel, np.ndarray]:
-    """The model of the ladder's ``level`` and the rods of it to solve: ``model`` itself at its own N,
-    else the same scenes at ``level`` edges."""
-    if level == model.n:
-        return model, np.asarray(rods)
-    return RodModel.cached([model.scenes[b] for b in rods], level, device=model.device), np.arange(len(rods))
-
-
 def newton_rods(model: RodModel, starts: list, *, tol: float, max_iter: int | None,
                 relax_options: RelaxOptions) -> list[Outcome]:
-    """Newton for each rod of ``model``; ``starts[b]`` a ``RodState`` (warm) or ``None`` (cold)."""
+    """Newton-Krylov for each rod of ``model``; ``starts[b]`` a ``RodState`` (warm) or ``None`` (cold).
+
+    A warm start gets ``WARM_ITER`` steps; a cold one (or a warm one Newton cannot finish there)
+    starts from the straight rod at the model's own ``N`` (Newton-Krylov's steps do not grow with
+    ``N``: docs/solvers.md); a rod Newton cannot finish is relaxed and Newton polishes the relaxed
+    state.
+    """
     B, n = model.count, model.n
     max_iter = max_iter or NEWTON_ITER
     out: list[Outcome | None] = [None] * B
     spent = np.zeros(B, dtype=int)
+    spent_krylov = np.zeros(B, dtype=int)
     warm = [b for b in range(B) if starts[b] is not None]
     if warm:
         got = _newton(model, np.stack([starts[b].resampled(n).q for b in warm]), tol, min(max_iter, WARM_ITER),
                       np.array(warm))
         for b, o in zip(warm, got):
             spent[b] += o.iterations
+            spent_krylov[b] += o.krylov_steps
             if o.status.converged:
                 out[b] = o
     cold = [b for b in range(B) if out[b] is None]
-    if cold:
-        n0 = ladder_start(n, max(min_edges(model.scenes[b]) for b in cold))
-        level = n0
-        lmodel, lrods = _level(model, cold, level)
-        results = _newton(lmodel, np.stack([RodState.straight(model.scenes[b], level).q for b in cold]), tol,
-                          max_iter, lrods)
-        while True:
-            failed = [k for k, o in enumerate(results) if not o.status.converged]
-            if failed:
-                # Newton could not finish on this level: relax, then let Newton polish.
-                start = np.stack([RodState.straight(model.scenes[cold[k]], level).q if level == n0 else results[k].q
-                                  for k in failed])
-                relaxed = relax_rods(lmodel, start, replace(relax_options, tol=max(tol, 1e-4)), rods=lrods[failed])
-                polished = _newton(lmodel, np.stack([o.q for o in relaxed]), tol, max_iter, lrods[failed])
-                for k, o, r in zip(failed, polished, relaxed):
-                    o.relax_steps = r.relax_steps + results[k].relax_steps
-                    o.newton_steps += results[k].newton_steps
-                    o.iterations = o.relax_steps + o.newton_steps
-                    o.reason += " (Newton could not finish alone: relaxed first, then polished)"
-                    results[k] = o
-            if level >= n:
-                break
-            prev = results
-            level = min(2 * level, n)
-            lmodel, lrods = _level(model, cold, level)
-            results = _newton(lmodel, np.stack([RodState(o.q).resampled(level).q for o in prev]), tol, max_iter, lrods)
-            for o, p in zip(results, prev):
-                o.newton_steps += p.newton_steps
-                o.relax_steps += p.relax_steps
-                o.iterations = o.newton_steps + o.relax_steps
-        for b, o in zip(cold, results):
-            o.newton_steps += spent[b]
-            o.iterations = o.newton_steps + o.relax_steps
-            out[b] = o
+    if not cold:
+        return out
+    straight = np.stack([RodState.straight(model.scenes[b], n).q for b in cold])
+    results = _newton(model, straight, tol, max_iter, np.array(cold))
+    failed = [k for k, o in enumerate(results) if not o.status.converged]
+    if failed:
+        # Newton could not finish alone: relax, then let Newton polish.
+        rods = np.array([cold[k] for k in failed])
+        relaxed = relax_rods(model, straight[failed], replace(relax_options, tol=max(tol, 1e-4)), rods=rods)
+        polished = _newton(model, np.stack([o.q for o in relaxed]), tol, max_iter, rods)
+        for k, o, r in zip(failed, polished, relaxed):
+            o.relax_steps = r.relax_steps
+            o.newton_steps += results[k].newton_steps
+            o.krylov_steps += results[k].krylov_steps
+            o.reason += " (Newton could not finish alone: relaxed first, then polished)"
+            results[k] = o
+    for b, o in zip(cold, results):
+        o.newton_steps += spent[b]
+        o.krylov_steps += spent_krylov[b]
+        o.iterations = o.newton_steps + o.relax_steps
+        out[b] = o
     return out

@@ -1,13 +1,16 @@
-"""Newton's method on the same discrete equations as the relaxation: the yardstick.
+"""Newton's method on the same discrete equations as the relaxation: Newton-Krylov.
 
 The unknowns are the vertex strains ``q`` and the equations ``G(q) = 0`` of ``rod.forces``, so
 Newton and the relaxation solve one discrete rod and agree to their tolerances. Each step solves
-``(K + mu M) dq = G`` with ``K = -dG/dq`` the dense Jacobian of ``solvers.stiffness`` (central
-differences of the force kernel, every copy of every rod of a batch in one launch; ``O(N^2)`` work
-and an ``O(N^3)`` solve), ``M`` the relaxation's masses and ``mu = 0`` unless a step fails (then a
-Levenberg-Marquardt shift). The step is capped so that no vertex turns by more than ``MAX_TURN``
-(a trust region), and a backtracking line search on the mass-scaled norm of ``G`` accepts it. The
-loads are ramped when a full-load solve stalls (full load first, the increment halved on failure).
+``(K + mu D) dq = G`` matrix-free: ``K = -dG/dq`` is applied exactly (``solvers.stiffness``, one
+O(N) sweep per product) inside GMRES (``solvers.krylov``), right-preconditioned by the elastic
+diagonal ``D = l (EI)``. ``D^-1 K`` is the identity plus the loads' part, whose spectrum clusters
+at zero, so GMRES needs about ten products per step at any ``N`` (docs/solvers.md). The linear
+tolerance follows the residual (an inexact Newton method: loose far from the solution, tight near
+it, so the convergence stays quadratic). ``mu = 0`` unless a step fails (then a Levenberg-Marquardt
+shift). The step is capped so that no vertex turns by more than ``MAX_TURN`` (a trust region),
+and a backtracking line search on the ``D^-1`` norm of ``G`` accepts it. The loads are ramped when
+a full-load solve stalls (full load first, the increment halved on failure).
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel, vertex_lengths
 from dersim.results import Status
 from dersim.solvers.relax import CONVERGED, DIVERGED, FLOOR, MAX_ITER, STATUS, Outcome
-from dersim.solvers.stiffness import jacobian
+from dersim.solvers.krylov import gmres
+from dersim.solvers.stiffness import Stiffness
 
 __all__ = ["newton_model", "FAILED"]
 
@@ -33,6 +37,9 @@ MIN_INCREMENT = 1.0 / 256
 # A full Newton correction below this (radians of turn per vertex) means the state is exact to
 # round-off: the residual is then at its float64 floor.
 STEP_FLOOR = 1e-11
+KRYLOV_MAX = 80  # GMRES steps per Newton step at most (about ten are used, docs/solvers.md)
+FORCING_MAX = 1e-3  # the linear solve's relative tolerance far from the solution
+FORCING_MIN = 1e-12
 
 
 @dataclass
@@ -52,6 +59,7 @@ class _Progress:
     status: np.ndarray
     reason: list
     last_step: np.ndarray  # the largest turn of the last undamped correction
+    krylov: np.ndarray  # GMRES steps (operator products) taken
 
     @classmethod
     def start(cls, q0):
@@ -59,7 +67,7 @@ class _Progress:
         return cls(q=q0.copy(), factor=np.ones(B), done_factor=np.zeros(B), increment=np.ones(B),
                    stage_start=q0.copy(), stage_iter=np.zeros(B, dtype=int), iters=np.zeros(B, dtype=int),
                    mu=np.zeros(B), res=np.full(B, np.inf), floor=np.zeros(B), status=np.zeros(B, dtype=int),
-                   reason=[""] * B, last_step=np.full(B, np.inf))
+                   reason=[""] * B, last_step=np.full(B, np.inf), krylov=np.zeros(B, dtype=int))
 
 
 def _needs_step(p: _Progress, b: int, G, r, fl, tol, max_iter) -> bool:
@@ -104,24 +112,34 @@ def _needs_step(p: _Progress, b: int, G, r, fl, tol, max_iter) -> bool:
     return True
 
 
-def _step(model, ev, p: _Progress, need: np.ndarray, rods: np.ndarray, G: np.ndarray) -> None:
-    """One damped Newton step with a backtracking line search for the states ``need`` (rods ``rods``
-    of the model)."""
+def _operator(model, ops: dict, q, rods, factor) -> Stiffness:
+    """The stiffness at ``q`` of ``rods``, reusing the buffers of the last one for the same rods."""
+    key = tuple(rods)
+    if key in ops:
+        return ops[key].update(q, factor)
+    ops.clear()
+    ops[key] = Stiffness(model, q, rods, factor)
+    return ops[key]
+
+
+def _step(model, ev, p: _Progress, need: np.ndarray, rods: np.ndarray, G: np.ndarray, ops: dict) -> None:
+    """One damped Newton-Krylov step with a backtracking line search for the states ``need`` (rods
+    ``rods`` of the model)."""
     n = model.n
     l = vertex_lengths(n)
-    mass = model.masses(1.0)[rods]  # the Gershgorin-scaled metric of the merit
-    J = jacobian(ev, p.q[need], rods, p.factor[need])
-    K = -J
-    K[:, np.arange(3 * n), np.arange(3 * n)] += p.mu[need, None] * mass.reshape(len(need), -1)
-    try:
-        dq = np.linalg.solve(K, G.reshape(len(need), -1)[:, :, None])[:, :, 0]
-    except np.linalg.LinAlgError:
-        dq = np.full((len(need), 3 * n), np.nan)
-    dq = dq.reshape(len(need), n, 3)
+    op = _operator(model, ops, p.q[need], rods, p.factor[need])
+    D = op.diagonal.reshape(len(need), -1)
+    mu = p.mu[need]
+    rhs = G.reshape(len(need), -1)
+    forcing = np.clip(p.res[need], FORCING_MIN, FORCING_MAX)
+    solve = gmres(lambda V, idx: op.matvec(V, idx) + (mu[idx, None] * D[idx]) * V, rhs, precond=D * (1.0 + mu[:, None]),
+                  tol=float(np.min(forcing)), maxiter=KRYLOV_MAX)
+    p.krylov[need] += solve.iterations
+    dq = np.where(np.isfinite(solve.x), solve.x, np.nan).reshape(len(need), n, 3)
     turn = np.max(l[None, :] * np.linalg.norm(dq, axis=2), axis=1)
-    p.last_step[need] = np.where(p.mu[need] == 0.0, turn, np.inf)
+    p.last_step[need] = np.where((p.mu[need] == 0.0) & solve.converged, turn, np.inf)
     scale = np.minimum(1.0, MAX_TURN / np.maximum(turn, 1e-300))
-    merit0 = np.sqrt(np.sum(G**2 / mass, axis=(1, 2)))
+    merit0 = np.sqrt(np.sum(G**2 / op.diagonal, axis=(1, 2)))
     pending = [k for k in range(len(need)) if np.all(np.isfinite(dq[k]))]
     accepted = np.zeros(len(need), dtype=bool)
     for alpha in LINE_SEARCH:
@@ -130,7 +148,7 @@ def _step(model, ev, p: _Progress, need: np.ndarray, rods: np.ndarray, G: np.nda
         idx = np.array(pending)
         trial = p.q[need[idx]] + (alpha * scale[idx])[:, None, None] * dq[idx]
         Gt, *_ = ev(trial, rods[idx], p.factor[need[idx]])
-        merit = np.sqrt(np.sum(Gt**2 / mass[idx], axis=(1, 2)))
+        merit = np.sqrt(np.sum(Gt**2 / op.diagonal[idx], axis=(1, 2)))
         still = []
         for j, k in enumerate(pending):
             if np.isfinite(merit[j]) and merit[j] < (1.0 - 1e-4 * alpha) * merit0[k]:
@@ -151,7 +169,8 @@ def newton_model(model: RodModel, q0: np.ndarray, *, tol: float, max_iter: int =
     one row of ``q0`` per rod."""
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     B, n = len(rods), model.n
-    ev = Evaluator(model)
+    ev = Evaluator.of(model)
+    ops = {}
     p = _Progress.start(np.array(q0, dtype=float).reshape(B, n, 3))
     while True:
         active = np.nonzero(p.status == 0)[0]
@@ -162,7 +181,7 @@ def newton_model(model: RodModel, q0: np.ndarray, *, tol: float, max_iter: int =
         need = [k for k, b in enumerate(active) if _needs_step(p, b, G[k], r[k], fl[k], tol, max_iter)]
         if need:
             need = active[np.array(need)]
-            _step(model, ev, p, need, rods[need], G[np.searchsorted(active, need)])
+            _step(model, ev, p, need, rods[need], G[np.searchsorted(active, need)], ops)
     status = {**STATUS, FAILED: Status.FAILED}
     return [Outcome(p.q[b], status[int(p.status[b])], int(p.iters[b]), float(p.res[b]), float(p.floor[b]), p.reason[b],
-                    newton_steps=int(p.iters[b])) for b in range(B)]
+                    newton_steps=int(p.iters[b]), krylov_steps=int(p.krylov[b])) for b in range(B)]

@@ -381,6 +381,7 @@ class Outcome:
     reason: str
     relax_steps: int = 0
     newton_steps: int = 0
+    krylov_steps: int = 0  # operator products of Newton-Krylov's linear solves
 
 
 STATUS = {CONVERGED: Status.CONVERGED, FLOOR: Status.FLOOR, MAX_ITER: Status.MAX_ITER, DIVERGED: Status.DIVERGED}

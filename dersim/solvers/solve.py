@@ -33,6 +33,7 @@ from dersim.rod.state import RodState
 from dersim.scene import Scene
 from dersim.solvers import ladder, stability
 from dersim.solvers.relax import RelaxOptions
+from dersim.solvers.newton import KRYLOV_MAX
 from dersim.solvers.stability import DENSE_DOF, KRYLOV_STEPS
 from dersim.validate import check_choice, check_int, check_tol
 
@@ -270,7 +271,8 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
     per_rod = 12 * vec * n  # relaxation: strains, velocities, forces, masses, 8 scratch arrays
     per_rod += 10 * vec * (n + 1)  # results: nodes, frames, fields
     if method == "newton":
-        per_rod += 4 * 8 * (3 * n) ** 2  # the Jacobian, its shifted copy and the LU factors
+        # the linearisation (11 vec3d and 4 mat33d per vertex) and the GMRES basis
+        per_rod += (11 * vec + 4 * 72) * n + (KRYLOV_MAX + 2) * 8 * 3 * n
     if check_stability:
         if 3 * n <= DENSE_DOF:
             per_rod += 4 * 8 * (3 * n) ** 2
