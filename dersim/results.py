@@ -28,42 +28,80 @@ class Status(enum.Enum):
         return self in (Status.CONVERGED, Status.FLOOR)
 
 
+# The two kinds of stability verdict (solvers.stability), in the words every report uses.
+KIND_WORDS = {
+    "energy": "a minimum of the potential energy (conservative loads: the inertia of the stiffness)",
+    "divergence": ("stable to divergence: no real eigenvalue of the stiffness at or below zero; flutter not "
+                   "assessed (it needs the plant's inertia and the flow's damping)"),
+}
+
+
 @dataclass
 class Stability:
-    """The stability of an equilibrium, from the low end of its stiffness spectrum.
+    """The stability of an equilibrium, from the low end of its stiffness (``solvers.stability``).
 
     Attributes
     ----------
-    stable : bool
-        No unstable mode.
+    stable : bool or None
+        No unstable mode; ``None`` when the verdict is unresolved (a Krylov estimate whose
+        residual leaves the sign of an eigenvalue open, on a rod too large to assemble).
     unstable_modes : int
-        Eigenvalues of the stiffness ``K = -dG/dq`` with negative real part (for a symmetric
-        ``K``: its negative eigenvalues, by Sylvester's law of inertia).
+        Eigenvalues of the scaled stiffness below ``-tolerance`` (real ones, for ``kind =
+        "divergence"``; for a symmetric stiffness: its negative inertia, by Sylvester's law).
+    neutral_modes : int
+        Eigenvalues within ``tolerance`` of zero (e.g. the free turn of an isotropic bent column
+        about the vertical): neither stable nor unstable directions, never pushed along.
     lowest_eigenvalue : float
-        The lowest eigenvalue (real part, algebraically) of the mass-scaled stiffness
-        ``M^-1/2 K M^-1/2``, with ``M`` the relaxation's masses (mostly the elastic diagonal
-        ``l (EI)_k``), so that it does not depend on N: 1 for an unloaded rod, below 1 as the
-        loads soften it, negative past a loss of stability.
+        The lowest eigenvalue (real part) of ``D^-1/2 K D^-1/2``, ``D = l (EI)`` the rod's elastic
+        diagonal: 1 for an unloaded rod, below 1 as the loads soften it, negative past a loss of
+        stability; it does not depend on N.
+    kind : str
+        ``"energy"`` (conservative loads: a minimum of the potential energy) or ``"divergence"``
+        (flow or a fixed-direction tip moment: no real eigenvalue at or below zero; flutter not
+        assessed).
+    tolerance : float
+        The neutral tolerance, derived from the eigenvalues' error (docs/stability.md).
+    det_sign : int or None
+        The sign of ``det K`` (independent of any scaling), when known.
     method : str
-        How it was found (docs/solvers.md, "Stability").
+        How it was found.
     exact : bool
-        Whether ``unstable_modes`` is an exact count (an inertia) rather than the count of converged
-        Ritz values.
+        Whether the counts come from every eigenvalue (an assembled stiffness) rather than from
+        converged Ritz values.
+    resolved : bool
     mode : ndarray, shape (N, 3), optional
-        The eigenvector of the lowest eigenvalue, in strains.
+        The unstable mode pushed along (strains), when there is one.
     """
 
-    stable: bool
+    stable: bool | None
     unstable_modes: int
     lowest_eigenvalue: float
     method: str
     exact: bool
     mode: np.ndarray | None = None
+    neutral_modes: int = 0
+    kind: str = "energy"
+    tolerance: float = 0.0
+    det_sign: int | None = None
+    resolved: bool = True
+
+    def words(self) -> str:
+        """The verdict in words, as the summary prints it."""
+        if not self.resolved:
+            head = "stability UNRESOLVED"
+        elif self.stable:
+            head = "stable"
+        else:
+            head = f"UNSTABLE ({self.unstable_modes} unstable mode{'s' if self.unstable_modes != 1 else ''})"
+        neutral = f", {self.neutral_modes} neutral mode{'s' if self.neutral_modes != 1 else ''}" if self.neutral_modes else ""
+        return f"{head}{neutral} [{self.kind}: {KIND_WORDS[self.kind]}]"
 
     def to_dict(self) -> dict:
-        return {"stable": self.stable, "unstable_modes": self.unstable_modes,
-                "lowest_stiffness_eigenvalue": self.lowest_eigenvalue, "stability_method": self.method,
-                "unstable_modes_exact": self.exact}
+        return {"stable": self.stable, "stability_resolved": self.resolved, "stability_kind": self.kind,
+                "unstable_modes": self.unstable_modes, "neutral_modes": self.neutral_modes,
+                "lowest_stiffness_eigenvalue": self.lowest_eigenvalue, "neutral_tolerance": self.tolerance,
+                "det_sign": self.det_sign, "stability_method": self.method, "unstable_modes_exact": self.exact,
+                "flutter_assessed": False if self.kind == "divergence" else None}
 
 
 @dataclass
@@ -274,7 +312,8 @@ class Result:
         if self.stability is not None:
             out.update(jsonable(self.stability.to_dict()))
         else:
-            out.update(stable=None, unstable_modes=None, lowest_stiffness_eigenvalue=None)
+            out.update(stable=None, stability_kind=None, unstable_modes=None, neutral_modes=None,
+                       lowest_stiffness_eigenvalue=None)
         return out
 
     def summary(self) -> str:
@@ -290,8 +329,9 @@ class Result:
         ]
         if self.stability is not None:
             st = self.stability
-            word = "stable" if st.stable else f"UNSTABLE ({st.unstable_modes} unstable mode{'s' if st.unstable_modes != 1 else ''})"
-            lines.append(f"  {word}; lowest scaled stiffness eigenvalue {st.lowest_eigenvalue:.4g} ({st.method})")
+            lines.append(f"  {st.words()}")
+            lines.append(f"  lowest scaled stiffness eigenvalue {st.lowest_eigenvalue:.4g}, neutral tolerance "
+                         f"{st.tolerance:.1e} ({st.method})")
         if self.error_estimate is not None:
             lines.append(f"  estimated relative error in Mbar and D: {self.error_estimate:.1e}")
         lines += [f"  note: {note}" for note in self.notes]

@@ -37,7 +37,8 @@ def test_column_under_a_tip_force_has_one_more_unstable_mode_past_each_euler_loa
     P = EULER[k - 1]
     below = _straight_verdict(Scene(ROD, loads=(LoadTipForce((0.0, 0.0, -0.98 * P)),)))
     above = _straight_verdict(Scene(ROD, loads=(LoadTipForce((0.0, 0.0, -1.02 * P)),)))
-    assert below.exact and above.exact  # conservative: the inertia of K is counted
+    # Past the load an eigenvalue is below zero: the stiffness is assembled and its inertia counted.
+    assert above.exact and above.kind == "energy"
     assert below.unstable_modes == k - 1 and above.unstable_modes == k
     assert above.lowest_eigenvalue < 0.0 and above.mode.shape == (N, 3)
 
@@ -103,3 +104,52 @@ def test_stable_states_in_flow_agree_with_the_dense_check():
         dense = assess(model, r.state.q[None], dense=True)[0]
         assert krylov.stable and dense.stable
         assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=1e-5)
+
+
+ISOTROPIC = RodParams(lam=1.0, eta=0.667, section="circular")
+
+
+@pytest.mark.parametrize("n", [100, 400])
+def test_straight_isotropic_column_counts_its_double_modes(n):
+    # Isotropic: each critical weight (Greenhill's 7.84 and 56.0) is double, one mode per plane.
+    # Past the first the straight column has 2 unstable modes, past the second 4; below, none.
+    w1, w2 = greenhill_sequence(2)
+    counts = [_straight_verdict(Scene(ISOTROPIC, loads=(LoadBody.weight(-f * w),)), n).unstable_modes
+              for f, w in ((0.98, w1), (1.02, w1), (1.02, w2))]
+    assert counts == [0, 2, 4]
+
+
+@pytest.mark.parametrize("W", [-7.9, -8.0, -8.5, -10.0])
+def test_bent_isotropic_column_is_stable_with_one_neutral_mode_and_no_push(W):
+    # Past Greenhill's load the bent isotropic column can turn its plane of bending about the
+    # vertical at no cost: an exact zero mode. It is neutral (within the tolerance derived from
+    # the eigenvalues' error), not unstable, so the bent state is kept as it is: pushing the bent
+    # state again would mean an escape after the one from the straight column.
+    scene = Scene(ISOTROPIC, loads=(LoadBody.weight(W),))
+    r = solve(scene, N)
+    st = r.stability
+    assert r.converged and r.stable and st.unstable_modes == 0 and st.neutral_modes == 1
+    assert st.kind == "energy" and abs(st.lowest_eigenvalue) <= st.tolerance
+    assert r.reason.count("pushed along its unstable mode") == 1  # only off the straight column
+    assert [s.name for s in r.stages].count("escape") == 1
+    assert np.hypot(*r.tip[:2]) > 0.1  # bent
+
+
+def test_the_neutral_tolerance_comes_from_the_state_error():
+    # The same bent column relaxed to 1e-6 and to 1e-10: the measured state error, and with it the
+    # tolerance, falls with the residual (first order: ~1e4 for 4 decades, within a factor 10),
+    # and the neutral eigenvalue stays inside it.
+    scene = Scene(ISOTROPIC, loads=(LoadBody.weight(-8.5),))
+    loose, tight = (solve(scene, N, tol=tol).stability for tol in (1e-6, 1e-10))
+    assert 1e3 < loose.tolerance / tight.tolerance < 1e5
+    assert tight.neutral_modes == 1 and abs(tight.lowest_eigenvalue) <= tight.tolerance
+
+
+def test_flow_verdicts_say_divergence_and_that_flutter_is_not_assessed():
+    scene = CASES["cattail"].scene(twist_deg=120.0, psi0_deg=45.0)
+    r = solve(scene, 48)
+    d = r.to_dict()
+    assert d["stability_kind"] == "divergence" and d["flutter_assessed"] is False
+    assert "flutter not assessed" in r.summary()
+    conservative = solve(Scene(ISOTROPIC, loads=(LoadBody.weight(-3.0),)), 48).to_dict()
+    assert conservative["stability_kind"] == "energy" and conservative["neutral_modes"] == 0

@@ -324,9 +324,34 @@ class RodModel:
         arrays.edge_factor = wp.array(edge_factor.reshape(-1, 2), dtype=wp.vec2d, device=dev)
         arrays.load_bound = wp.array(bound.reshape(-1), dtype=wp.float64, device=dev)
         arrays.table_cd, arrays.table_cl = _law_tables(scenes, dev)
-        symmetric = np.array([sc.load(LoadAero) is None or sc.load(LoadAero).cauchy == 0.0 for sc in scenes])
-        symmetric &= np.array([sc.load(LoadTipMoment) is None for sc in scenes])
+        symmetric = np.array([_conservative(sc) for sc in scenes])
         return cls(scenes, n, dev, arrays, stiffness, rest, edge_factor, bound, symmetric)
+
+    def set_scene(self, b: int, scene: Scene) -> None:
+        """Make rod ``b`` the rod of ``scene``, in place: the device arrays keep their memory, so
+        launches recorded on this model stay valid. For a model of one's own (``build``), never a
+        shared one (``cached``): a continuation changes its parameter this way."""
+        if not isinstance(scene, Scene):
+            raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
+        aero = scene.load(LoadAero)
+        old = self.scenes[b].load(LoadAero)
+        if (aero is not None and aero.law.is_table) or (old is not None and old.law.is_table):
+            if aero is None or old is None or aero.law != old.law:
+                raise ValueError("set_scene keeps the model's tabulated drag law; build a new model for another")
+        check_resolution(scene, self.n)
+        n = self.n
+        self.stiffness[b] = vertex_stiffness(scene.rod, n)
+        self.rest[b] = rest_strains(scene.rod, n)
+        self.edge_factor[b] = edge_factors(scene.rod, n)
+        self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
+        self.scenes[b] = scene
+        self.symmetric[b] = _conservative(scene)
+        a = self.arrays
+        a.stiffness.assign(self.stiffness.reshape(-1, 3))
+        a.rest.assign(self.rest.reshape(-1, 3))
+        a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
+        a.load_bound.assign(self.load_bound.reshape(-1))
+        a.loads.assign(wp.array([_loads_struct(sc) for sc in self.scenes], dtype=RodLoads, device=self.device))
 
     @classmethod
     def cached(cls, scenes, n: int, *, device=None) -> "RodModel":
@@ -350,6 +375,13 @@ class RodModel:
         lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,))
         l = vertex_lengths(self.n)[None, :, None]
         return l * (self.stiffness + (load_weight * lf[:, None] * self.load_bound)[:, :, None])
+
+
+def _conservative(scene: Scene) -> bool:
+    """Whether the scene's loads derive from a potential (weight, a dead tip force): no flow and no
+    fixed-direction tip moment."""
+    aero = scene.load(LoadAero)
+    return (aero is None or aero.cauchy == 0.0) and scene.load(LoadTipMoment) is None
 
 
 @functools.lru_cache(maxsize=128)

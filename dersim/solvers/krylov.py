@@ -19,6 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dersim.solvers.dense import one_thread
+
 __all__ = ["gmres", "GmresResult", "low_spectrum", "Spectrum"]
 
 
@@ -48,6 +50,11 @@ def gmres(apply, b, *, precond=None, tol=1e-8, maxiter=100) -> GmresResult:
     maxiter : int
         Krylov steps at most.
     """
+    with one_thread():
+        return _gmres(apply, b, precond=precond, tol=tol, maxiter=maxiter)
+
+
+def _gmres(apply, b, *, precond=None, tol=1e-8, maxiter=100) -> GmresResult:
     b = np.asarray(b, dtype=float)
     C, m = b.shape
     P = np.ones((C, m)) if precond is None else np.asarray(precond, dtype=float)
@@ -111,8 +118,7 @@ class Spectrum:
     products: int
 
 
-def low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: int = 12, count: int = 6,
-                 start=None, seed: int = 12345, tol: float = 1e-10) -> Spectrum:
+def low_spectrum(apply, C: int, m: int, **options) -> Spectrum:
     """Eigenvalues of smallest real part of ``C`` operators of size ``m``, by block Arnoldi.
 
     Parameters
@@ -133,6 +139,12 @@ def low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: int
     tol : float
         Stop early when the ``count`` lowest Ritz values of every system have residuals below this.
     """
+    with one_thread():
+        return _low_spectrum(apply, C, m, **options)
+
+
+def _low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: int = 12, count: int = 6,
+                  start=None, seed: int = 12345, tol: float = 1e-10) -> Spectrum:
     rng = np.random.default_rng(seed)
     sym = np.broadcast_to(np.asarray(symmetric, dtype=bool), (C,))
     b = int(block)

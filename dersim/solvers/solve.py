@@ -34,7 +34,7 @@ from dersim.scene import Scene
 from dersim.solvers import ladder, stability
 from dersim.solvers.relax import RelaxOptions
 from dersim.solvers.newton import KRYLOV_MAX
-from dersim.solvers.stability import DENSE_DOF, KRYLOV_STEPS
+from dersim.solvers.stability import DENSE_DOF, KRYLOV_BLOCK, KRYLOV_STEPS
 from dersim.validate import check_choice, check_int, check_tol
 
 __all__ = ["solve", "solve_batch", "METHODS", "ESCAPE_TRIES"]
@@ -174,8 +174,10 @@ def _stabilise(model, results, opts):
         for b, v in zip(todo, verdicts):
             results[b].stability = v
             results[b].add_stage("stability", dt)
-            if not v.stable:
+            if v.stable is False:
                 unstable.append(b)
+            elif v.stable is None:
+                results[b].notes.append("stability unresolved: " + v.method)
         if not unstable or attempt == ESCAPE_TRIES:
             for b in unstable:
                 results[b].reason += (f"; UNSTABLE ({results[b].stability.unstable_modes} unstable modes) after "
@@ -277,7 +279,7 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
         if 3 * n <= DENSE_DOF:
             per_rod += 4 * 8 * (3 * n) ** 2
         else:
-            per_rod += (KRYLOV_STEPS + 4) * 8 * 3 * n * 3
+            per_rod += (KRYLOV_BLOCK * (KRYLOV_STEPS + 1) + 4) * 8 * 3 * n + (11 * vec + 4 * 72) * n * 2
     return per_rod * rods
 
 

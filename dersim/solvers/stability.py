@@ -1,29 +1,47 @@
-"""Stability of discrete equilibria from the low end of the stiffness spectrum.
+"""Stability of discrete equilibria, from the low end of the exact stiffness.
 
-An equilibrium is stable (to divergence) when the stiffness ``K = -dG/dq`` has no eigenvalue with
-negative real part. The check works on the mass-scaled ``A = M^-1/2 K M^-1/2`` with the
-relaxation's masses ``M`` (the elastic diagonal and a small share of the loads' bound,
-``solvers.relax.MASS_LOAD``): its low end is then well separated (measured: 0.11 against 0.67 for
-the next eigenvalue of a cattail leaf in wind, 0.24 against 0.81 for eelgrass), so a Krylov
-iteration resolves it in a few tens of steps. Eigenvalues above ``-NEUTRAL`` count as neutral, not
-unstable: an isotropic rod's bent state can turn about ``e_Z`` freely, a zero mode that the finite
-differences leave at about 1e-9 either side of zero.
+The stiffness ``K = -dG/dq`` (``solvers.stiffness``, exact to round-off) is scaled by the rod's own
+elastic diagonal ``D = l (EI)`` (the plant's stiffness, not a solver's choice):
+``A = D^-1/2 K D^-1/2`` has eigenvalue 1 for an unloaded rod, falls as the loads soften it, and
+crosses zero where an equilibrium loses stability. Two kinds of verdict, said in the result:
 
-* Conservative loads (weight, a dead tip force; ``RodModel.symmetric``), up to ``DENSE_DOF``
-  unknowns: ``K`` is formed (``solvers.stiffness.jacobian``) and the number of unstable modes is
-  the inertia of ``K + NEUTRAL M`` (``LDL^T``, Sylvester's law of inertia): exact. The lowest
-  eigenvalue and its mode come from ``eigh``.
-* Otherwise, an Arnoldi iteration (Lanczos where symmetric) on ``A``, without forming ``K``, every
-  rod of a batch at once, ``KRYLOV_STEPS`` steps: the Ritz values of smallest real part and their
-  residuals. A rod whose lowest Ritz value is positive beyond its residual is stable. One whose
-  lowest Ritz value is negative, or within its residual of zero, is checked densely (all
-  eigenvalues of ``A``) when it has at most ``DENSE_DOF`` unknowns: a follower load (the flow, a
-  tip moment of fixed direction) makes ``K`` non-normal, and then a Ritz value with a small
-  residual can lie below every eigenvalue (measured: 0.94 for a terminal-moment arc whose lowest
-  eigenvalue is 0.98). Larger rods keep the Krylov verdict, marked not exact.
+* **Conservative loads** (weight, a dead tip force; ``RodModel.symmetric``): ``K`` is the Hessian of
+  the total potential, ``A`` is symmetric and the equilibrium is stable when it is a minimum of
+  the potential: no eigenvalue below zero (``kind = "energy"``). The count of unstable modes is the
+  inertia of ``A``, which does not depend on the scaling (Sylvester's law).
+* **Flow or a fixed-direction tip moment**: the loads are not conservative, ``K`` is not
+  symmetric, and its complex eigenvalues depend on the masses a dynamics would give the plant
+  (which the static model does not have). What does not depend on them is a real eigenvalue of
+  ``K`` crossing zero (divergence: ``det K`` changes sign). The verdict is divergence stability:
+  no real eigenvalue of ``A`` below zero, with the sign of ``det K``; flutter (a complex pair
+  crossing) is not assessed: it needs the plant's inertia and the flow's damping
+  (``kind = "divergence"``).
 
-``kick`` pushes an unstable equilibrium along its unstable mode; the relaxation from there settles
-on a stable state the way damped motion would (docs/physics.md, "More than one equilibrium").
+Neutral modes (eigenvalues indistinguishable from zero, such as the free turn of an isotropic
+bent column about the vertical) are counted apart from unstable ones, by a tolerance derived from
+the error of the computed eigenvalues (docs/stability.md, "The neutral tolerance"):
+
+    tau = STATE_FACTOR * e_state + ROUND_FACTOR * eps (N + 1) max(1, |A|)
+
+``e_state`` is measured: the equilibrium ``q`` is exact only to its residual, and one Newton
+correction ``dq = K^-1 G`` (GMRES) moves it most of the way to the exact one, ``q*``; the quadratic
+form of the low Ritz vectors ``y`` changes between ``A(q)`` and ``A(q + dq)`` by about what the
+eigenvalues of ``A(q)`` are wrong by, ``e_state = max |y^T (A(q + dq) - A(q)) y|``. The second
+term is the operator's own round-off (a sum over ``N`` vertices). An eigenvalue below ``-tau`` is
+unstable, one within ``tau`` of zero neutral.
+
+How the low end is found: block Arnoldi (block Lanczos where symmetric) on ``A``, every rod of a
+batch at once, ``KRYLOV_BLOCK`` start vectors (so that double eigenvalues, as an isotropic rod has,
+are resolved). Where its lowest Ritz value comes within its residual of ``tau`` and the rod has at
+most ``DENSE_DOF`` unknowns, ``A`` is assembled (``3N`` products) and every eigenvalue computed:
+the counts are then exact. A non-symmetric ``A`` can have Ritz values below all its eigenvalues
+(measured: 0.94 for a terminal-moment arc whose lowest eigenvalue is 0.98), which the dense check
+also settles. Larger rods keep the Krylov counts (``exact = False``); a Ritz value whose sign its
+residual leaves open makes the verdict unresolved (``stable = None``).
+
+``kick`` pushes an unstable equilibrium along its unstable mode (never along a neutral one); the
+relaxation from there settles on a stable state the way damped motion would (docs/physics.md,
+"More than one equilibrium").
 """
 
 from __future__ import annotations
@@ -31,25 +49,32 @@ from __future__ import annotations
 import numpy as np
 
 from dersim.results import Stability
-from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel
-from dersim.solvers.relax import MASS_LOAD
-from dersim.solvers.stiffness import inertia, jacobian, lowest_dense, lowest_krylov
+from dersim.solvers.dense import one_thread
+from dersim.solvers.krylov import gmres, low_spectrum
+from dersim.solvers.stiffness import Stiffness
 
-__all__ = ["assess", "NEUTRAL", "DENSE_DOF", "KRYLOV_STEPS", "kick"]
+__all__ = ["assess", "kick", "DENSE_DOF", "KRYLOV_STEPS", "KRYLOV_BLOCK", "STATE_FACTOR", "ROUND_FACTOR",
+           "ENERGY", "DIVERGENCE"]
 
-NEUTRAL = 1e-6  # scaled eigenvalues above -NEUTRAL count as neutral, not unstable
-DENSE_DOF = 1200  # K is formed (3N unknowns) up to this size: N <= 400
-KRYLOV_STEPS = 30
+ENERGY = "energy"
+DIVERGENCE = "divergence"
+DENSE_DOF = 1200  # A is assembled (3N unknowns) up to this size, N <= 400, where the Krylov verdict is close
+KRYLOV_BLOCK = 2
+KRYLOV_STEPS = 15  # block steps: a space of 30 vectors
+COUNT = 6  # Ritz values kept per rod
+STATE_FACTOR = 10.0
+ROUND_FACTOR = 100.0
+EPS = np.finfo(float).eps
+CORRECTION_TOL = 1e-6  # GMRES tolerance of the Newton correction that measures the state's error
 KICK = 0.05  # largest change of curvature (per unit length) of the push along an unstable mode
 DEGENERATE = 1e-6  # eigenvalues this close (relative) span one mode for the push
-DEGENERATE_COUNT = 4
 
 
 def _fixed_combination(vals, vecs):
     """The lowest mode, made independent of how LAPACK picks a basis of a degenerate eigenspace
     (an isotropic rod buckles in any direction): a fixed vector projected onto the eigenvectors
-    whose eigenvalues are within ``DEGENERATE`` of the lowest."""
+    whose eigenvalues are within ``DEGENERATE`` of the lowest. ``vecs`` has the vectors as columns."""
     close = np.abs(vals - vals[0]) <= DEGENERATE * max(1.0, abs(vals[0]))
     basis = vecs[:, close]
     ref = np.ones(basis.shape[0])
@@ -57,65 +82,102 @@ def _fixed_combination(vals, vecs):
     return mode if np.any(mode) else vecs[:, 0]
 
 
-def _dense(evaluator, model, rod, q, masses) -> Stability:
-    """The verdict of rod ``rod`` of ``model`` at strains ``q (N, 3)`` from its whole stiffness."""
-    K = -jacobian(evaluator, q[None], rods=[rod])[0]
-    m = masses[rod].reshape(-1)
-    symmetric = bool(model.symmetric[rod])
+def _state_error(model, op: Stiffness, rods, w, vectors) -> np.ndarray:
+    """``e_state`` of each state (module docstring): the change of ``y^T A y`` for its low Ritz
+    vectors ``vectors (C, k, m)`` (scaled coordinates, unit norm) under one Newton correction."""
+    C, k, m = vectors.shape
+    D = op.diagonal.reshape(C, -1)
+    corr = gmres(op.matvec, op.G.reshape(C, -1), precond=D, tol=CORRECTION_TOL, maxiter=60)
+    moved = Stiffness(model, op.q + corr.x.reshape(op.q.shape), rods)
+    states = np.repeat(np.arange(C), k)
+    Y = (vectors * w[:, None, :]).reshape(C * k, m)
+    before = np.einsum("km,km->k", Y, op.matvec(Y, states)).reshape(C, k)
+    after = np.einsum("km,km->k", Y, moved.matvec(Y, states)).reshape(C, k)
+    return np.max(np.abs(after - before), axis=1)
+
+
+def _dense_verdict(A, symmetric: bool, tau: float):
+    """Every eigenvalue of the scaled ``A``: ``(unstable, neutral, vals, vecs, det_sign)``, exact."""
     if symmetric:
-        count = inertia(K, m, NEUTRAL)
-        vals, vecs = lowest_dense(K, m, True, count=DEGENERATE_COUNT, vectors=True)
-        vec = _fixed_combination(vals, vecs)
-        method = "inertia of K + 1e-6 M (LDL^T), lowest eigenvalue by eigh"
+        vals, vecs = np.linalg.eigh(0.5 * (A + A.T))
+        real = np.ones(vals.size, dtype=bool)
+        det_sign = int(np.prod(np.sign(vals)))
     else:
-        vals, vec = lowest_dense(K, m, False, count=3 * model.n)
-        count = int(np.sum(vals.real < -NEUTRAL))
-        method = "all eigenvalues of the mass-scaled K (dense)"
-    lowest = float(np.real(vals[0]))
-    return Stability(stable=count == 0, unstable_modes=count, lowest_eigenvalue=lowest, method=method, exact=True,
-                     mode=vec.reshape(model.n, 3))
+        vals, vecs = np.linalg.eig(A)
+        order = np.argsort(vals.real, kind="stable")
+        vals, vecs = vals[order], vecs[:, order]
+        real = np.abs(vals.imag) <= tau
+        det_sign = int(np.sign(np.linalg.slogdet(A)[0]))
+    unstable = int(np.sum(real & (vals.real < -tau)))
+    neutral = int(np.sum(real & (np.abs(vals.real) <= tau)))
+    return unstable, neutral, vals, vecs, det_sign
 
 
-def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None) -> list[Stability]:
+def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign, resolved) -> Stability:
+    stable = (unstable == 0) if resolved else None
+    return Stability(stable=stable, unstable_modes=unstable, lowest_eigenvalue=float(lowest), method=method,
+                     exact=exact, mode=mode, neutral_modes=neutral, kind=kind, tolerance=float(tau),
+                     det_sign=det_sign, resolved=resolved)
+
+
+def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
+           operator: Stiffness | None = None) -> list[Stability]:
     """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
     one row of ``q`` per rod.
 
-    ``dense=True`` forms every stiffness (exact counts); ``False`` uses only the Krylov iteration;
-    ``None`` picks as described in the module docstring.
+    ``dense=True`` assembles every stiffness (exact counts); ``False`` keeps the Krylov verdict;
+    ``None`` picks as the module docstring says. ``operator``: the stiffness already linearised at
+    ``q`` (of those rods), to reuse.
     """
     q = np.asarray(q, dtype=float)
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     B, n = len(rods), model.n
-    ev = Evaluator(model)
-    masses = model.masses(load_weight=MASS_LOAD)
-    small = 3 * n <= DENSE_DOF
-    out: list[Stability | None] = [None] * B
-    if dense is True or (dense is None and small):
-        for b in range(B):
-            if dense is True or model.symmetric[rods[b]]:
-                out[b] = _dense(ev, model, rods[b], q[b], masses)
-    krylov_rods = [b for b in range(B) if out[b] is None]
-    if not krylov_rods:
-        return out
-    idx = np.array(krylov_rods)
-    vals, res, mode = lowest_krylov(ev, q[idx], masses[rods[idx]], model.symmetric[rods[idx]], rods=rods[idx],
-                                    steps=KRYLOV_STEPS)
-    for k, b in enumerate(krylov_rods):
-        theta, r = vals[k], res[k]
-        lowest = float(theta[0].real)
-        stable = lowest > r[0] + NEUTRAL
-        if not stable and small and dense is None:
-            out[b] = _dense(ev, model, rods[b], q[b], masses)
+    m = 3 * n
+    op = operator if operator is not None else Stiffness(model, q, rods)
+    w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
+    spec = low_spectrum(lambda V, idx: op.matvec(V * w[idx], idx) * w[idx], B, m, symmetric=op.symmetric,
+                        block=KRYLOV_BLOCK, steps=KRYLOV_STEPS, count=COUNT)
+    e_state = _state_error(model, op, rods, w, spec.vectors)
+    size = np.maximum(1.0, np.max(np.abs(spec.values), axis=1))
+    tau = STATE_FACTOR * e_state + ROUND_FACTOR * EPS * (n + 1) * size
+    small = m <= DENSE_DOF
+    out = []
+    for b in range(B):
+        sym = bool(op.symmetric[b])
+        kind = ENERGY if sym else DIVERGENCE
+        theta, res, t = spec.values[b], spec.residuals[b], tau[b]
+        close = theta.real[0] - res[0] <= t
+        if dense is True or (dense is None and small and close):
+            A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
+            with one_thread():
+                unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t)
+            mode = None
+            if unstable:
+                lowest_real = np.nonzero((np.abs(vals.imag) <= t) & (vals.real < -t))[0] if not sym else np.arange(vals.size)
+                vals_u = np.real(vals[lowest_real])
+                vecs_u = np.real(vecs[:, lowest_real])
+                mode = (_fixed_combination(vals_u, vecs_u) * w[b]).reshape(n, 3)
+            method = ("all eigenvalues of the scaled stiffness D^-1/2 K D^-1/2 (dense, exact count)"
+                      + ("" if sym else f"; sign of det K {det_sign:+d}"))
+            out.append(_verdict(kind, unstable, neutral, np.min(vals.real), method, True, mode, t, det_sign, True))
             continue
-        count = int(np.sum(theta.real + r < -NEUTRAL))
-        if lowest < -NEUTRAL:
-            count = max(count, 1)
-        kind = "Lanczos" if model.symmetric[rods[b]] else "Arnoldi"
-        method = f"{kind}, {KRYLOV_STEPS} steps on the mass-scaled K (Ritz residual {r[0]:.1e})"
-        if not stable and lowest >= -NEUTRAL:
-            method += "; not resolved: the lowest Ritz value is within its residual of zero"
-        out[b] = Stability(stable=lowest >= -NEUTRAL, unstable_modes=count, lowest_eigenvalue=lowest,
-                           method=method, exact=False, mode=mode[k].reshape(n, 3))
+        real = np.abs(theta.imag) <= np.maximum(res, t)
+        unstable = int(np.sum(real & (theta.real + res < -t)))
+        neutral = int(np.sum(real & (np.abs(theta.real) + res <= t)))
+        # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open.
+        undecided = np.sum(real & (np.abs(np.abs(theta.real) - t) <= res) & (theta.real - res <= t))
+        resolved = bool(undecided == 0)
+        det_sign = int((-1) ** unstable) if resolved else None
+        mode = None
+        if unstable:
+            sel = np.nonzero(real & (theta.real + res < -t))[0]
+            mode = (_fixed_combination(theta.real[sel], spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
+        word = "Lanczos" if sym else "Arnoldi"
+        method = (f"block {word}, {spec.steps} steps of {KRYLOV_BLOCK} on the scaled stiffness "
+                  f"(Ritz residual {res[0]:.1e})")
+        if not resolved:
+            method += "; not resolved: a Ritz value is within its residual of the neutral tolerance"
+        out.append(_verdict(kind, unstable, neutral, theta.real[0], method, False, mode, t, det_sign, resolved))
     return out
 
 
