@@ -1,0 +1,125 @@
+"""Continuation of equilibria (``dersim.branch``) against closed forms and the continuum.
+
+* A clamped-free column under a compressive dead tip force ``P`` buckles at the Euler loads
+  ``P_k = (2k - 1)^2 pi^2 / 4`` (EI = 1); under its own weight at Greenhill's ``|W| = 7.8373``
+  and the second self-weight load 55.977 (``(9/4) j_k^2``, ``j_k`` the zeros of ``J_{-1/3}``).
+  The isotropic column's branch points are double (it buckles in any plane). The discrete loads
+  converge to these at second order in ``h = 1/N``.
+* The branch switched onto at the first branch point is the post-buckled column: stable, with the
+  neutral mode of its free plane of bending, and its tip agrees with the continuum BVP.
+* An imperfect column (a small lateral tip force) has a fold on its complementary branch; the
+  fold of the discrete rod converges at second order to the continuum's (``solvers.bvp_fold``).
+"""
+
+import functools
+
+import numpy as np
+import pytest
+
+from dersim import LoadBody, LoadTipForce, RodParams, Scene
+from dersim.branch import continuation
+from dersim.branch.switching import switch
+from dersim.buckling import greenhill_sequence
+from dersim.solvers import solve
+
+ISOTROPIC = RodParams(lam=1.0, eta=0.667, section="circular")
+EULER = [(2 * k - 1) ** 2 * np.pi**2 / 4 for k in (1, 2)]
+GREENHILL = list(greenhill_sequence(2))  # 7.8373, 55.977
+
+
+def _order(errors, ns):
+    return float(-np.polyfit(np.log(ns), np.log(np.abs(errors)), 1)[0])
+
+
+@functools.lru_cache(maxsize=None)
+def _column_branch(param, to, n):
+    load = LoadTipForce((0.0, 0.0, 0.0)) if param == "tip_force_z" else LoadBody.weight(0.0)
+    return continuation(Scene(ISOTROPIC, 0.0, (load,)), param, to, n=n, ds=0.1, ds_max=4.0, max_points=120)
+
+
+@pytest.mark.parametrize("param, to, exact", [("tip_force_z", -25.0, EULER), ("W", -60.0, GREENHILL)])
+def test_column_branch_points_are_the_euler_and_greenhill_loads(param, to, exact):
+    errors = []
+    ns = (25, 50, 100)
+    for n in ns:
+        b = _column_branch(param, to, n)
+        bps = [e for e in b.events if e.type == "branch_point"]
+        assert b.completed and [e.multiplicity for e in bps] == [2, 2], b.reason  # double: any plane
+        assert [(e.unstable_before, e.unstable_after) for e in bps] == [(0, 2), (2, 4)]
+        errors.append([abs(e.value) - x for e, x in zip(bps, exact)])
+    errors = np.array(errors)
+    # within 2e-3 of the closed form at N = 100 (measured 2e-5 to 3e-4 relative)
+    assert np.all(np.abs(errors[-1]) < 2e-3 * np.array(exact))
+    # second order in h: the fitted slope of log error against log N
+    for k in range(2):
+        assert 1.9 < _order(errors[:, k], ns) < 2.1
+
+
+def test_events_are_pinned_in_the_parameter():
+    b = _column_branch("tip_force_z", -25.0, 50)
+    for e in b.events:
+        lo, hi = sorted(e.bracket)
+        assert hi - lo < 1e-8 and lo - 1e-8 <= e.value <= hi + 1e-8
+
+
+def test_switched_branch_is_the_stable_post_buckled_column_and_agrees_with_the_bvp():
+    b = _column_branch("W", -60.0, 50)
+    bp = b.events[0]
+    up, down = switch(b, bp, to=-12.0, max_points=40, ds=0.1)
+    for nb in (up, down):
+        assert nb.completed and nb.points[-1].value == pytest.approx(-12.0, abs=1e-12)
+        bent = [p for p in nb.points[1:]]
+        # stable, with the free turn of the bending plane as its one neutral mode
+        assert all(p.stable and p.unstable_modes == 0 and p.neutral_modes == 1 for p in bent)
+        assert "double" in nb.parent
+    # the two directions are mirror images
+    np.testing.assert_allclose(up.points[-1].tip[:2], -down.points[-1].tip[:2], atol=1e-8)
+    # The continuum post-buckled column at W = -12 (the BVP started from the discrete state):
+    # the tip's height and lateral distance agree to the discretisation error (~1e-3 at N = 50).
+    end = up.points[-1]
+    scene = Scene(ISOTROPIC, 0.0, (LoadBody.weight(-12.0),))
+    from dersim.measure import measure
+    from dersim.rod.model import RodModel
+    from dersim.results import Status
+
+    start = measure(RodModel.build([scene], 50), end.state[None], method="dr", status=[Status.CONVERGED],
+                    reason=[""], iterations=[0], tol=1e-9)[0]
+    ref = solve(scene, 50, method="bvp", tol=1e-8, initial=None)
+    ref = _bvp_from(scene, start) if np.hypot(*ref.tip[:2]) < 0.1 else ref
+    assert ref.converged
+    assert abs(end.tip[2] - ref.tip[2]) < 3e-3
+    assert abs(np.hypot(*end.tip[:2]) - np.hypot(*ref.tip[:2])) < 3e-3
+
+
+def _bvp_from(scene, result):
+    from dersim.solvers.bvp import solve_bvp
+
+    return solve_bvp(scene, tol=1e-8, initial=result)
+
+
+IMPERFECT = RodParams(lam=0.25, eta=1.0)
+
+
+def test_fold_converges_at_second_order_to_the_continuum_fold():
+    from dersim.solvers.bvp_fold import bvp_branch, bvp_fold
+    from dersim.solvers.bvp import solve_bvp
+
+    eps = 0.02
+
+    def scene_of(W, e=eps):
+        return Scene(IMPERFECT, 0.0, (LoadBody.weight(W), LoadTipForce((e, 0.0, 0.0))))
+
+    # The continuum fold, from the complementary branch (bent against the imperfection).
+    guess = solve_bvp(scene_of(-12.0, -eps), tol=1e-4, continuation=8, n_mesh=51)
+    near = bvp_branch(scene_of, [-12.0, -11.0, -10.0, -9.0, -8.5], initial=guess, tol=1e-6)
+    exact = bvp_fold(scene_of, near.values[-1], near.last, tol=1e-9).value
+    errors, ns = [], (25, 50, 100)
+    for n in ns:
+        mirror = solve(scene_of(-12.0, -eps), n, tol=1e-10)  # a state on the complementary branch
+        b = continuation(scene_of(-12.0), "W", -1.0, n=n, initial=mirror, ds=0.05, max_points=80)
+        folds = [e for e in b.events if e.type == "fold"]
+        assert len(folds) == 1 and folds[0].unstable_before != folds[0].unstable_after
+        errors.append(folds[0].value - exact)
+    # errors 5.0e-3, 1.2e-3, 3.1e-4 measured: second order
+    assert 1.9 < _order(errors, ns) < 2.1
+    assert abs(errors[-1]) < 1e-3
