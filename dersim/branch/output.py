@@ -1,0 +1,88 @@
+"""Writing branches as they are computed: a CSV flushed per point, a JSON of the events, VTK series.
+
+The CSV has one row per point (``BranchPoint.row``): the branch's id, the point's index and label
+(``EP`` at the ends, ``LP`` at a fold, ``BP`` at a branch point, as AUTO labels them), the
+parameter, ``Mbar``, ``D``, the tip, the stability and the step. Every row is flushed as soon as
+its point is found, so a run that is killed keeps every point it finished. The events go to
+``FILE.events.json``, rewritten whole (to a temporary file renamed over it) after each event.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+
+from dersim.results import jsonable
+
+__all__ = ["BranchWriter", "point_columns", "write_series"]
+
+
+def point_columns(param: str) -> list[str]:
+    return ["branch", "index", "label", param, "Mbar", "D", "tip_x", "tip_y", "tip_z", "stable", "unstable_modes",
+            "neutral_modes", "lowest_eigenvalue", "stability_kind", "tangent_p", "ds", "newton", "residual"]
+
+
+class BranchWriter:
+    """``on_point`` and ``on_event`` callbacks that write ``path`` (CSV) and its events JSON."""
+
+    def __init__(self, path, param: str, header: dict | None = None):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.param = param
+        self.events_path = self.path.with_suffix(".events.json")
+        self._file = open(self.path, "w", newline="")
+        self._csv = csv.DictWriter(self._file, fieldnames=point_columns(param))
+        self._csv.writeheader()
+        self._file.flush()
+        self.events = []
+        self.header = header or {}
+        self._write_events()
+
+    def on_point(self, point) -> None:
+        self._csv.writerow({k: (f"{v:.12g}" if isinstance(v, float) else v) for k, v in point.row(self.param).items()})
+        self._file.flush()
+
+    def on_event(self, event) -> None:
+        self.events.append(event.to_dict())
+        self._write_events()
+
+    def _write_events(self) -> None:
+        tmp = self.events_path.with_suffix(".json.tmp")
+        with open(tmp, "w") as f:
+            json.dump(jsonable({**self.header, "param": self.param, "events": self.events}), f)
+        os.replace(tmp, self.events_path)
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def write_series(branches, directory) -> Path:
+    """The states along ``branches`` as VTK files and a ParaView series (``branch.pvd``) in
+    ``directory``; the series' time is the point's place along the branches (the parameter can turn
+    back at a fold; it is in the CSV)."""
+    from dersim.export import write_pvd
+    from dersim.measure import measure
+    from dersim.results import Status
+    from dersim.rod.model import RodModel
+
+    import numpy as np
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    results, times = [], []
+    for b in branches:
+        model = RodModel.build([b.scene], b.n)
+        for p in b.points:
+            model.set_scene(0, _scene_at(b, p.value))
+            results += measure(model, p.state[None], method="dr", status=[Status.CONVERGED], reason=[""],
+                               iterations=[0], tol=1e-9)
+            times.append(len(times))
+    return write_pvd(results, directory / "branch.pvd", times=np.array(times), name="point")
+
+
+def _scene_at(branch, value):
+    from dersim.branch.params import with_param
+
+    return with_param(branch.scene, branch.param, value)
