@@ -1,20 +1,87 @@
 """dersim: discrete elastic rods for chiral plants under wind, water and gravity."""
 
 import os as _os
+import sys as _sys
+from importlib.metadata import PackageNotFoundError as _NotInstalled
+from importlib.metadata import version as _version
 
 import warp as _wp
 
+try:  # one source of the version: pyproject.toml, through the installed package's metadata
+    __version__ = _version("dersim")
+except _NotInstalled:  # a source tree on sys.path, never installed
+    __version__ = "0+unknown"
+
+_VERBOSE = _os.environ.get("DERSIM_WARP_VERBOSE", "") in ("1", "true", "yes")
+
 # Warp's banner and module-load lines go to stdout, where they would mix with results (and
 # break ``--json``); DERSIM_WARP_VERBOSE=1 brings them back.
-if _os.environ.get("DERSIM_WARP_VERBOSE", "") not in ("1", "true", "yes"):
+if not _VERBOSE:
     _wp.config.log_level = _wp.LOG_WARNING
+
+# What Warp's native library prints while it starts on a machine without the NVIDIA driver. It is
+# harmless where no CUDA device is asked for, and one that is asked for is refused anyway
+# ("Invalid device identifier: cuda:0").
+CUDA_DRIVER_MISSING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+
+
+def _cuda_driver_loadable() -> bool:
+    """Whether Warp will find a CUDA driver: its own search (``libcuda.so``, ``libcuda.so.1``;
+    ``nvcuda.dll``). A failed load costs well under a millisecond."""
+    import ctypes
+
+    names = {"linux": ("libcuda.so", "libcuda.so.1"), "win32": ("nvcuda.dll",)}.get(_sys.platform)
+    if names is None:  # macOS: Warp has no CUDA there and says nothing
+        return True
+    for name in names:
+        try:
+            ctypes.CDLL(name)
+            return True
+        except OSError:
+            continue
+    return False
+
+
+def drop_harmless_warp_lines(text: str) -> str:
+    """``text`` (what Warp printed to stderr while starting) without the missing-driver line."""
+    return "".join(line for line in text.splitlines(keepends=True) if not line.startswith(CUDA_DRIVER_MISSING))
+
+
+def _init_warp_quietly() -> None:
+    """Start Warp with its native stderr captured, and pass on everything but the missing-driver line.
+
+    Warp's C library writes that line with ``fprintf(stderr)`` when it starts, which no Warp setting
+    turns off, so dersim starts Warp itself (about 50 ms that the first solve would pay anyway),
+    only where the driver is missing: with a driver Warp says nothing and starts on first use."""
+    import tempfile
+
+    try:
+        saved = _os.dup(2)
+    except OSError:  # no stderr to redirect
+        _wp.init()
+        return
+    with tempfile.TemporaryFile() as capture:
+        try:
+            _sys.stderr.flush()
+            _os.dup2(capture.fileno(), 2)
+            _wp.init()
+        finally:
+            _os.dup2(saved, 2)
+            _os.close(saved)
+        capture.seek(0)
+        rest = drop_harmless_warp_lines(capture.read().decode(errors="replace"))
+    if rest:
+        _sys.stderr.write(rest)
+        _sys.stderr.flush()
+
+
+if not _VERBOSE and not _cuda_driver_loadable():
+    _init_warp_quietly()
 
 from dersim.params import RodParams, Section  # noqa: E402
 from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment  # noqa: E402
 from dersim.scene import Scene  # noqa: E402
 from dersim.cases import CASES, SPECIMENS, Case, dimensionless, get_case  # noqa: E402
-
-__version__ = "0.2.0"
 
 __all__ = [
     "CASES", "SPECIMENS", "Case", "RodParams", "Scene", "Section", "dimensionless", "get_case",

@@ -22,6 +22,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import sys
 
 SWEEP_N = 48  # edges of a sweep's rods when neither --n nor --accuracy is given
@@ -51,9 +52,39 @@ def _int_at_least(name, low):
     return parse
 
 
+# A value that starts like a negative number: -3, -.5, -1e-3, and ranges and lists such as -25:-5:5.
+_NEGATIVE = re.compile(r"-\.?[0-9]")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line and exit code 2, as argparse does, without the usage dump
         self.exit(2, f"dersim: error: {message}\n")
+
+    def parse_known_args(self, args=None, namespace=None):
+        if args is None:
+            args = sys.argv[1:]
+        return super().parse_known_args(self._join_negative(list(args)), namespace)
+
+    def _join_negative(self, args):
+        """``--W -25:-5:5`` as ``--W=-25:-5:5``, for every option of one value.
+
+        argparse takes a word that starts with ``-`` for an option unless it is a plain number
+        (``-3``, ``-1.5``), so ``-25:-5:5`` or ``-1e-3`` after an option would be refused with
+        "expected one argument"; joined to its option by ``=`` it is that option's value."""
+        out, k = [], 0
+        while k < len(args):
+            word = args[k]
+            if word == "--":
+                return out + args[k:]
+            action = self._option_string_actions.get(word)
+            if (action is not None and action.nargs is None and k + 1 < len(args)
+                    and _NEGATIVE.match(args[k + 1])):
+                out.append(f"{word}={args[k + 1]}")
+                k += 2
+                continue
+            out.append(word)
+            k += 1
+        return out
 
 
 METHOD_HELP = ("dr: dynamic relaxation of the discrete rod in its own coordinates (the default); newton: "
@@ -133,7 +164,7 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-AXIS_HELP = " (a sweep axis: A:B:STEP, A,B,C or one value)"
+AXIS_HELP = " (a sweep axis: A:B:STEP, A,B,C or one value; a negative STEP runs down, e.g. -5:-25:-5)"
 
 
 def add_scene_arguments(p: argparse.ArgumentParser, axes: bool = False) -> None:

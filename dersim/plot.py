@@ -1,4 +1,4 @@
-"""Pictures of what a sweep holds (``dersim plot FILE.csv ...``), with matplotlib.
+"""Pictures of what a sweep holds (``dersim plot FILE.csv ...``), with matplotlib (a dependency).
 
 Three kinds, each readable without the CSV (axes with units, the fixed parameters in the title,
 the rows left out in a footnote):
@@ -133,7 +133,9 @@ def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: 
         matplotlib.rcParams["svg.fonttype"] = "none"  # an SVG keeps its words as text
         import matplotlib.pyplot as plt
     except ImportError:
-        raise ValueError("dersim plot needs matplotlib: pip install 'dersim[plot]'") from None
+        # matplotlib is a dependency of dersim (and of PyVista): only a damaged environment lacks it.
+        raise ValueError("dersim plot needs matplotlib, a dependency of dersim missing from this environment: "
+                         "pip install matplotlib (or reinstall dersim)") from None
     if kind not in KINDS:
         raise ValueError(f"--kind must be one of {list(KINDS)}, got {kind!r}")
     if quantity not in QUANTITIES:

@@ -11,6 +11,8 @@ Conventions (docs/physics.md, "Frames"): flow along ``+X``, clamp at the origin,
 
 from __future__ import annotations
 
+import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -18,7 +20,7 @@ import numpy as np
 from dersim.export import _positions, node_fields
 from dersim.params import Section
 
-__all__ = ["render_result", "default_camera", "ribbon_surface"]
+__all__ = ["render_result", "default_camera", "ribbon_surface", "choose_offscreen_backend"]
 
 # Viewing direction of the default camera (from the focal point towards the eye): from the -Y
 # side, so the downstream (+X) deflection lies across the picture, turned and raised enough that
@@ -180,9 +182,9 @@ def render_result(
     ------
     ValueError
         On a bad argument, or a result whose positions or frames are not finite.
+    RuntimeError
+        When nothing can draw off screen (``choose_offscreen_backend``).
     """
-    import pyvista as pv
-
     section = Section.parse(section)
     for name, value in (("width", width), ("thickness", thickness), ("radius", radius)):
         if not (np.isfinite(value) and value > 0.0):
@@ -191,6 +193,9 @@ def render_result(
     if len(window_size) != 2 or min(window_size) < 1:
         raise ValueError(f"window_size must be two positive integers, got {window_size!r}")
     path = Path(path)
+    choose_offscreen_backend()
+    import pyvista as pv
+
     pos = _positions(result)
     if pos.shape[0] < 2:
         raise ValueError("a result needs at least two centreline points to be drawn")
@@ -223,6 +228,86 @@ def render_result(
     finally:
         plotter.close()
     return path
+
+
+OPENGL_WINDOW = "VTK_DEFAULT_OPENGL_WINDOW"  # VTK's choice of render window class (VTK >= 9.4)
+NO_BACKEND = ("cannot render off screen: there is no display (DISPLAY is unset), EGL cannot open one and OSMesa "
+              "is not installed; install Mesa's EGL (libegl1) or OSMesa (libosmesa6), or run under a virtual "
+              "display (xvfb-run dersim ...)")
+
+
+def choose_offscreen_backend() -> str | None:
+    """Pick VTK's off-screen render window where there is no display, before VTK makes one.
+
+    On Linux without ``DISPLAY`` (or ``WAYLAND_DISPLAY``), VTK first tries X and prints a yellow
+    "bad X server connection" warning before it falls back to EGL or OSMesa, and where neither works
+    it crashes the process (a segmentation fault). So, unless ``VTK_DEFAULT_OPENGL_WINDOW`` is
+    already set, this sets it to EGL when an EGL display can be initialised, else to OSMesa when
+    its library loads, and raises ``RuntimeError`` (one line: what to install) when neither does.
+    Elsewhere (a display, macOS, Windows) VTK's own choice stands. Returns the class set, or None.
+    """
+    if not sys.platform.startswith("linux") or os.environ.get(OPENGL_WINDOW):
+        return None
+    if os.environ.get("DISPLAY") or os.environ.get("WAYLAND_DISPLAY"):
+        return None
+    if _egl_works():
+        choice = "vtkEGLRenderWindow"
+    elif _osmesa_loads():
+        choice = "vtkOSOpenGLRenderWindow"
+    else:
+        raise RuntimeError(NO_BACKEND)
+    os.environ[OPENGL_WINDOW] = choice
+    return choice
+
+
+def _egl_works() -> bool:
+    """Whether EGL can open a display without a window system, as VTK's EGL window does: an EGL
+    device (a GPU driver's, or Mesa's software one) through ``EGL_EXT_platform_device``, else the
+    default display."""
+    import ctypes
+
+    try:
+        egl = ctypes.CDLL("libEGL.so.1")
+    except OSError:
+        return False
+    vp, ip = ctypes.c_void_p, ctypes.POINTER(ctypes.c_int)
+    egl.eglGetProcAddress.restype, egl.eglGetProcAddress.argtypes = vp, [ctypes.c_char_p]
+    egl.eglGetDisplay.restype, egl.eglGetDisplay.argtypes = vp, [vp]
+    egl.eglInitialize.argtypes = [vp, ip, ip]
+    egl.eglTerminate.argtypes = [vp]
+
+    def opens(display) -> bool:
+        major, minor = ctypes.c_int(), ctypes.c_int()
+        if not display or not egl.eglInitialize(display, ctypes.byref(major), ctypes.byref(minor)):
+            return False
+        egl.eglTerminate(display)
+        return True
+
+    query = egl.eglGetProcAddress(b"eglQueryDevicesEXT")
+    platform = egl.eglGetProcAddress(b"eglGetPlatformDisplayEXT")
+    if query and platform:
+        query = ctypes.CFUNCTYPE(ctypes.c_uint, ctypes.c_int, ctypes.POINTER(vp), ip)(query)
+        platform = ctypes.CFUNCTYPE(vp, ctypes.c_uint, vp, vp)(platform)
+        devices, count = (vp * 16)(), ctypes.c_int()
+        if query(16, devices, ctypes.byref(count)):
+            if any(opens(platform(EGL_PLATFORM_DEVICE, devices[k], None)) for k in range(count.value)):
+                return True
+    return opens(egl.eglGetDisplay(None))  # EGL_DEFAULT_DISPLAY
+
+
+EGL_PLATFORM_DEVICE = 0x313F  # EGL_PLATFORM_DEVICE_EXT
+
+
+def _osmesa_loads() -> bool:
+    import ctypes
+
+    for name in ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"):
+        try:
+            ctypes.CDLL(name)
+            return True
+        except OSError:
+            continue
+    return False
 
 
 SCALAR_BAR = {"title": "k_t", "color": "black", "vertical": True, "position_x": 0.88, "position_y": 0.15,

@@ -11,7 +11,8 @@ rows wherever it runs.
 
 Each finished row is appended to the CSV and flushed to disk at once, so an interrupted sweep
 loses only the chunk in flight; running the same command again skips the rows already written
-(keyed by their inputs) and drops a half-written last line if the interruption left one.
+(keyed by their inputs) and drops a half-written last line if the interruption left one. One
+sweep writes a file at a time: it locks ``FILE.lock`` for its life, and a second one is refused.
 """
 
 from __future__ import annotations
@@ -58,25 +59,32 @@ def row_key(row: dict) -> tuple:
         row["method"], f"accuracy={row['accuracy']}" if row["accuracy"] else f"n={row['n']}")
 
 
+MAX_AXIS_VALUES = 100_000  # an axis longer than this is a typo in STEP, not a sweep
+
+
 def parse_range(text: str, name: str) -> list[float]:
-    """``"A:B:STEP"`` (inclusive of B when it falls on the grid), ``"A,B,C"`` or ``"A"``."""
+    """``"A:B:STEP"`` from A to B by STEP (B included when it falls on the grid; a negative STEP
+    runs down, ``"-5:-25:-5"``), ``"A,B,C"`` (in that order) or ``"A"``."""
+    bad = ValueError(f"{name} must be A:B:STEP with a non-zero STEP that goes from A towards B (STEP > 0 for "
+                     f"B >= A, STEP < 0 for B <= A), a list A,B,C or one finite number, got {text!r}")
     try:
-        if ":" in text:
-            parts = [float(p) for p in text.split(":")]
-            if len(parts) != 3:
-                raise ValueError
-            a, b, step = parts
-            if not all(math.isfinite(v) for v in parts) or step <= 0 or b < a:
-                raise ValueError
-            count = int(math.floor((b - a) / step + 1e-9)) + 1
-            return [round(a + k * step, 10) for k in range(count)]
-        values = [float(p) for p in text.split(",")]
-        if not all(math.isfinite(v) for v in values):
-            raise ValueError
-        return values
+        values = [float(p) for p in text.split(":" if ":" in text else ",")]
     except ValueError:
-        raise ValueError(f"{name} must be A:B:STEP with STEP > 0 and B >= A, or a list A,B,C of finite "
-                         f"numbers, got {text!r}") from None
+        raise bad from None
+    if not all(math.isfinite(v) for v in values):
+        raise bad
+    if ":" not in text:
+        return [v + 0.0 for v in values]  # + 0.0: -0 is 0 (a row would say "-0")
+    if len(values) != 3:
+        raise bad
+    a, b, step = values
+    if step == 0 or (b - a) * step < 0:
+        raise bad  # no step, or one that points away from B
+    count = int(math.floor((b - a) / step + 1e-9)) + 1  # B included when it falls on the grid
+    if count > MAX_AXIS_VALUES:
+        raise ValueError(f"{name} {text!r} has {count} values, more than the {MAX_AXIS_VALUES} an axis may have; "
+                         "give a larger STEP")
+    return [round(a + k * step, 10) + 0.0 for k in range(count)]  # + 0.0: as above
 
 
 @dataclass(frozen=True)
@@ -286,6 +294,74 @@ def _read_done(path: str) -> set:
     return {row_key(row) for row in reader}
 
 
+def lock_path(out: str) -> str:
+    """The file whose lock says that a sweep is writing ``out``: beside it."""
+    return out + ".lock"
+
+
+# The lock files this process holds (their descriptors). A process forked from it (a worker of a
+# pool) closes its copies at once, so the lock lives exactly as long as the sweep that took it;
+# closing a copy does not release the parent's lock (``flock`` belongs to the open file).
+_HELD: set[int] = set()
+
+
+def _close_held_in_child() -> None:
+    for fd in list(_HELD):
+        try:
+            os.close(fd)
+        except OSError:
+            pass
+    _HELD.clear()
+
+
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_close_held_in_child)
+
+
+class OutputLock:
+    """An exclusive lock on a sweep's output for the life of the sweep (``fcntl.flock`` on
+    ``FILE.lock``, which holds the writer's PID).
+
+    A second writer is refused with a ``ValueError`` naming the file and the holder. The kernel drops
+    the lock when its process ends, however it ends, so a resume after a killed sweep takes it at
+    once; the lock file itself stays (removing it would let a third process lock a new file while a
+    second still holds the old one). Where ``fcntl`` is missing (Windows) sweeps are not locked.
+    """
+
+    def __init__(self, out: str):
+        self.out = str(out)
+        self.path = lock_path(self.out)
+        self.fd = None
+
+    def __enter__(self):
+        try:
+            import fcntl
+        except ImportError:
+            return self
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            holder = os.pread(fd, 64, 0).decode(errors="replace").strip()
+            os.close(fd)
+            who = f"PID {holder}" if holder.isdigit() else "another process"
+            raise ValueError(f"--out {self.out!r} is being written by another sweep ({who}, lock {self.path!r}); "
+                             "wait for it to end or stop it, then run the same command again to resume") from None
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"{os.getpid()}\n".encode(), 0)
+        self.fd = fd
+        _HELD.add(fd)
+        return self
+
+    def __exit__(self, *exc):
+        if self.fd is not None:
+            _HELD.discard(self.fd)
+            os.close(self.fd)  # releases the lock
+            self.fd = None
+        return False
+
+
 def settings_path(out: str) -> str:
     """Where a sweep keeps the arguments it was started with: beside its CSV."""
     return out + ".settings.json"
@@ -455,7 +531,8 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         ``progress(rows_done)`` after each chunk.
 
     The sweep's arguments are kept beside the CSV (``settings_path``); a resume with other arguments
-    is refused. A failed write (a full disk) raises ``OSError`` with what to do: the rows before it
+    is refused. The sweep holds a lock on ``out`` while it runs (``OutputLock``, ``FILE.lock``): a
+    second sweep on the same file meanwhile raises ``ValueError`` naming the holder's PID. A failed write (a full disk) raises ``OSError`` with what to do: the rows before it
     are on disk, a half-written last line is dropped on resume.
     """
     if isinstance(options, Case):
@@ -484,50 +561,51 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     idents = [identity(options, sc) for sc in scenes]
     settings = {"scene": options.to_dict(), "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
                 "n": n, "accuracy": accuracy, "method": method, "tol": tol, "chunk_lines": chunk_lines}
-    _check_settings(out, settings)
-    done = _read_done(out)
-    todo = [p for p, ident in zip(points, idents) if _key(ident, n, method, accuracy) not in done]
-    if accuracy is not None and todo:
-        n = pick_resolution(options, axes, accuracy, method=method, executor=executor, device=device)
-    key_of = {p: _key(ident, n, method, accuracy) for p, ident in zip(points, idents)}
-    # Chunks: a few whole lines, cut from the whole grid, not from what is left, so a resumed chunk
-    # repeats the same warm-start chain and gives the same numbers as an uninterrupted run.
-    lines: dict[tuple, list[SweepPoint]] = {}
-    for p in points:
-        lines.setdefault(p.line, []).append(p)
-    ordered = list(lines.values())
-    chunks = []
-    for k in range(0, len(ordered), chunk_lines):
-        pts = [p for line in ordered[k:k + chunk_lines] for p in line]
-        if any(key_of[p] not in done for p in pts):
-            chunks.append(pts)
-    new_file = not os.path.exists(out) or os.path.getsize(out) == 0
-    os.makedirs(os.path.dirname(os.path.abspath(out)), exist_ok=True)
-    _write_settings(out, settings)
-    written = 0
-    run = functools.partial(_run_chunk, options, n=n, method=method, tol=tol, device=device, accuracy=accuracy)
-    try:
-        with open(out, "a", newline="") as fh:
-            if new_file:
-                fh.write(",".join(COLUMNS) + "\n")
-                fh.flush()
-                os.fsync(fh.fileno())
-            for rows in _results(chunks, run, executor, workers, scheduler):
-                rows = [r for r in rows if row_key(r) not in done]
-                done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
-                _append(fh, rows)
-                written += len(rows)
-                if progress is not None:
-                    progress(len(rows))
-    except OSError as exc:
-        raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows written "
-                                 "before it are kept: free the space and run the same command again to resume") from exc
-    return {"points": len(points), "skipped": len(points) - len(todo), "written": written, "n": n}
+    # One writer per file for the life of the sweep: a second sweep on the same --out is refused.
+    with OutputLock(out):
+        _check_settings(out, settings)
+        done = _read_done(out)
+        todo = [p for p, ident in zip(points, idents) if _key(ident, n, method, accuracy) not in done]
+        if accuracy is not None and todo:
+            n = pick_resolution(options, axes, accuracy, method=method, executor=executor, device=device)
+        key_of = {p: _key(ident, n, method, accuracy) for p, ident in zip(points, idents)}
+        # Chunks: a few whole lines, cut from the whole grid, not from what is left, so a resumed chunk
+        # repeats the same warm-start chain and gives the same numbers as an uninterrupted run.
+        lines: dict[tuple, list[SweepPoint]] = {}
+        for p in points:
+            lines.setdefault(p.line, []).append(p)
+        ordered = list(lines.values())
+        chunks = []
+        for k in range(0, len(ordered), chunk_lines):
+            pts = [p for line in ordered[k:k + chunk_lines] for p in line]
+            if any(key_of[p] not in done for p in pts):
+                chunks.append(pts)
+        new_file = not os.path.exists(out) or os.path.getsize(out) == 0
+        _write_settings(out, settings)
+        written = 0
+        run = functools.partial(_run_chunk, options, n=n, method=method, tol=tol, device=device, accuracy=accuracy)
+        try:
+            with open(out, "a", newline="") as fh:
+                if new_file:
+                    fh.write(",".join(COLUMNS) + "\n")
+                    fh.flush()
+                    os.fsync(fh.fileno())
+                for rows in _results(chunks, run, executor, workers, scheduler):
+                    rows = [r for r in rows if row_key(r) not in done]
+                    done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
+                    _append(fh, rows)
+                    written += len(rows)
+                    if progress is not None:
+                        progress(len(rows))
+        except OSError as exc:
+            raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows written "
+                                     "before it are kept: free the space and run the same command again to resume") from exc
+        return {"points": len(points), "skipped": len(points) - len(todo), "written": written, "n": n}
 
 
 def _run_chunk(options, points, *, n, method, tol, device, accuracy):
     return solve_chunk(options, points, n, method, tol, device, accuracy)
 
 
-__all__ = ["run_sweep", "solve_chunk", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+__all__ = ["run_sweep", "solve_chunk", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
            "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

@@ -160,3 +160,35 @@ def test_lift_sign_option():
     assert tips["physical"] > 4.0 * tips["paper"] > 0.0
     bad = run("solve", "--lift", "upside-down")
     assert bad.returncode == 2 and "--lift" in bad.stderr
+
+
+def test_negative_values_after_an_option():
+    """Upright plants have W < 0: a negative value follows its option without "=", in any form
+    (argparse alone refuses "-1e-1" as an unknown option); a terminal moment takes plain negatives."""
+    out = run("solve", "--W", "-1e-1", "--psi0-deg", "-10", "--moment", "0", "-0.1", "0", "--n", "12", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    loads = {load["load"]: load for load in data["scene"]["loads"]}
+    assert loads["body"]["force"] == [0.0, 0.0, -0.1] and loads["tip_moment"]["moment"] == [0.0, -0.1, 0.0]
+    assert data["scene"]["psi0_deg"] == -10.0
+    # A bad negative value is still one line naming its option.
+    bad = run("solve", "--W", "-1e-1x")
+    lines = [line for line in bad.stderr.splitlines() if line.strip()]
+    assert bad.returncode == 2 and len(lines) == 1 and "--W" in lines[0], bad.stderr
+
+
+def test_the_reported_version_is_the_package_version():
+    """One version: pyproject.toml's, which the installed metadata carries, dersim.__version__ reads
+    and the JSON reports. (A mismatch with pyproject means the installed metadata is stale:
+    pip install -e . again.)"""
+    import re
+    from pathlib import Path
+
+    import dersim
+
+    pyproject = (Path(__file__).resolve().parents[1] / "pyproject.toml").read_text()
+    declared = re.search(r'^version = "([^"]+)"', pyproject, re.M).group(1)
+    assert dersim.__version__ == declared
+    out = run("solve", "--n", "12", "--json")
+    assert out.returncode == 0, out.stderr
+    assert json.loads(out.stdout)["versions"]["dersim"] == dersim.__version__

@@ -1,6 +1,7 @@
 """Sweeps: rows for every point, durable appends, and resuming after a kill."""
 
 import csv
+import math
 import os
 import signal
 import subprocess
@@ -31,9 +32,122 @@ def _rows(path):
 def test_parse_range():
     assert parse_range("0:720:30", "x") == [30.0 * k for k in range(25)]
     assert parse_range("0,45,90", "x") == [0.0, 45.0, 90.0]
-    for bad in ["0:10:0", "5:1:1", "a:b:c", "1:2", "nan"]:
-        with pytest.raises(ValueError, match="x must be"):
+    # Upright plants have W < 0: negative ranges, and descending ones with a negative step.
+    assert parse_range("-25:-5:5", "x") == [-25.0, -20.0, -15.0, -10.0, -5.0]
+    assert parse_range("-5:-25:-5", "x") == [-5.0, -10.0, -15.0, -20.0, -25.0]
+    assert parse_range("3:3:-1", "x") == [3.0]  # A = B: one value, whichever way the step points
+    # A grid through zero has 0, never -0 (a row would say "-0" and not match "0" on resume).
+    assert all(math.copysign(1.0, v) > 0 for v in parse_range("0.3:-0.3:-0.1", "x") if v == 0.0)
+    # A zero step, a step pointing away from B, and what is not a range are refused with one line.
+    for bad in ["0:10:0", "5:1:1", "1:5:-1", "-5:-25:5", "a:b:c", "1:2", "nan", "1:inf:1", ""]:
+        with pytest.raises(ValueError, match="x must be A:B:STEP with a non-zero STEP") as info:
             parse_range(bad, "x")
+        assert "\n" not in str(info.value)
+    with pytest.raises(ValueError, match="more than the 100000 an axis may have"):
+        parse_range("0:1:1e-9", "x")  # a typo in STEP, not a grid of a billion points
+
+
+def test_negative_and_descending_axes_on_the_command_line(tmp_path):
+    """``--W -3:-1:1`` after the option without ``=`` (argparse alone takes it for an option), and a
+    descending ``--W=-1:-3:-1``: the rows hold those weights, in the order given."""
+    common = ["--case", "weightless-rod", "--twist-deg", "0", "--psi0-deg", "0,90", "--n", "24"]
+    up = _cli("sweep", *common, "--W", "-3:-1:1", "--out", str(tmp_path / "up.csv"))
+    assert up.returncode == 0, up.stderr
+    assert [r["W"] for r in _rows(tmp_path / "up.csv")] == ["-3", "-3", "-2", "-2", "-1", "-1"]
+    down = _cli("sweep", *common, "--W=-1:-3:-1", "--out", str(tmp_path / "down.csv"))
+    assert down.returncode == 0, down.stderr
+    assert [r["W"] for r in _rows(tmp_path / "down.csv")] == ["-1", "-1", "-2", "-2", "-3", "-3"]
+    # The same weights in either order are the same equilibria.
+    mbar = lambda name: sorted((r["W"], r["psi0_deg"], r["Mbar"]) for r in _rows(tmp_path / name))  # noqa: E731
+    assert mbar("up.csv") == mbar("down.csv")
+    # Negative values of every other axis option, as lists and as ranges, without "=".
+    other = _cli("sweep", "--case", "weightless-rod", "--twist-deg", "-30:-60:-30", "--psi0-deg", "-45,-90",
+                 "--cauchy", "5", "--lam", "0.16", "--eta", "1.25", "--n", "24", "--out", str(tmp_path / "o.csv"))
+    assert other.returncode == 0, other.stderr
+    assert {(r["twist_deg"], r["psi0_deg"]) for r in _rows(tmp_path / "o.csv")} == {
+        (t, p) for t in ("-30", "-60") for p in ("-45", "-90")}
+    # A step that points away from B: one line naming the option, exit code 2, nothing written.
+    bad = _cli("sweep", *common, "--W", "-1:-3:1", "--out", str(tmp_path / "bad.csv"))
+    lines = [line for line in bad.stderr.splitlines() if line.strip()]
+    assert bad.returncode == 2 and len(lines) == 1 and "--W must be A:B:STEP" in lines[0], bad.stderr
+    assert not (tmp_path / "bad.csv").exists()
+
+
+def test_a_second_writer_is_refused_while_the_first_holds_the_lock(tmp_path):
+    """Two sweeps appending to one CSV would write points twice: while one holds ``FILE.lock``, a
+    second (from the API or the command line) is refused with one line naming the file and the
+    holder's PID, and the file is left as it was."""
+    from dersim.cases import get_case
+    from dersim.sweep import OutputLock, lock_path, run_sweep
+
+    out = tmp_path / "held.csv"
+    axes = {"twist_deg": [0.0, 90.0], "psi0_deg": [0.0, 45.0]}
+    with OutputLock(str(out)):
+        with pytest.raises(ValueError) as info:
+            run_sweep(get_case("weightless-rod"), axes, n=24, method="dr", tol=1e-7, out=str(out))
+        said = str(info.value)
+        assert str(out) in said and f"PID {os.getpid()}" in said and lock_path(str(out)) in said
+        res = _cli("sweep", "--case", "weightless-rod", "--twist-deg", "0,90", "--psi0-deg", "0,45", "--n", "24",
+                   "--out", str(out))
+        lines = [line for line in res.stderr.splitlines() if line.strip()]
+        assert res.returncode == 2 and len(lines) == 1, res.stderr
+        assert "being written by another sweep" in lines[0] and f"PID {os.getpid()}" in lines[0]
+        assert not out.exists()  # refused before it touched anything
+    # Released: the same call now runs.
+    counts = run_sweep(get_case("weightless-rod"), axes, n=24, method="dr", tol=1e-7, out=str(out))
+    assert counts["written"] == 4 and len(_rows(out)) == 4
+
+
+def test_the_lock_of_a_dead_sweep_does_not_hold(tmp_path):
+    """Another process holds the lock: the CLI is refused with that process's PID; once it is
+    killed (SIGKILL: no clean-up of its own), the kernel has dropped its lock and the sweep runs."""
+    out = tmp_path / "dead.csv"
+    holder = subprocess.Popen([sys.executable, "-c", (
+        "import sys, time\n"
+        "from dersim.sweep import OutputLock\n"
+        f"OutputLock({str(out)!r}).__enter__()\n"
+        "print('held', flush=True)\n"
+        "time.sleep(600)\n")], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        assert holder.stdout.readline().strip() == "held"
+        args = ["sweep", "--case", "weightless-rod", "--twist-deg", "0,90", "--psi0-deg", "0,45", "--n", "24",
+                "--out", str(out)]
+        refused = _cli(*args)
+        assert refused.returncode == 2 and f"PID {holder.pid}" in refused.stderr, refused.stderr
+    finally:
+        holder.kill()
+        holder.wait()
+    done = _cli(*args)
+    assert done.returncode == 0, done.stderr
+    assert len(_rows(out)) == 4
+
+
+def test_a_forked_worker_does_not_keep_the_lock(tmp_path):
+    """A pool's workers are forked from the sweep and inherit its descriptors; each closes its
+    copy of the lock, so the lock ends with the sweep even while a worker lives on."""
+    from dersim.sweep import OutputLock
+
+    out = str(tmp_path / "fork.csv")
+    lock = OutputLock(out).__enter__()
+    read, write = os.pipe()
+    ready_read, ready_write = os.pipe()
+    child = os.fork()
+    if child == 0:  # the worker: running (past fork's hooks), it outlives the sweep's lock
+        os.close(write)
+        os.write(ready_write, b"r")
+        os.read(read, 1)
+        os._exit(0)  # without Python's clean-up
+    os.close(read)
+    try:
+        assert os.read(ready_read, 1) == b"r"
+        lock.__exit__(None, None, None)
+        with OutputLock(out):  # would raise ValueError if the living child still held it
+            pass
+    finally:
+        os.write(write, b"x")
+        for fd in (write, ready_read, ready_write):
+            os.close(fd)
+        os.waitpid(child, 0)
 
 
 def test_sweep_kill_and_resume_equals_uninterrupted(tmp_path):
