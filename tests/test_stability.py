@@ -17,7 +17,7 @@ from dersim.cases import CASES
 from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.solvers import solve
-from dersim.solvers.stability import assess
+from dersim.solvers.stability import RITZ_RTOL, assess
 
 N = 100
 ROD = RodParams(lam=0.25, eta=1.0)
@@ -86,7 +86,9 @@ def test_flow_verdict_matches_the_dense_spectrum():
     krylov = assess(model, first.state.q[None], dense=False)[0]
     dense = assess(model, first.state.q[None], dense=True)[0]
     assert dense.unstable_modes == 1 and krylov.unstable_modes == 1
-    assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=1e-6)
+    # The Krylov iteration stops once the Ritz values below WATCH are known to RITZ_RTOL of
+    # themselves (their residuals; a bound for a normal operator, an estimate for this one).
+    assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=3 * RITZ_RTOL)
     r = solve(scene, 64, tol=1e-9)
     assert r.stable and r.unstable_equilibrium["unstable_modes"] == 1
     assert r.root_bending_moment > 3.0 > first.root_bending_moment  # 3.76 bent against 0.77 straight
@@ -103,7 +105,7 @@ def test_stable_states_in_flow_agree_with_the_dense_check():
         krylov = assess(model, r.state.q[None], dense=False)[0]
         dense = assess(model, r.state.q[None], dense=True)[0]
         assert krylov.stable and dense.stable
-        assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=1e-5)
+        assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=3 * RITZ_RTOL)
 
 
 ISOTROPIC = RodParams(lam=1.0, eta=0.667, section="circular")

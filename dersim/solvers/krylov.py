@@ -134,24 +134,30 @@ def low_spectrum(apply, C: int, m: int, **options) -> Spectrum:
         Block steps at most (a space of ``block * steps`` vectors).
     count : int
         Ritz values returned.
-    start : ndarray, shape (C, m), optional
-        A vector to include in each start block (e.g. the previous state's lowest mode).
-    tol : float
-        Stop early when the ``count`` lowest Ritz values of every system have residuals below this.
+    start : ndarray, shape (C, m) or (C, k, m), optional
+        Vectors to start each block with (e.g. the previous state's lowest modes, ``k <= block``).
+    tol, rtol : float
+        Stop early when the Ritz values that matter (those below ``watch``, among the ``count``
+        lowest) of every system have residuals below ``max(tol, rtol |theta|)``; the projected
+        eigenproblem is solved every other step from the fourth (each solve costs more than a
+        product on a short rod).
+    watch : float
     """
     with one_thread():
         return _low_spectrum(apply, C, m, **options)
 
 
 def _low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: int = 12, count: int = 6,
-                  start=None, seed: int = 12345, tol: float = 1e-10) -> Spectrum:
+                  start=None, seed: int = 12345, tol: float = 1e-10, rtol: float = 0.0,
+                  watch: float = np.inf) -> Spectrum:
     rng = np.random.default_rng(seed)
     sym = np.broadcast_to(np.asarray(symmetric, dtype=bool), (C,))
     b = int(block)
     kmax = int(min(steps, max(1, m // b - 1)))
     S0 = rng.standard_normal((C, m, b))
     if start is not None:
-        S0[:, :, 0] = np.asarray(start, dtype=float).reshape(C, m)
+        start = np.asarray(start, dtype=float).reshape(C, -1, m)[:, :b]
+        S0[:, :, :start.shape[1]] = np.swapaxes(start, 1, 2)
     Q0, _ = np.linalg.qr(S0)
     basis = np.zeros((C, m, b * (kmax + 1)))
     H = np.zeros((C, b * (kmax + 1), b * kmax))
@@ -171,9 +177,10 @@ def _low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: in
         Qn, Rn = np.linalg.qr(W)
         basis[:, :, (j + 1) * b:(j + 2) * b] = Qn
         H[:, (j + 1) * b:(j + 2) * b, cols] = Rn
-        if j + 1 >= 2 and (j + 1) * b >= count:
+        if j + 1 >= 4 and (j + 1) % 2 == 0 and (j + 1) * b >= count and j + 1 < kmax:
             vals, vecs, res = _ritz(H, basis, j + 1, b, sym, count)
-            if np.all(res < tol):
+            matter = vals.real < watch
+            if np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals)))):
                 return Spectrum(vals, vecs, res, j + 1, products)
     vals, vecs, res = _ritz(H, basis, kmax, b, sym, count)
     return Spectrum(vals, vecs, res, kmax, products)

@@ -63,6 +63,10 @@ DENSE_DOF = 1200  # A is assembled (3N unknowns) up to this size, N <= 400, wher
 KRYLOV_BLOCK = 2
 KRYLOV_STEPS = 15  # block steps: a space of 30 vectors
 COUNT = 6  # Ritz values kept per rod
+# The Krylov iteration stops once every Ritz value below WATCH (the ones a verdict depends on) is
+# known to RITZ_RTOL of itself: its sign is then certain, and the value to three digits.
+WATCH = 1.0
+RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
 ROUND_FACTOR = 100.0
 EPS = np.finfo(float).eps
@@ -121,13 +125,14 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
 
 
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
-           operator: Stiffness | None = None) -> list[Stability]:
+           operator: Stiffness | None = None, start=None) -> list[Stability]:
     """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
     one row of ``q`` per rod.
 
     ``dense=True`` assembles every stiffness (exact counts); ``False`` keeps the Krylov verdict;
     ``None`` picks as the module docstring says. ``operator``: the stiffness already linearised at
-    ``q`` (of those rods), to reuse.
+    ``q`` (of those rods), to reuse; ``start (B, k, N, 3)``: modes to start the Krylov iteration
+    from (the low modes of a neighbouring state: a continuation's previous point).
     """
     q = np.asarray(q, dtype=float)
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
@@ -135,8 +140,11 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     m = 3 * n
     op = operator if operator is not None else Stiffness(model, q, rods)
     w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
+    if start is not None:
+        start = np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :]
     spec = low_spectrum(lambda V, idx: op.matvec(V * w[idx], idx) * w[idx], B, m, symmetric=op.symmetric,
-                        block=KRYLOV_BLOCK, steps=KRYLOV_STEPS, count=COUNT)
+                        block=KRYLOV_BLOCK, steps=KRYLOV_STEPS, count=COUNT, start=start, rtol=RITZ_RTOL,
+                        watch=WATCH)
     e_state = _state_error(model, op, rods, w, spec.vectors)
     size = np.maximum(1.0, np.max(np.abs(spec.values), axis=1))
     tau = STATE_FACTOR * e_state + ROUND_FACTOR * EPS * (n + 1) * size
