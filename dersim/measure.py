@@ -13,7 +13,6 @@ import numpy as np
 from dersim.loads import LoadAero
 from dersim.results import Result, Status, bending_moment, curvature_nodes
 from dersim.rod.forces import Evaluator
-from dersim.rod.kinematics import geometry
 from dersim.rod.model import RodModel, edge_arclength, turn_note, vertex_arclength, vertex_lengths
 from dersim.rod.state import RodState
 
@@ -23,7 +22,7 @@ __all__ = ["measure"]
 def measure(model: RodModel, q, *, method: str, status, reason, iterations, residual=None, floor=None, tol: float,
             wall_time_s=0.0, load_factor=1.0, rods=None) -> list[Result]:
     """Results of rods of ``model`` (all, or ``rods``) at strains ``q (B, N, 3)``, one row per rod;
-    one geometry and one force launch.
+    one force launch (its sweep gives the geometry too).
 
     ``status``, ``reason``, ``iterations`` (and ``residual``, ``floor`` when the solver has them)
     are per rod; the residual is evaluated here otherwise.
@@ -31,8 +30,9 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     q = np.asarray(q, dtype=float)
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     n = model.n
-    x, frames = geometry(model, q, rods)
-    _, res, fl, root_force, root_moment = Evaluator(model)(q, rods, load_factor)
+    ev = Evaluator.of(model)
+    _, res, fl, root_force, root_moment = ev(q, rods, load_factor)
+    x, frames = ev.last_geometry()
     residual = res if residual is None else np.asarray(residual)
     floor = fl if floor is None else np.asarray(floor)
     s_v = vertex_arclength(n)

@@ -123,3 +123,28 @@ def test_fold_converges_at_second_order_to_the_continuum_fold():
     # errors 5.0e-3, 1.2e-3, 3.1e-4 measured: second order
     assert 1.9 < _order(errors, ns) < 2.1
     assert abs(errors[-1]) < 1e-3
+
+
+def test_parameter_derivatives_are_exact():
+    # dF/dp of every parameter (analytic: unit loads, the rest twist, the rigidities, the clamp's
+    # turn) against central differences of G between models built at p +- e: they agree to the
+    # differences' own error (round-off ~1e-11 / e, truncation ~e^2 where G is not linear in p).
+    from dersim import LoadTipMoment
+    from dersim.branch.params import PARAMETERS, get_param, with_param
+    from dersim.branch.problem import BranchProblem
+    from dersim.cases import CASES
+    from dersim.rod.forces import Evaluator
+    from dersim.rod.model import RodModel
+
+    base = CASES["cattail"].scene(twist_deg=120.0, psi0_deg=30.0)
+    sc = Scene(base.rod, base.psi0_deg, base.loads + (LoadTipForce((0.1, 0.2, -0.3)), LoadTipMoment((0.1, 0.3, 0.2))))
+    n = 20
+    q = np.random.default_rng(1).normal(0.0, 1.0, (n, 3))
+    for name in PARAMETERS:
+        pb = BranchProblem(sc, name, n)
+        p = get_param(sc, name)
+        exact = pb.param_derivative(pb.to_scaled(q, p))
+        e = 1e-5 * max(1.0, abs(p))
+        G = [Evaluator(RodModel.build([with_param(sc, name, p + s)], n))(q[None])[0].reshape(-1) for s in (e, -e)]
+        fd = (G[0] - G[1]) / (2 * e) * pb.unit / pb.sqrt_d
+        assert np.abs(exact - fd).max() < 1e-6 * np.abs(fd).max(), name

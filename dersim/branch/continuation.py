@@ -178,6 +178,7 @@ class Continuer:
         self.tol = tol
         self.locate_tol = locate_tol
         self.products = 0
+        self._modes = None
 
     # --- linear algebra ----------------------------------------------------------------------
     def _solve(self, x, t, rhs_last, F=None):
@@ -224,10 +225,13 @@ class Continuer:
         return x, MAX_NEWTON, False, res
 
     # --- what is recorded at a point --------------------------------------------------------
-    def stability(self, x):
+    def stability(self, x, *, exact: bool = False):
+        """The verdict at ``x``; the Krylov iteration starts from the last point's low modes."""
         q, _ = self.problem.from_scaled(x)
         op = self.problem.operator(x)
-        return assess(self.problem.model, q[None], operator=op)[0]
+        v = assess(self.problem.model, q[None], operator=op, start=self._modes, exact_counts=exact)[0]
+        self._modes = getattr(v, "ritz_vectors", None)
+        return v
 
     def point(self, x, t, *, index, ds, newton, residual, branch, label="", verdict=None) -> BranchPoint:
         q, p = self.problem.from_scaled(x)

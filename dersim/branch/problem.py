@@ -20,18 +20,21 @@ stay valid along the whole branch.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from dersim.branch.params import UNITS, check_param, get_param, with_param
 from dersim.rod.forces import Evaluator
+from dersim.loads import LoadAero
 from dersim.rod.model import RodModel, vertex_lengths
 from dersim.scene import Scene
 from dersim.solvers.stiffness import Stiffness, elastic_diagonal
 
 __all__ = ["BranchProblem"]
 
-# The parameter derivative is a central difference of step P_STEP * max(1, |p|): exact to
-# round-off where G is linear in p (every load, the natural twist), O(P_STEP^2) otherwise.
+# Step of the central differences in a parameter where one is still taken (the two-parameter
+# locus's derivatives of sigma): relative, error O(P_STEP^2).
 P_STEP = 1e-6
 
 
@@ -120,22 +123,47 @@ class BranchProblem:
             V = np.atleast_2d(V)
             return op.matvec(V / s, np.zeros(V.shape[0], dtype=int)) / s
 
-        self.operator(x)  # param_derivative moved the model: back to x
         return apply, F, res, f_r
 
     def param_derivative(self, x: np.ndarray) -> np.ndarray:
-        """``dF/dr`` at ``x`` (scaled: ``u D^-1/2 dG/dp``)."""
+        """``dF/dr`` at ``x`` (scaled: ``u D^-1/2 dG/dp``), exact.
+
+        ``G = -l E (q - q0) + (the loads' moments)`` with every load linear in its magnitude, so:
+        a load parameter's derivative is ``G`` of the unit load alone on a rod without elastic
+        stiffness (``_unit_model``); the natural twist enters ``q0`` only,
+        ``dG_tw/dtau0 = l GJ``; ``lam`` and ``eta`` enter the rigidities, ``(EI)_x = f/lam``,
+        ``GJ = f/eta``; ``psi0`` turns the clamp (``Stiffness.clamp_turn``).
+        """
         q, p = self.from_scaled(x)
-        if self.param == "psi0_deg":
-            op = self.operator(x)
-            return op.clamp_turn()[0].reshape(-1) / self.sqrt_d  # per radian = per unit of r
-        step = P_STEP * max(1.0, abs(p))
-        out = []
-        for value in (p + step, p - step):
-            self.set(value)
-            out.append(self.evaluator(q[None])[0].reshape(-1))
         self.set(p)
-        return (out[0] - out[1]) / (2.0 * step) * self.unit / self.sqrt_d
+        m = self.model
+        l = self.lengths[:, None]
+        out = np.zeros((self.n, 3))
+        if self.param == "psi0_deg":
+            out = self.operator(x).clamp_turn()[0] * math.radians(1.0)
+        elif self.param == "twist_deg":
+            out[:, 2] = self.lengths * m.stiffness[0, :, 2] * math.radians(1.0)
+        elif self.param in ("lam", "eta"):
+            k = 0 if self.param == "lam" else 2
+            out[:, k] = (l[:, 0] * m.stiffness[0, :, k] / p) * (q[:, k] - m.rest[0, :, k])
+        else:
+            out = Evaluator.of(self._unit_model())(q[None])[0][0]
+        return out.reshape(-1) * self.unit / self.sqrt_d
+
+    def _unit_model(self):
+        """A rod with the scene's clamp and profile, the unit load of the parameter alone, and no
+        elastic stiffness: its ``G`` is the parameter's derivative."""
+        if getattr(self, "_unit", None) is None:
+            base = self.base
+            zero = with_param(Scene(base.rod, base.psi0_deg, ()), self.param, 1.0)
+            if self.param == "cauchy":  # the scene's own law (or its section's)
+                aero = base.load(LoadAero)
+                if aero is not None:
+                    zero = Scene(base.rod, base.psi0_deg, (LoadAero(1.0, aero.law),))
+            unit = RodModel.build([zero], self.n, device=self.model.device)
+            unit.arrays.stiffness.zero_()
+            self._unit = unit
+        return self._unit
 
     def load_scale(self, p: float | None = None) -> float:
         return self.scene_at(self.p if p is None else p).load_scale()

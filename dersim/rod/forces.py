@@ -214,5 +214,16 @@ class Evaluator:
         buf["lf"].write(np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)))
         buf["q"].write(q)
         buf["launch"].launch()
+        self._last = (buf, C)
         return (buf["g"].read(), buf["res"].read(), buf["floor"].read(), buf["force"].read().reshape(C, 3),
                 buf["moment"].read().reshape(C, 3))
+
+    def last_geometry(self):
+        """The centrelines ``(C, N + 1, 3)`` and frames ``(C, N, 3, 3)`` (rows ``e_x, e_y, e_z``) of the
+        states of the last call: the root-to-tip sweep of ``rod_forces`` leaves them in its work arrays."""
+        buf, C = self._last
+        n = self.model.n
+        w = buf["work"]
+        x = w.x.numpy().reshape(C, n + 1, 3).copy()
+        frames = np.stack([getattr(w, k).numpy().reshape(C, n, 3) for k in ("d1", "d2", "t")], axis=2)
+        return x, frames

@@ -30,7 +30,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from dersim.rod.model import RodArrays, vertex_lengths
+from dersim.rod.model import vertex_lengths
 
 wp.set_module_options({"enable_backward": False})
 
@@ -82,35 +82,9 @@ def vertex_turn(d1: wp.vec3d, d2: wp.vec3d, t: wp.vec3d, q: wp.vec3d, l: wp.floa
     return n1, n2, tn, j1, j2, j3
 
 
-@wp.kernel
-def _geometry_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), q: wp.array(dtype=wp.vec3d),
-                     x: wp.array(dtype=wp.vec3d), d1: wp.array(dtype=wp.vec3d), d2: wp.array(dtype=wp.vec3d),
-                     t: wp.array(dtype=wp.vec3d)):
-    c = wp.tid()
-    n = ar.n
-    h = ar.h
-    L = ar.loads[rod_of[c]]
-    e1 = L.clamp_d1
-    e2 = L.clamp_d2
-    et = L.clamp_t
-    pos = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
-    x[c * (n + 1)] = pos
-    for i in range(n):
-        l = h
-        clamp_vertex = int(0)
-        if i == 0:
-            l = wp.float64(0.5) * h
-            clamp_vertex = 1
-        e1, e2, et, j1, j2, j3 = vertex_turn(e1, e2, et, q[c * n + i], l, clamp_vertex)
-        d1[c * n + i] = e1
-        d2[c * n + i] = e2
-        t[c * n + i] = et
-        pos = pos + et * h
-        x[c * (n + 1) + i + 1] = pos
-
-
 def geometry(model, q, rods=None):
-    """Centrelines and frames of rods of ``model`` at strains ``q``, one Warp launch.
+    """Centrelines and frames of rods of ``model`` at strains ``q``: the root-to-tip sweep of the
+    force kernel (``rod.forces``), one launch.
 
     Parameters
     ----------
@@ -127,22 +101,14 @@ def geometry(model, q, rods=None):
     frames : ndarray, shape (C, N, 3, 3)
         Each edge's ``e_x, e_y, e_z`` as rows.
     """
-    q = np.ascontiguousarray(q, dtype=float)
-    C, n = q.shape[0], q.shape[1]
-    if n != model.n:
-        raise ValueError(f"the strains have {n} vertices, the model {model.n}")
-    rods = np.arange(C) if rods is None else np.asarray(rods)
-    dev = model.device
-    x = wp.zeros(C * (n + 1), dtype=wp.vec3d, device=dev)
-    d1 = wp.zeros(C * n, dtype=wp.vec3d, device=dev)
-    d2 = wp.zeros(C * n, dtype=wp.vec3d, device=dev)
-    t = wp.zeros(C * n, dtype=wp.vec3d, device=dev)
-    wp.launch(_geometry_kernel, dim=C, device=dev,
-              inputs=[model.arrays, wp.array(rods.astype(np.int32), dtype=int, device=dev),
-                      wp.array(q.reshape(-1, 3), dtype=wp.vec3d, device=dev)],
-              outputs=[x, d1, d2, t])
-    frames = np.stack([a.numpy().reshape(C, n, 3) for a in (d1, d2, t)], axis=2)
-    return x.numpy().reshape(C, n + 1, 3), frames
+    from dersim.rod.forces import Evaluator
+
+    q = np.asarray(q, dtype=float)
+    if q.shape[1] != model.n:
+        raise ValueError(f"the strains have {q.shape[1]} vertices, the model {model.n}")
+    ev = Evaluator.of(model)
+    ev(q, rods)
+    return ev.last_geometry()
 
 
 def _cross(a, b):

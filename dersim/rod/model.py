@@ -338,18 +338,19 @@ class RodModel:
         if (aero is not None and aero.law.is_table) or (old is not None and old.law.is_table):
             if aero is None or old is None or aero.law != old.law:
                 raise ValueError("set_scene keeps the model's tabulated drag law; build a new model for another")
-        check_resolution(scene, self.n)
         n = self.n
-        self.stiffness[b] = vertex_stiffness(scene.rod, n)
-        self.rest[b] = rest_strains(scene.rod, n)
-        self.edge_factor[b] = edge_factors(scene.rod, n)
+        a = self.arrays
+        if scene.rod != self.scenes[b].rod:  # a load or the clamp alone keeps the rod's arrays
+            check_resolution(scene, n)
+            self.stiffness[b] = vertex_stiffness(scene.rod, n)
+            self.rest[b] = rest_strains(scene.rod, n)
+            self.edge_factor[b] = edge_factors(scene.rod, n)
+            a.stiffness.assign(self.stiffness.reshape(-1, 3))
+            a.rest.assign(self.rest.reshape(-1, 3))
+            a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
         self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
         self.scenes[b] = scene
         self.symmetric[b] = _conservative(scene)
-        a = self.arrays
-        a.stiffness.assign(self.stiffness.reshape(-1, 3))
-        a.rest.assign(self.rest.reshape(-1, 3))
-        a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
         a.load_bound.assign(self.load_bound.reshape(-1))
         a.loads.assign(wp.array([_loads_struct(sc) for sc in self.scenes], dtype=RodLoads, device=self.device))
 

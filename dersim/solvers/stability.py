@@ -92,12 +92,24 @@ def _state_error(model, op: Stiffness, rods, w, vectors) -> np.ndarray:
     C, k, m = vectors.shape
     D = op.diagonal.reshape(C, -1)
     corr = gmres(op.matvec, op.G.reshape(C, -1), precond=D, tol=CORRECTION_TOL, maxiter=60)
-    moved = Stiffness(model, op.q + corr.x.reshape(op.q.shape), rods)
+    moved = _spare(model, rods, op.q + corr.x.reshape(op.q.shape))
     states = np.repeat(np.arange(C), k)
     Y = (vectors * w[:, None, :]).reshape(C * k, m)
     before = np.einsum("km,km->k", Y, op.matvec(Y, states)).reshape(C, k)
     after = np.einsum("km,km->k", Y, moved.matvec(Y, states)).reshape(C, k)
     return np.max(np.abs(after - before), axis=1)
+
+
+def _spare(model, rods, q) -> Stiffness:
+    """A second operator kept with ``model`` for these rods, linearised again at ``q``."""
+    spares = model.__dict__.setdefault("_spare_operators", {})
+    key = tuple(int(r) for r in rods)
+    if key not in spares:
+        if len(spares) > 8:
+            spares.clear()
+        spares[key] = Stiffness(model, q, rods)
+        return spares[key]
+    return spares[key].update(q)
 
 
 def _dense_verdict(A, symmetric: bool, tau: float):
@@ -125,12 +137,14 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
 
 
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
-           operator: Stiffness | None = None, start=None) -> list[Stability]:
+           operator: Stiffness | None = None, start=None, exact_counts: bool = True) -> list[Stability]:
     """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
     one row of ``q`` per rod.
 
     ``dense=True`` assembles every stiffness (exact counts); ``False`` keeps the Krylov verdict;
-    ``None`` picks as the module docstring says. ``operator``: the stiffness already linearised at
+    ``None`` picks as the module docstring says; with ``exact_counts=False`` a symmetric stiffness
+    is assembled only where a Ritz value's sign is undecided (a continuation counts by Krylov and
+    assembles near its events). ``operator``: the stiffness already linearised at
     ``q`` (of those rods), to reuse; ``start (B, k, N, 3)``: modes to start the Krylov iteration
     from (the low modes of a neighbouring state: a continuation's previous point).
     """
@@ -155,6 +169,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         kind = ENERGY if sym else DIVERGENCE
         theta, res, t = spec.values[b], spec.residuals[b], tau[b]
         close = theta.real[0] - res[0] <= t
+        undecided_any = bool(np.any(np.abs(np.abs(theta.real) - t) <= res))
+        if not exact_counts and sym:
+            close = undecided_any
         if dense is True or (dense is None and small and close):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
             with one_thread():
@@ -168,6 +185,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             method = ("all eigenvalues of the scaled stiffness D^-1/2 K D^-1/2 (dense, exact count)"
                       + ("" if sym else f"; sign of det K {det_sign:+d}"))
             out.append(_verdict(kind, unstable, neutral, np.min(vals.real), method, True, mode, t, det_sign, True))
+            out[-1].ritz_vectors = (np.real(vecs[:, :KRYLOV_BLOCK]).T * w[b]).reshape(-1, n, 3)
             continue
         real = np.abs(theta.imag) <= np.maximum(res, t)
         unstable = int(np.sum(real & (theta.real + res < -t)))
@@ -186,6 +204,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         if not resolved:
             method += "; not resolved: a Ritz value is within its residual of the neutral tolerance"
         out.append(_verdict(kind, unstable, neutral, theta.real[0], method, False, mode, t, det_sign, resolved))
+        out[-1].ritz_vectors = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)  # a warm start
     return out
 
 
