@@ -109,6 +109,9 @@ def build_parser() -> argparse.ArgumentParser:
                        help="load stages of the relaxation (default 1: full load at once)")
     solve.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's)")
     solve.add_argument("--json", action="store_true", help="print one JSON object")
+    solve.add_argument("--all-states", action="store_true",
+                       help="list the distinct equilibria found by the relaxation, by continuations in psi0 from "
+                            "either end (in flow) and by deflated Newton, each with its stability")
     solve.add_argument("--render", metavar="PNG", default=None, help="also draw the deformed rod off screen to PNG")
     solve.add_argument("--vtk", metavar="FILE", default=None, help="also write the centreline with its fields (.vtu/.vtp)")
     compare = sub.add_parser("compare", help="solve a scene by the discrete rod and by the BVP; print the differences")
@@ -144,13 +147,20 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--chunk-lines", "--chunk-twists", dest="chunk_lines", type=_int_at_least("--chunk-lines", 1),
                        default=5, help="lines (all incidences of one twist, flow, ...) per chunk (default 5)")
     sweep.add_argument("--device", default=None, help="Warp device (default: Warp's)")
+    branch = sub.add_parser("branch", help="follow an equilibrium through a parameter: folds, branch points, "
+                                           "branch switching, two-parameter loci")
+    add_scene_arguments(branch)
+    add_branch_arguments(branch)
     plot = sub.add_parser("plot", help="draw what sweep CSVs hold: the Fig. 5 kind, a heat map, a rose (matplotlib)")
     plot.add_argument("files", nargs="+", metavar="FILE.csv", help="sweep files (one curve per case and per varying axis)")
-    plot.add_argument("--kind", choices=["extreme", "heatmap", "rose"], default="extreme",
+    plot.add_argument("--kind", choices=["extreme", "heatmap", "rose", "branch"], default="extreme",
                       help="extreme: a quantity maximised over --over against --x (Fig. 5); heatmap: over --x and --y; "
-                           "rose: against psi0, a curve per --by (Fig. 3a/b) (default extreme)")
+                           "rose: against psi0, a curve per --by (Fig. 3a/b); branch: a dersim branch CSV, the "
+                           "quantity against the parameter (stable solid, unstable dashed, folds and branch points "
+                           "marked) (default extreme)")
     plot.add_argument("--quantity", default="Mbar", choices=["Mbar", "D", "tip_x", "tip_y", "tip_z", "error_estimate",
-                                                              "iterations"], help="what to draw (default Mbar)")
+                                                              "iterations", "lowest_eigenvalue"],
+                      help="what to draw (default Mbar; lowest_eigenvalue for a branch)")
     plot.add_argument("--x", default=None, help="horizontal axis (default twist_deg)")
     plot.add_argument("--y", default=None, help="vertical axis of a heat map (default psi0_deg)")
     plot.add_argument("--over", default="psi0_deg", help="the axis an extreme is taken over (default psi0_deg)")
@@ -162,6 +172,36 @@ def build_parser() -> argparse.ArgumentParser:
     plot.add_argument("--out", default=None, metavar="PNG|SVG",
                       help="the picture (default: the first file's name with _KIND.png)")
     return parser
+
+
+def add_branch_arguments(p: argparse.ArgumentParser) -> None:
+    """The options of ``dersim branch`` (besides the scene's)."""
+    from dersim.branch.params import PARAMETERS
+
+    p.add_argument("--param", required=True, choices=PARAMETERS, metavar="PARAM",
+                   help="the parameter continued: " + ", ".join(PARAMETERS))
+    p.add_argument("--to", type=_finite("--to"), required=True, help="where the branch should end")
+    p.add_argument("--from", dest="start", type=_finite("--from"), default=None,
+                   help="where it starts (default: the scene's own value)")
+    p.add_argument("--n", type=_int_at_least("--n", 4), default=100, help="edges of the discrete rod (default 100)")
+    p.add_argument("--max-points", type=_int_at_least("--max-points", 2), default=200,
+                   help="points per branch at most (default 200)")
+    p.add_argument("--ds", type=_finite("--ds"), default=0.05, help="first arclength step (default 0.05)")
+    p.add_argument("--ds-max", type=_finite("--ds-max"), default=0.5, help="largest arclength step (default 0.5)")
+    p.add_argument("--tol", type=_finite("--tol"), default=1e-9, help="residual tolerance of every point (default 1e-9)")
+    p.add_argument("--switch", action="store_true", help="follow the branches through each branch point, both ways")
+    p.add_argument("--depth", type=_int_at_least("--depth", 1), default=None,
+                   help="levels of branch switching (an automatic diagram; implies --switch)")
+    p.add_argument("--locus", default=None, choices=PARAMETERS, metavar="PARAM2",
+                   help="continue a fold or branch point of the branch in PARAM and PARAM2 (two parameters)")
+    p.add_argument("--locus-to", type=_finite("--locus-to"), default=None, help="where PARAM2 should end")
+    p.add_argument("--locus-event", default=None, metavar="LABEL",
+                   help="the event to continue (LP1, BP2, ...; default the first)")
+    p.add_argument("--out", default=None, metavar="FILE.csv",
+                   help="the points as CSV, written as they are found (events in FILE.events.json)")
+    p.add_argument("--vtk", default=None, metavar="DIR", help="also the states along the branches as a VTK series")
+    p.add_argument("--json", action="store_true", help="print one JSON object: param, points, events, branches")
+    p.add_argument("--device", default=None, help="Warp device (default cpu)")
 
 
 AXIS_HELP = " (a sweep axis: A:B:STEP, A,B,C or one value; a negative STEP runs down, e.g. -5:-25:-5)"
@@ -271,6 +311,8 @@ def cmd_solve(args) -> int:
     from dersim.solvers import solve, solve_to_accuracy
 
     scene = scene_from_args(args)
+    if args.all_states:
+        return _all_states(args, scene)
     if args.accuracy is not None:
         result = solve_to_accuracy(scene, args.accuracy, method=args.method, device=args.device)
     else:
@@ -289,6 +331,24 @@ def cmd_solve(args) -> int:
         path = write_vtk(result, args.vtk)
         print(f"vtk: {path}", file=sys.stderr if args.json else sys.stdout)
     return 0 if result.converged else 1
+
+
+def _all_states(args, scene) -> int:
+    from dersim.branch.deflation import all_states
+
+    if args.accuracy is not None or args.method != "dr":
+        raise ValueError("--all-states works on the discrete rod at one --n (not with --accuracy or --method)")
+    states = all_states(scene, args.n, tol=min(args.tol, 1e-9), device=args.device)
+    stable = sum(1 for r in states if r.stable)
+    if args.json:
+        print(json.dumps({"scene": scene.to_dict(), "states": [r.to_dict() for r in states], "stable_states": stable,
+                          "versions": versions()}))
+    else:
+        print(f"{len(states)} distinct equilibria, {stable} stable  ({_describe(scene)})")
+        for k, r in enumerate(states):
+            print(f"state {k + 1}: {r.reason}")
+            print("\n".join("  " + line for line in r.summary().splitlines()[1:]))
+    return 0 if states and all(r.converged for r in states) else 1
 
 
 def cmd_compare(args) -> int:
@@ -403,6 +463,93 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def cmd_branch(args) -> int:
+    from dersim.branch import continuation
+    from dersim.branch.output import BranchWriter, write_series
+    from dersim.branch.switching import switch
+
+    scene = scene_from_args(args)
+    if (args.locus is None) != (args.locus_to is None):
+        raise ValueError("--locus and --locus-to go together: the second parameter and where it should end")
+    writer = BranchWriter(args.out, args.param, header={"scene": scene.to_dict()}) if args.out else None
+    hooks = dict(on_point=writer.on_point if writer else None, on_event=writer.on_event if writer else None)
+    opts = dict(n=args.n, ds=args.ds, ds_max=args.ds_max, tol=args.tol, max_points=args.max_points, device=args.device)
+    try:
+        root = continuation(scene, args.param, args.to, start=args.start, **opts, **hooks)
+        branches = [root]
+        depth = args.depth or (1 if args.switch else 0)
+        frontier = [root]
+        for _ in range(depth):
+            nxt = []
+            for b in frontier:
+                for ev in b.events:
+                    if ev.type == "branch_point":
+                        nxt += switch(b, ev, to=args.to, ds=args.ds, max_points=args.max_points, ds_max=args.ds_max,
+                                      tol=args.tol, **hooks)
+            branches += nxt
+            frontier = nxt
+        loc = _branch_locus(args, scene, root) if args.locus else None
+    finally:
+        if writer:
+            writer.close()
+    if args.vtk:
+        print(f"vtk: {write_series(branches, args.vtk)}", file=sys.stderr if args.json else sys.stdout)
+    if args.json:
+        out = {"param": args.param, "points": [p.to_dict() for b in branches for p in b.points],
+               "events": [e.to_dict() for b in branches for e in b.events],
+               "branches": [{k: v for k, v in b.to_dict().items() if k not in ("points", "events")} for b in branches],
+               "versions": versions()}
+        if loc is not None:
+            out["locus"] = loc.to_dict()
+        print(json.dumps(out))
+    else:
+        print("  " + _describe(scene))
+        for b in branches:
+            origin = f" from {b.parent}" if b.parent else ""
+            print(f"branch {b.id}{origin}: {len(b.points)} points, {b.reason}, {b.wall_time_s:.2f} s")
+            for e in b.events:
+                double = " (double)" if e.multiplicity == 2 else ""
+                print(f"  {e.label:5s} {e.type}{double} at {args.param} = {e.value:.10g}, Mbar = {e.Mbar:.6g}, "
+                      f"unstable modes {e.unstable_before} -> {e.unstable_after}")
+        if loc is not None:
+            print(f"locus of the {loc.kind} in ({', '.join(loc.params)}): {len(loc.points)} points, {loc.reason}")
+            for pt in loc.points[:: max(1, len(loc.points) // 10)]:
+                print(f"  {loc.params[0]} = {pt.values[0]:.8g}, {loc.params[1]} = {pt.values[1]:.8g}, Mbar = {pt.Mbar:.6g}")
+        if writer:
+            print(f"csv: {args.out}; events: {writer.events_path}")
+    return 0 if all(b.completed or "max_points" in b.reason for b in branches) else 1
+
+
+def _branch_locus(args, scene, root):
+    """The two-parameter locus of the branch's first event (or ``--locus-event``), written beside ``--out``."""
+    from dersim.branch.locus import locus
+
+    events = [e for e in root.events if args.locus_event in (None, e.label)]
+    if not events:
+        found = ", ".join(e.label for e in root.events) or "none"
+        raise ValueError(f"--locus-event {args.locus_event or '(first)'} is not an event of the branch (found: {found})")
+    writer = None
+    if args.out:
+        import csv
+        from pathlib import Path
+
+        path = Path(args.out).with_suffix(".locus.csv")
+        f = open(path, "w", newline="")
+        cols = ["index", args.param, args.locus, "Mbar", "tip_x", "tip_y", "tip_z", "mu", "newton"]
+        w = csv.DictWriter(f, fieldnames=cols)
+        w.writeheader()
+
+        def writer(pt):
+            w.writerow(pt.row((args.param, args.locus)))
+            f.flush()
+    try:
+        return locus(events[0], scene, args.param, args.locus, args.locus_to, n=args.n, ds=args.ds, ds_max=args.ds_max, tol=args.tol,
+                     max_points=args.max_points, on_point=writer)
+    finally:
+        if writer:
+            f.close()
+
+
 def cmd_plot(args) -> int:
     from pathlib import Path
 
@@ -426,7 +573,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         commands = {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep,
-                    "plot": cmd_plot}
+                    "branch": cmd_branch, "plot": cmd_plot}
         return commands[args.command](args)
     except ValueError as exc:  # bad input
         print(f"dersim: error: {exc}", file=sys.stderr)

@@ -7,7 +7,9 @@ the rows left out in a footnote):
   another, one curve per case and per value of every other axis that varies;
 * ``heatmap``: a quantity over two axes;
 * ``rose`` (the paper's Fig. 3a/b): a quantity against ``psi0`` in polar form, one curve per value
-  of another axis (the twist by default).
+  of another axis (the twist by default);
+* ``branch``: a ``dersim branch`` CSV, a quantity against the continued parameter, one curve per
+  branch, solid where stable and dashed where not, folds (LP) and branch points (BP) marked.
 
 Rows that did not converge are left out and counted. An axis other than those plotted that varies
 must be fixed with ``at`` (``--at cauchy=30``) for a heat map or a rose; the error says which.
@@ -27,7 +29,7 @@ import numpy as np
 
 __all__ = ["read_rows", "plot_sweep", "extreme_curves", "KINDS", "QUANTITIES", "LABELS"]
 
-KINDS = ("extreme", "heatmap", "rose")
+KINDS = ("extreme", "heatmap", "rose", "branch")
 AXIS_COLUMNS = ("twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta")
 QUANTITIES = ("Mbar", "D", "tip_x", "tip_y", "tip_z", "error_estimate", "iterations")
 LABELS = {
@@ -138,6 +140,8 @@ def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: 
                          "pip install matplotlib (or reinstall dersim)") from None
     if kind not in KINDS:
         raise ValueError(f"--kind must be one of {list(KINDS)}, got {kind!r}")
+    if kind == "branch":
+        return plot_branch(paths, out, quantity=quantity, title=title, plt=plt)
     if quantity not in QUANTITIES:
         raise ValueError(f"--quantity must be one of {list(QUANTITIES)}, got {quantity!r}")
     out = Path(out)
@@ -286,3 +290,85 @@ def _rose(plt, rows, *, quantity, by, **_):
     fixed = _fixed_text(rows, ("psi0_deg", by))
     ax.set_title(f"{LABELS[quantity]} against psi0 [deg]" + (f"\n({fixed})" if fixed else ""), fontsize=9, pad=18)
     return fig
+
+
+BRANCH_QUANTITIES = ("Mbar", "D", "tip_x", "tip_y", "tip_z", "lowest_eigenvalue")
+BRANCH_LABELS = {**LABELS, "lowest_eigenvalue": "lowest eigenvalue of D^-1/2 K D^-1/2 [-]",
+                 "tip_force_x": "tip force P_X L^2 / (EI)_y [-]", "tip_force_y": "tip force P_Y L^2 / (EI)_y [-]",
+                 "tip_force_z": "tip force P_Z L^2 / (EI)_y [-]", "moment_x": "tip moment M_X L / (EI)_y [-]",
+                 "moment_y": "tip moment M_Y L / (EI)_y [-]", "moment_z": "tip moment M_Z L / (EI)_y [-]"}
+
+
+def read_branch(paths):
+    """The rows of ``dersim branch`` CSVs and the parameter they were continued in."""
+    rows, params = [], set()
+    for path in paths:
+        try:
+            with open(path, newline="") as fh:
+                reader = csv.DictReader(fh)
+                header = reader.fieldnames or []
+                got = list(reader)
+        except OSError as exc:
+            raise ValueError(f"branch file {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+        if header[:3] != ["branch", "index", "label"] or len(header) < 5:
+            raise ValueError(f"{str(path)!r} is not a dersim branch file (its columns start {header[:3]})")
+        params.add(header[3])
+        rows += [dict(r, _file=str(path)) for r in got]
+    if len(params) != 1:
+        raise ValueError(f"the branch files were continued in different parameters: {sorted(params)}")
+    if not rows:
+        raise ValueError("the branch files hold no points")
+    return rows, params.pop()
+
+
+def plot_branch(paths, out, *, quantity: str = "Mbar", title: str | None = None, plt=None) -> Path:
+    """A bifurcation diagram: ``quantity`` against the parameter of ``dersim branch`` CSVs."""
+    if quantity not in BRANCH_QUANTITIES:
+        raise ValueError(f"--quantity must be one of {list(BRANCH_QUANTITIES)} for a branch, got {quantity!r}")
+    out = Path(out)
+    if out.suffix.lower() not in (".png", ".svg"):
+        raise ValueError(f"the picture must be .png or .svg, got {str(out)!r}")
+    rows, param = read_branch(paths)
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    curves = defaultdict(list)
+    for r in rows:
+        curves[(r["_file"], r["branch"])].append(r)
+    colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for k, (key, pts) in enumerate(curves.items()):
+        pts.sort(key=lambda r: int(r["index"]))
+        x = np.array([_value(r, param) for r in pts])
+        y = np.array([_value(r, quantity) for r in pts])
+        stable = [r["stable"] for r in pts]
+        color = colors[k % len(colors)]
+        start = 0
+        for i in range(1, len(pts) + 1):
+            if i == len(pts) or stable[i] != stable[start]:
+                seg = slice(start, min(i + 1, len(pts)))
+                style = {"1": "-", "0": "--"}.get(stable[start], ":")
+                ax.plot(x[seg], y[seg], style, color=color, lw=1.6,
+                        label=f"branch {key[1]}" if start == 0 else None)
+                start = i
+        for r, xi, yi in zip(pts, x, y):
+            if r["label"].startswith(("LP", "BP")):
+                marker = "^" if r["label"].startswith("LP") else "s"
+                ax.plot([xi], [yi], marker, color="k", ms=6)
+                ax.annotate(r["label"], (xi, yi), textcoords="offset points", xytext=(4, 4), fontsize=8)
+    ax.set_xlabel(BRANCH_LABELS.get(param, param))
+    ax.set_ylabel(BRANCH_LABELS.get(quantity, quantity))
+    from matplotlib.lines import Line2D
+
+    handles, labels = ax.get_legend_handles_labels()
+    handles += [Line2D([], [], ls="-", color="0.3"), Line2D([], [], ls="--", color="0.3"),
+                Line2D([], [], ls="", marker="^", color="k"), Line2D([], [], ls="", marker="s", color="k")]
+    labels += ["stable", "unstable", "fold (LP)", "branch point (BP)"]
+    ax.legend(handles, labels, fontsize=8, loc="best")
+    ax.grid(alpha=0.3)
+    if title:
+        ax.set_title(title, fontsize=11)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    os.replace(tmp, out)
+    return out
