@@ -225,11 +225,15 @@ class Continuer:
         return x, MAX_NEWTON, False, res
 
     # --- what is recorded at a point --------------------------------------------------------
-    def stability(self, x, *, exact: bool = False):
-        """The verdict at ``x``; the Krylov iteration starts from the last point's low modes."""
+    def stability(self, x, *, expect: int | None = None):
+        """The verdict at ``x``, by a Krylov count started from the last point's low modes; where the
+        count differs from ``expect`` (the last point's) it is checked again exactly (the stiffness
+        assembled, or every Krylov step on a rod too large for that)."""
         q, _ = self.problem.from_scaled(x)
         op = self.problem.operator(x)
-        v = assess(self.problem.model, q[None], operator=op, start=self._modes, exact_counts=exact)[0]
+        v = assess(self.problem.model, q[None], operator=op, start=self._modes, exact_counts=False)[0]
+        if expect is not None and v.unstable_modes != expect:
+            v = assess(self.problem.model, q[None], operator=op, exact_counts=True, thorough=True)[0]
         self._modes = getattr(v, "ritz_vectors", None)
         return v
 
@@ -300,7 +304,7 @@ class Continuer:
         count = abs(after - before)
 
         def side(x):
-            st = self.stability(x)
+            st = self.stability(x, expect=before)
             return (st.unstable_modes == before, st)
 
         lo, hi, _ = self._bisect(xa, ta, span, side, lambda lo, hi: 0.0)
@@ -489,7 +493,7 @@ def continuation(scene: Scene, param: str, to: float, *, start: float | None = N
         except ValueError as exc:
             reason = f"stopped at {param} = {p_old:.8g}: the next point is outside what the rod resolves ({exc})"
             break
-        verdict = it.stability(x_new) if detect else _no_verdict()
+        verdict = it.stability(x_new, expect=prev_count) if detect else _no_verdict()
         if detect and not skip_detection:
             fold = t[-1] * t_new[-1] < 0.0
             count = verdict.unstable_modes

@@ -74,14 +74,15 @@ def _gmres(apply, b, *, precond=None, tol=1e-8, maxiter=100) -> GmresResult:
             break
         w = apply(V[idx, j] / P[idx], idx)
         h = np.zeros((idx.size, j + 2))
+        used = V[idx, :j + 1]
         for _ in range(2):  # classical Gram-Schmidt, twice: orthogonal to round-off
-            coef = np.einsum("cim,cm->ci", V[idx, :j + 1], w)
-            w = w - np.einsum("ci,cim->cm", coef, V[idx, :j + 1])
+            coef = (used @ w[:, :, None])[:, :, 0]
+            w = w - (coef[:, None, :] @ used)[:, 0, :]
             h[:, :j + 1] += coef
         norm = np.linalg.norm(w, axis=1)
         h[:, j + 1] = norm
         V[idx, j + 1] = w / np.where(norm > 0, norm, 1.0)[:, None]
-        r = np.einsum("cij,cj->ci", Qt[idx, :j + 2, :j + 2], h)
+        r = (Qt[idx, :j + 2, :j + 2] @ h[:, :, None])[:, :, 0]
         rho = np.hypot(r[:, j], r[:, j + 1])
         safe = np.where(rho > 0, rho, 1.0)
         cs, sn = np.where(rho > 0, r[:, j] / safe, 1.0), np.where(rho > 0, r[:, j + 1] / safe, 0.0)
@@ -116,6 +117,18 @@ class Spectrum:
     residuals: np.ndarray
     steps: int
     products: int
+    basis: np.ndarray = None  # (C, m, block * steps): the orthonormal Krylov basis
+    projected: np.ndarray = None  # (C, block * steps, block * steps): the operator in that basis
+
+    def solve(self, rhs_coefficients):
+        """The Galerkin solution ``V H^-1 c`` of ``A x = V c`` in the Krylov space (``c (C, d)``),
+        ``inf`` where the projected matrix is singular."""
+        d = self.projected.shape[1]
+        try:
+            y = np.linalg.solve(self.projected, rhs_coefficients[:, :d, None])[:, :, 0]
+        except np.linalg.LinAlgError:
+            return np.full((self.basis.shape[0], self.basis.shape[1]), np.inf)
+        return (self.basis[:, :, :d] @ y[:, :, None])[:, :, 0]
 
 
 def low_spectrum(apply, C: int, m: int, **options) -> Spectrum:
@@ -137,8 +150,8 @@ def low_spectrum(apply, C: int, m: int, **options) -> Spectrum:
     start : ndarray, shape (C, m) or (C, k, m), optional
         Vectors to start each block with (e.g. the previous state's lowest modes, ``k <= block``).
     tol, rtol : float
-        Stop early when the Ritz values that matter (those below ``watch``, among the ``count``
-        lowest) of every system have residuals below ``max(tol, rtol |theta|)``; the projected
+        Stop early when the Ritz values that matter (the lowest, and those below ``watch`` among the
+        ``count`` lowest) of every system have residuals below ``max(tol, rtol |theta|)``; the projected
         eigenproblem is solved every other step from the fourth (each solve costs more than a
         product on a short rod).
     watch : float
@@ -170,39 +183,48 @@ def _low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: in
         W = apply(V, np.repeat(np.arange(C), b)).reshape(C, b, m).swapaxes(1, 2)
         products += C * b
         used = basis[:, :, :(j + 1) * b]
-        for _ in range(2):
-            coef = np.einsum("cmi,cmk->cik", used, W)
-            W = W - np.einsum("cmi,cik->cmk", used, coef)
+        usedT = np.swapaxes(used, 1, 2)
+        for _ in range(2):  # block classical Gram-Schmidt, twice (batched matrix products: BLAS)
+            coef = usedT @ W
+            W = W - used @ coef
             H[:, :(j + 1) * b, cols] += coef
         Qn, Rn = np.linalg.qr(W)
         basis[:, :, (j + 1) * b:(j + 2) * b] = Qn
         H[:, (j + 1) * b:(j + 2) * b, cols] = Rn
         if j + 1 >= 4 and (j + 1) % 2 == 0 and (j + 1) * b >= count and j + 1 < kmax:
             vals, vecs, res = _ritz(H, basis, j + 1, b, sym, count)
-            matter = vals.real < watch
+            matter = vals.real - res < watch  # anything its residual leaves below ``watch``
+            matter[:, 0] = True  # the lowest always, the rest where they lie below ``watch``
             if np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals)))):
-                return Spectrum(vals, vecs, res, j + 1, products)
+                return _spectrum(H, basis, j + 1, b, vals, vecs, res, products)
     vals, vecs, res = _ritz(H, basis, kmax, b, sym, count)
-    return Spectrum(vals, vecs, res, kmax, products)
+    return _spectrum(H, basis, kmax, b, vals, vecs, res, products)
+
+
+def _spectrum(H, basis, k, b, vals, vecs, res, products):
+    d = k * b
+    return Spectrum(vals, vecs, res, k, products, basis=basis[:, :, :d], projected=H[:, :d, :d])
 
 
 def _ritz(H, basis, k, b, sym, count):
+    """Ritz values, vectors and residuals of the first ``k`` blocks, every system at once."""
     C = H.shape[0]
     d = k * b
-    vals = np.zeros((C, count), dtype=complex)
-    res = np.zeros((C, count))
-    vecs = np.zeros((C, count, basis.shape[1]))
-    for c in range(C):
-        Hk = H[c, :d, :d]
-        if sym[c]:
-            theta, Y = np.linalg.eigh(0.5 * (Hk + Hk.T))
-            theta = theta.astype(complex)
+    Hk = H[:, :d, :d]
+    theta = np.zeros((C, d), dtype=complex)
+    Y = np.zeros((C, d, d), dtype=complex)
+    for group in (np.nonzero(sym)[0], np.nonzero(~sym)[0]):  # one stacked LAPACK call per kind
+        if not group.size:
+            continue
+        if sym[group[0]]:
+            w, v = np.linalg.eigh(0.5 * (Hk[group] + np.swapaxes(Hk[group], 1, 2)))
         else:
-            theta, Y = np.linalg.eig(Hk)
-        order = np.argsort(theta.real, kind="stable")[:count]
-        theta, Y = theta[order], Y[:, order]
-        tail = H[c, d:d + b, d - b:d] @ Y[d - b:d]  # the residual lives in the next block
-        vals[c] = theta
-        res[c] = np.linalg.norm(tail, axis=0)
-        vecs[c] = np.real(basis[c, :, :d] @ Y).T
-    return vals, vecs, res
+            w, v = np.linalg.eig(Hk[group])
+        theta[group], Y[group] = w, v
+    order = np.argsort(theta.real, axis=1, kind="stable")[:, :count]
+    theta = np.take_along_axis(theta, order, axis=1)
+    Y = np.take_along_axis(Y, order[:, None, :], axis=2)
+    tail = H[:, d:d + b, d - b:d] @ Y[:, d - b:d]  # the residual lives in the next block
+    res = np.linalg.norm(tail, axis=1)
+    vecs = np.swapaxes(np.real(basis[:, :, :d] @ Y), 1, 2)
+    return theta, vecs, res

@@ -63,11 +63,18 @@ DENSE_DOF = 1200  # A is assembled (3N unknowns) up to this size, N <= 400, wher
 KRYLOV_BLOCK = 2
 KRYLOV_STEPS = 15  # block steps: a space of 30 vectors
 COUNT = 6  # Ritz values kept per rod
-# The Krylov iteration stops once every Ritz value below WATCH (the ones a verdict depends on) is
-# known to RITZ_RTOL of itself: its sign is then certain, and the value to three digits.
-WATCH = 1.0
+# The Krylov iteration stops once the lowest Ritz value, and every one below WATCH (those a count
+# could depend on), is known to RITZ_RTOL of itself: its sign is then certain, its value good to
+# three digits.
+WATCH = 0.1
 RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
+# The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
+# scaled): the ratio measured on the ten scenes of docs/solvers.md at tol 1e-6 and 1e-9 is at most
+# 0.54 (docs/stability.md). Where every Ritz value is farther than CLEAR times that from zero the
+# bound stands for the measurement; otherwise e_state is measured.
+STATE_BOUND = 10.0
+CLEAR = 100.0
 ROUND_FACTOR = 100.0
 EPS = np.finfo(float).eps
 CORRECTION_TOL = 1e-6  # GMRES tolerance of the Newton correction that measures the state's error
@@ -112,6 +119,14 @@ def _spare(model, rods, q) -> Stiffness:
     return spares[key].update(q)
 
 
+def _state_bound(spec, g) -> np.ndarray:
+    """``STATE_BOUND |dy|``, ``dy`` the Newton correction ``A^-1 g`` in the Krylov space (``g`` is its
+    first vector): a bound of the state's error's effect on the eigenvalues (module docstring)."""
+    coef = np.swapaxes(spec.basis, 1, 2) @ g[:, :, None]
+    dy = spec.solve(coef[:, :, 0])
+    return STATE_BOUND * np.linalg.norm(dy, axis=1)
+
+
 def _dense_verdict(A, symmetric: bool, tau: float):
     """Every eigenvalue of the scaled ``A``: ``(unstable, neutral, vals, vecs, det_sign)``, exact."""
     if symmetric:
@@ -137,14 +152,16 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
 
 
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
-           operator: Stiffness | None = None, start=None, exact_counts: bool = True) -> list[Stability]:
+           operator: Stiffness | None = None, start=None, exact_counts: bool = True,
+           thorough: bool = False) -> list[Stability]:
     """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
     one row of ``q`` per rod.
 
     ``dense=True`` assembles every stiffness (exact counts); ``False`` keeps the Krylov verdict;
     ``None`` picks as the module docstring says; with ``exact_counts=False`` a symmetric stiffness
     is assembled only where a Ritz value's sign is undecided (a continuation counts by Krylov and
-    assembles near its events). ``operator``: the stiffness already linearised at
+    assembles near its events); ``thorough`` takes every Krylov step (no early stop) where the
+    stiffness is not assembled. ``operator``: the stiffness already linearised at
     ``q`` (of those rods), to reuse; ``start (B, k, N, 3)``: modes to start the Krylov iteration
     from (the low modes of a neighbouring state: a continuation's previous point).
     """
@@ -154,12 +171,22 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     m = 3 * n
     op = operator if operator is not None else Stiffness(model, q, rods)
     w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
+    # The start block: the scaled residual g (so that the Krylov space holds the Newton correction)
+    # and a neighbour's lowest mode where one is given.
+    g = op.G.reshape(B, m) * w
+    gnorm = np.linalg.norm(g, axis=1)
+    block = np.random.default_rng(12345).standard_normal((B, KRYLOV_BLOCK, m))
     if start is not None:
-        start = np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :]
+        block[:, 1:] = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, :KRYLOV_BLOCK - 1]
+    block[gnorm > 0, 0] = g[gnorm > 0]
     spec = low_spectrum(lambda V, idx: op.matvec(V * w[idx], idx) * w[idx], B, m, symmetric=op.symmetric,
-                        block=KRYLOV_BLOCK, steps=KRYLOV_STEPS, count=COUNT, start=start, rtol=RITZ_RTOL,
-                        watch=WATCH)
-    e_state = _state_error(model, op, rods, w, spec.vectors)
+                        block=KRYLOV_BLOCK, steps=KRYLOV_STEPS, count=COUNT, start=block,
+                        rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH)
+    e_state = _state_bound(spec, g)
+    clear = np.all(np.abs(spec.values.real) - spec.residuals > CLEAR * e_state[:, None], axis=1)
+    if not np.all(clear):
+        far = ~clear
+        e_state[far] = _state_error(model, op, rods, w, spec.vectors)[far]
     size = np.maximum(1.0, np.max(np.abs(spec.values), axis=1))
     tau = STATE_FACTOR * e_state + ROUND_FACTOR * EPS * (n + 1) * size
     small = m <= DENSE_DOF
