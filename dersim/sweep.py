@@ -174,7 +174,7 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
         scenes = [scene_for(options, p) for _, p in batch]
         # The neighbour in incidence: its strains are the same rod turned about e_Z onto the new clamp.
-        initial = [previous[key].state if key in previous else None for key, p in batch]
+        initial = [previous[key] if key in previous else None for key, p in batch]
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device)
         for (key, p), r in zip(batch, results):
             if r.converged:

@@ -382,6 +382,7 @@ class Outcome:
     relax_steps: int = 0
     newton_steps: int = 0
     krylov_steps: int = 0  # operator products of Newton-Krylov's linear solves
+    velocity: np.ndarray | None = None  # the relaxation's last pseudo-velocity: mostly its slowest mode
 
 
 STATUS = {CONVERGED: Status.CONVERGED, FLOOR: Status.FLOOR, MAX_ITER: Status.MAX_ITER, DIVERGED: Status.DIVERGED}
@@ -448,6 +449,8 @@ def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, rods=
         if np.all(status != RUNNING):
             break
     q, iters, res, floor = st.q.numpy().reshape(B, n, 3), st.iters.numpy(), st.residual.numpy(), st.floor.numpy()
-    return [Outcome(q[b], STATUS[int(status[b])], int(iters[b]), float(res[b]), float(floor[b]),
-                    _reason(int(status[b]), float(res[b]), float(floor[b]), options), relax_steps=int(iters[b]))
+    v = st.v.numpy().reshape(B, n, 3)
+    return [Outcome(q[b].copy(), STATUS[int(status[b])], int(iters[b]), float(res[b]), float(floor[b]),
+                    _reason(int(status[b]), float(res[b]), float(floor[b]), options), relax_steps=int(iters[b]),
+                    velocity=v[b].copy())
             for b in range(B)]

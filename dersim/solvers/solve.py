@@ -85,6 +85,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         return _solve_bvp(scenes, tol, initial, progress)
     check_size(method, n, len(scenes), check_stability=check_stability)
     starts = [_start_state(init, n) for init in initial]
+    hints = [_warm_mode(init, n) for init in initial]
     # A batch shares one tabulated drag law: scenes with different custom laws are solved apart.
     groups: dict = {}
     for k, sc in enumerate(scenes):
@@ -93,11 +94,19 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     out: list[Result | None] = [None] * len(scenes)
     for idx in groups.values():
         got = _solve_rods([scenes[k] for k in idx], n, method=method, tol=tol, max_iter=max_iter,
-                          continuation=continuation, starts=[starts[k] for k in idx], device=device,
+                          continuation=continuation, starts=[starts[k] for k in idx], hints=[hints[k] for k in idx],
+                          device=device,
                           check_stability=check_stability, progress=progress, relax_options=relax_options)
         for k, r in zip(idx, got):
             out[k] = r
     return out
+
+
+def _warm_mode(initial, n):
+    """The lowest mode of a warm start's own stability check, where it has one at this ``n``."""
+    st = getattr(initial, "stability", None)
+    modes = getattr(st, "ritz_vectors", None)
+    return modes[0] if modes is not None and modes.shape[1] == n else None
 
 
 def _relax_options(relax_options, tol, max_iter, continuation):
@@ -108,8 +117,8 @@ def _relax_options(relax_options, tol, max_iter, continuation):
     return replace(opts, **changes)
 
 
-def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, device, check_stability, progress,
-                relax_options):
+def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints, device, check_stability,
+                progress, relax_options):
     B = len(scenes)
     opts = _relax_options(relax_options, tol, max_iter, continuation)
     t0 = time.perf_counter()
@@ -124,7 +133,8 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, devic
     results = measure(model, np.stack([o.q for o in outcomes]), method=method, status=[o.status for o in outcomes],
                       reason=[o.reason for o in outcomes], iterations=[o.iterations for o in outcomes],
                       residual=[o.residual for o in outcomes], floor=[o.floor for o in outcomes], tol=tol)
-    for r, o in zip(results, outcomes):
+    for r, o, hint in zip(results, outcomes, hints):
+        r.mode_hint = hint if hint is not None else o.velocity
         r.add_stage("model", t_model / B)
         if o.relax_steps:
             r.add_stage("relaxation", t_solve / B * (1.0 if not o.newton_steps else 0.5), o.relax_steps)
@@ -161,6 +171,16 @@ def _relax_from(model, scenes, starts, opts, progress):
     return first
 
 
+def _mode_hints(results, n):
+    """A start for each result's Krylov iteration: the low mode of the state it was warm-started
+    from (a sweep's neighbour), else the relaxation's last velocity (mostly its slowest mode)."""
+    hints = []
+    for r in results:
+        h = getattr(r, "mode_hint", None)
+        hints.append(np.random.default_rng(1).standard_normal((n, 3)) if h is None or not np.any(h) else h)
+    return np.stack(hints)[:, None]
+
+
 def _stabilise(model, results, opts):
     """A verdict for every converged result; unstable ones are left along their unstable mode."""
     todo = np.array([b for b, r in enumerate(results) if r.converged], dtype=int)
@@ -168,7 +188,8 @@ def _stabilise(model, results, opts):
         if not len(todo):
             break
         t0 = time.perf_counter()
-        verdicts = stability.assess(model, np.stack([results[b].state.q for b in todo]), rods=todo)
+        verdicts = stability.assess(model, np.stack([results[b].state.q for b in todo]), rods=todo,
+                                    start=_mode_hints([results[b] for b in todo], model.n))
         dt = (time.perf_counter() - t0) / len(todo)
         unstable = []
         for b, v in zip(todo, verdicts):

@@ -51,7 +51,8 @@ import numpy as np
 from dersim.results import Stability
 from dersim.rod.model import RodModel
 from dersim.solvers.dense import one_thread
-from dersim.solvers.krylov import gmres, low_spectrum
+from dersim.solvers.krylov import gmres
+from dersim.solvers.lanczos import low_spectrum_kernel
 from dersim.solvers.stiffness import Stiffness
 
 __all__ = ["assess", "kick", "DENSE_DOF", "KRYLOV_STEPS", "KRYLOV_BLOCK", "STATE_FACTOR", "ROUND_FACTOR",
@@ -67,6 +68,7 @@ COUNT = 6  # Ritz values kept per rod
 # could depend on), is known to RITZ_RTOL of itself: its sign is then certain, its value good to
 # three digits.
 WATCH = 0.1
+FIRST_CHECK = 6  # block steps before the first check (most states of the paper's scenes are done there)
 RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
@@ -109,7 +111,13 @@ def _state_error(model, op: Stiffness, rods, w, vectors) -> np.ndarray:
 
 def _spare(model, rods, q) -> Stiffness:
     """A second operator kept with ``model`` for these rods, linearised again at ``q``."""
-    spares = model.__dict__.setdefault("_spare_operators", {})
+    return _kept(model, rods, q, "_spare_operators")
+
+
+def _kept(model, rods, q, slot) -> Stiffness:
+    """An operator kept with ``model`` (in ``slot``) for these rods, linearised again at ``q``: its
+    buffers and recorded launches are reused from one check to the next."""
+    spares = model.__dict__.setdefault(slot, {})
     key = tuple(int(r) for r in rods)
     if key not in spares:
         if len(spares) > 8:
@@ -169,7 +177,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     B, n = len(rods), model.n
     m = 3 * n
-    op = operator if operator is not None else Stiffness(model, q, rods)
+    op = operator if operator is not None else _kept(model, rods, q, "_stability_operators")
     w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
     # The start block: the scaled residual g (so that the Krylov space holds the Newton correction)
     # and a neighbour's lowest mode where one is given.
@@ -179,9 +187,10 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     if start is not None:
         block[:, 1:] = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, :KRYLOV_BLOCK - 1]
     block[gnorm > 0, 0] = g[gnorm > 0]
-    spec = low_spectrum(lambda V, idx: op.matvec(V * w[idx], idx) * w[idx], B, m, symmetric=op.symmetric,
-                        block=KRYLOV_BLOCK, steps=KRYLOV_STEPS, count=COUNT, start=block,
-                        rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH)
+    with one_thread():
+        spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
+                                   rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
+                                   first=FIRST_CHECK)
     e_state = _state_bound(spec, g)
     clear = np.all(np.abs(spec.values.real) - spec.residuals > CLEAR * e_state[:, None], axis=1)
     if not np.all(clear):
