@@ -34,7 +34,7 @@ import numpy as np
 from dersim.cases import Case
 from dersim.loads import LoadAero, LoadBody
 from dersim.options import AXES, SceneOptions
-from dersim.rod.model import check_resolution, min_edges
+from dersim.rod.model import RodModel, check_resolution, min_edges
 from dersim.scene import Scene
 from threadpoolctl import threadpool_limits
 
@@ -170,12 +170,16 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
     depth = max(len(v) for v in lines.values())
     rows = {}
     previous = {}
+    models = {}  # one model per batch size, moved from incidence to incidence (only the clamp moves)
     for k in range(depth):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
         scenes = [scene_for(options, p) for _, p in batch]
         # The neighbour in incidence: its strains are the same rod turned about e_Z onto the new clamp.
         initial = [previous[key] if key in previous else None for key, p in batch]
-        results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device)
+        if method != "bvp" and len(scenes) not in models:
+            models[len(scenes)] = RodModel.build(scenes, n, device=device)
+        results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device,
+                              model=models.get(len(scenes)))
         for (key, p), r in zip(batch, results):
             if r.converged:
                 previous[key] = r  # warm-start the next incidence from a converged neighbour only

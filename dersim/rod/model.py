@@ -328,29 +328,42 @@ class RodModel:
         return cls(scenes, n, dev, arrays, stiffness, rest, edge_factor, bound, symmetric)
 
     def set_scene(self, b: int, scene: Scene) -> None:
-        """Make rod ``b`` the rod of ``scene``, in place: the device arrays keep their memory, so
-        launches recorded on this model stay valid. For a model of one's own (``build``), never a
-        shared one (``cached``): a continuation changes its parameter this way."""
-        if not isinstance(scene, Scene):
-            raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
-        aero = scene.load(LoadAero)
-        old = self.scenes[b].load(LoadAero)
-        if (aero is not None and aero.law.is_table) or (old is not None and old.law.is_table):
-            if aero is None or old is None or aero.law != old.law:
-                raise ValueError("set_scene keeps the model's tabulated drag law; build a new model for another")
+        """Make rod ``b`` the rod of ``scene``, in place (``set_scenes``)."""
+        scenes = list(self.scenes)
+        scenes[b] = scene
+        self.set_scenes(scenes)
+
+    def set_scenes(self, scenes) -> None:
+        """Make the model's rods those of ``scenes`` (as many as it has), in place: the device arrays
+        keep their memory, so launches recorded on this model stay valid. For a model of one's own
+        (``build``), never a shared one (``cached``): a continuation moves its parameter this way, a
+        sweep its incidence. A rod whose ``RodParams`` did not change keeps its arrays."""
+        scenes = list(scenes)
+        if len(scenes) != self.count:
+            raise ValueError(f"set_scenes needs {self.count} scenes, got {len(scenes)}")
         n = self.n
         a = self.arrays
-        if scene.rod != self.scenes[b].rod:  # a load or the clamp alone keeps the rod's arrays
-            check_resolution(scene, n)
-            self.stiffness[b] = vertex_stiffness(scene.rod, n)
-            self.rest[b] = rest_strains(scene.rod, n)
-            self.edge_factor[b] = edge_factors(scene.rod, n)
+        rods_changed = False
+        for b, scene in enumerate(scenes):
+            if not isinstance(scene, Scene):
+                raise ValueError(f"scenes must be Scene objects, got {type(scene).__name__}")
+            aero, old = scene.load(LoadAero), self.scenes[b].load(LoadAero)
+            if (aero is not None and aero.law.is_table) or (old is not None and old.law.is_table):
+                if aero is None or old is None or aero.law != old.law:
+                    raise ValueError("set_scenes keeps the model's tabulated drag law; build a new model for another")
+            if scene.rod != self.scenes[b].rod:
+                check_resolution(scene, n)
+                self.stiffness[b] = vertex_stiffness(scene.rod, n)
+                self.rest[b] = rest_strains(scene.rod, n)
+                self.edge_factor[b] = edge_factors(scene.rod, n)
+                rods_changed = True
+            self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
+            self.scenes[b] = scene
+            self.symmetric[b] = _conservative(scene)
+        if rods_changed:
             a.stiffness.assign(self.stiffness.reshape(-1, 3))
             a.rest.assign(self.rest.reshape(-1, 3))
             a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
-        self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
-        self.scenes[b] = scene
-        self.symmetric[b] = _conservative(scene)
         a.load_bound.assign(self.load_bound.reshape(-1))
         a.loads.assign(wp.array([_loads_struct(sc) for sc in self.scenes], dtype=RodLoads, device=self.device))
 

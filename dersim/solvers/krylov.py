@@ -207,7 +207,8 @@ def _spectrum(H, basis, k, b, vals, vecs, res, products):
 
 
 def _ritz(H, basis, k, b, sym, count):
-    """Ritz values, vectors and residuals of the first ``k`` blocks, every system at once."""
+    """Ritz values, vectors and residuals of the first ``k`` blocks, every system at once
+    (``basis=None``: values and residuals only)."""
     C = H.shape[0]
     d = k * b
     Hk = H[:, :d, :d]
@@ -226,5 +227,7 @@ def _ritz(H, basis, k, b, sym, count):
     Y = np.take_along_axis(Y, order[:, None, :], axis=2)
     tail = H[:, d:d + b, d - b:d] @ Y[:, d - b:d]  # the residual lives in the next block
     res = np.linalg.norm(tail, axis=1)
+    if basis is None:
+        return theta, None, res
     vecs = np.swapaxes(np.real(basis[:, :, :d] @ Y), 1, 2)
     return theta, vecs, res

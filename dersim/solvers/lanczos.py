@@ -40,20 +40,17 @@ def _block_steps_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), w: RodWork, 
                         scale: wp.array(dtype=wp.vec3d), basis: wp.array(dtype=wp.vec3d),
                         H: wp.array(dtype=wp.float64), vin: wp.array(dtype=wp.vec3d),
                         vout: wp.array(dtype=wp.vec3d), turn: wp.array(dtype=wp.vec3d),
-                        theta0: wp.array(dtype=wp.vec3d), active: wp.array(dtype=int),
-                        j0: int, j1: int, kb: int):
-    """Block steps ``j0 .. j1 - 1`` for state ``c``: basis vectors ``l`` at ``(c kb + l) N``, ``H``
-    row-major ``(kb, kb - 2)`` per state."""
+                        theta0: wp.array(dtype=wp.vec3d), j0: int, j1: int, kb: int, bs: int):
+    """Block steps ``j0 .. j1 - 1`` (blocks of ``bs`` = 1 or 2 vectors) for state ``c``: basis vector
+    ``l`` at ``(c kb + l) N``, ``H`` row-major ``(kb, kb - bs)`` per state."""
     c = wp.tid()
-    if active[c] == 0:
-        return
     n = ar.n
     rod = rod_of[c]
-    cols = kb - 2
+    cols = kb - bs
     for j in range(j0, j1):
-        for i in range(2):
-            src = (c * kb + j * 2 + i) * n
-            k = c * 2 + i
+        for i in range(bs):
+            src = (c * kb + j * bs + i) * n
+            k = c * bs + i
             for v in range(n):
                 s = scale[c * n + v]
                 x = basis[src + v]
@@ -63,60 +60,63 @@ def _block_steps_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), w: RodWork, 
                 s = scale[c * n + v]
                 y = vout[k * n + v]
                 vout[k * n + v] = wp.vec3d(y[0] * s[0], y[1] * s[1], y[2] * s[2])
-            col = j * 2 + i
-            used = (j + 1) * 2
+            col = j * bs + i
+            used = (j + 1) * bs
             for sweep in range(2):  # classical Gram-Schmidt, twice
                 for l in range(used):
                     coef = _dot(basis, (c * kb + l) * n, vout, k * n, n)
                     H[(c * kb + l) * cols + col] = H[(c * kb + l) * cols + col] + coef
                     for v in range(n):
                         vout[k * n + v] = vout[k * n + v] - basis[(c * kb + l) * n + v] * coef
-        # QR of the new block (two vectors, Gram-Schmidt twice for the second)
-        a = c * 2 * n
-        b = (c * 2 + 1) * n
+        # QR of the new block (Gram-Schmidt twice for the second vector)
+        a = c * bs * n
         r11 = wp.sqrt(_dot(vout, a, vout, a, n))
         inv1 = wp.float64(0.0)
         if r11 > wp.float64(0.0):
             inv1 = wp.float64(1.0) / r11
-        r12 = wp.float64(0.0)
-        for sweep in range(2):
-            p = _dot(vout, a, vout, b, n) * inv1
-            r12 = r12 + p
-            for v in range(n):
-                vout[b + v] = vout[b + v] - vout[a + v] * (p * inv1)
-        r22 = wp.sqrt(_dot(vout, b, vout, b, n))
-        inv2 = wp.float64(0.0)
-        if r22 > wp.float64(0.0):
-            inv2 = wp.float64(1.0) / r22
-        dst = (c * kb + (j + 1) * 2) * n
+        dst = (c * kb + (j + 1) * bs) * n
+        row = (c * kb + (j + 1) * bs) * cols
         for v in range(n):
             basis[dst + v] = vout[a + v] * inv1
-            basis[dst + n + v] = vout[b + v] * inv2
-        row = (c * kb + (j + 1) * 2) * cols
-        H[row + j * 2] = r11
-        H[row + j * 2 + 1] = r12
-        H[row + cols + j * 2] = wp.float64(0.0)
-        H[row + cols + j * 2 + 1] = r22
+        H[row + j * bs] = r11
+        if bs == 2:
+            b = a + n
+            r12 = wp.float64(0.0)
+            for sweep in range(2):
+                p = _dot(basis, dst, vout, b, n)
+                r12 = r12 + p
+                for v in range(n):
+                    vout[b + v] = vout[b + v] - basis[dst + v] * p
+            r22 = wp.sqrt(_dot(vout, b, vout, b, n))
+            inv2 = wp.float64(0.0)
+            if r22 > wp.float64(0.0):
+                inv2 = wp.float64(1.0) / r22
+            for v in range(n):
+                basis[dst + n + v] = vout[b + v] * inv2
+            H[row + j * 2 + 1] = r12
+            H[row + cols + j * 2] = wp.float64(0.0)
+            H[row + cols + j * 2 + 1] = r22
 
 
 class BlockKrylov:
     """The block iteration of ``C`` states of a ``Stiffness`` operator, ``steps`` blocks at most."""
 
-    def __init__(self, op, scale: np.ndarray, steps: int):
+    def __init__(self, op, scale: np.ndarray, steps: int, block: int = BLOCK):
         self.op = op
         C, n = op.count, op.n
-        self.C, self.n, self.steps = C, n, int(steps)
-        self.kb = BLOCK * (self.steps + 1)
+        self.C, self.n, self.steps, self.block = C, n, int(steps), int(block)
+        if self.block not in (1, 2):
+            raise ValueError(f"block must be 1 or 2, got {block}")
+        self.kb = self.block * (self.steps + 1)
         dev = op.model.device
         self._scale = HostArray(C * n, wp.vec3d, dev)
         self._scale.write(np.asarray(scale, dtype=float).reshape(C, n, 3))
         self._basis = HostArray(C * self.kb * n, wp.vec3d, dev)
-        self._H = HostArray(C * self.kb * (self.kb - BLOCK), wp.float64, dev)
-        self._vin = wp.zeros(C * BLOCK * n, dtype=wp.vec3d, device=dev)
-        self._vout = wp.zeros(C * BLOCK * n, dtype=wp.vec3d, device=dev)
-        self._turn = wp.zeros(C * BLOCK * n, dtype=wp.vec3d, device=dev)
+        self._H = HostArray(C * self.kb * (self.kb - self.block), wp.float64, dev)
+        self._vin = wp.zeros(C * self.block * n, dtype=wp.vec3d, device=dev)
+        self._vout = wp.zeros(C * self.block * n, dtype=wp.vec3d, device=dev)
+        self._turn = wp.zeros(C * self.block * n, dtype=wp.vec3d, device=dev)
         self._theta = wp.zeros(C, dtype=wp.vec3d, device=dev)
-        self._active = HostArray(C, int, dev)
         self.done = 0
         self.products = 0
 
@@ -125,60 +125,66 @@ class BlockKrylov:
         self.products = 0
 
     def start(self, block: np.ndarray) -> None:
-        """The first block ``(C, BLOCK, m)`` (orthonormalised here)."""
-        C, m = self.C, 3 * self.n
-        Q, _ = np.linalg.qr(np.swapaxes(np.asarray(block, dtype=float).reshape(C, BLOCK, m), 1, 2))
+        """The first block ``(C, block, m)`` (orthonormalised here; extra vectors are dropped)."""
+        C, m, b = self.C, 3 * self.n, self.block
+        Q, _ = np.linalg.qr(np.swapaxes(np.asarray(block, dtype=float).reshape(C, -1, m)[:, :b], 1, 2))
         basis = np.zeros((C, self.kb, m))
-        basis[:, :BLOCK] = np.swapaxes(Q, 1, 2)
+        basis[:, :b] = np.swapaxes(Q, 1, 2)
         self._basis.write(basis)
         self._H.zero()
         self.done = 0
 
-    def advance(self, to: int, active=None) -> None:
-        """Run block steps ``done .. to - 1`` for the active states (all by default)."""
+    def advance(self, to: int) -> None:
+        """Run block steps ``done .. to - 1``."""
         to = min(int(to), self.steps)
         if to <= self.done:
             return
-        act = np.ones(self.C, dtype=np.int32) if active is None else np.asarray(active, dtype=np.int32)
-        self._active.write(act)
         op = self.op
         wp.launch(_block_steps_kernel, dim=self.C, device=op.model.device,
                   inputs=[op.model.arrays, op._rod_of.array, op._work, op._lin, self._scale.array, self._basis.array,
-                          self._H.array, self._vin, self._vout, self._turn, self._theta, self._active.array,
-                          self.done, to, self.kb])
-        self.products += int(act.sum()) * BLOCK * (to - self.done)
+                          self._H.array, self._vin, self._vout, self._turn, self._theta, self.done, to, self.kb,
+                          self.block])
+        self.products += self.C * self.block * (to - self.done)
         self.done = to
+
+    def ritz_values(self, symmetric, count: int):
+        """Ritz values and residuals of the blocks done so far (the projected matrix alone)."""
+        C, kb = self.C, self.kb
+        H = self._H.read().reshape(C, kb, kb - self.block)
+        vals, _, res = _ritz(H, None, self.done, self.block, np.broadcast_to(np.asarray(symmetric, bool), (C,)),
+                             min(count, self.done * self.block))
+        return vals, res
 
     def spectrum(self, symmetric, count: int) -> Spectrum:
         """Ritz values, vectors and residuals of the blocks done so far (``krylov.Spectrum``)."""
         C, kb, m = self.C, self.kb, 3 * self.n
-        H = self._H.read().reshape(C, kb, kb - BLOCK)
+        H = self._H.read().reshape(C, kb, kb - self.block)
         basis = np.swapaxes(self._basis.read().reshape(C, kb, m), 1, 2)
         k = self.done
-        vals, vecs, res = _ritz(H, basis, k, BLOCK, np.broadcast_to(np.asarray(symmetric, bool), (C,)),
-                                min(count, k * BLOCK))
-        d = k * BLOCK
+        vals, vecs, res = _ritz(H, basis, k, self.block, np.broadcast_to(np.asarray(symmetric, bool), (C,)),
+                                min(count, k * self.block))
+        d = k * self.block
         return Spectrum(vals, vecs, res, k, self.products, basis=basis[:, :, :d], projected=H[:, :d, :d])
 
 
 def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, rtol: float, watch: float,
-                        tol: float = 1e-10, first: int = 4, every: int = 2) -> Spectrum:
+                        tol: float = 1e-10, first: int = 4, every: int = 2, block: int = BLOCK) -> Spectrum:
     """``krylov.low_spectrum`` of ``S K S`` (``scale`` = ``S`` per DOF, ``(C, N, 3)``) on the kernel
     iteration, with the same stop rule (checked every ``every`` steps from ``first``; the states of a
     batch advance together, so that each state's basis and projected matrix stay those of one
     Krylov space)."""
     kr = getattr(op, "_block_krylov", None)
-    if kr is None or kr.steps != steps:
-        kr = op._block_krylov = BlockKrylov(op, scale, steps)
+    if kr is None or kr.steps != steps or kr.block != block:
+        kr = op._block_krylov = BlockKrylov(op, scale, steps, block)
     else:
         kr.set_scale(scale)
     kr.start(start)
     step = min(first, steps)
     while True:
         kr.advance(step)
-        spec = kr.spectrum(symmetric, count)
-        matter = spec.values.real - spec.residuals < watch
+        vals, res = kr.ritz_values(symmetric, count)
+        matter = vals.real - res < watch
         matter[:, 0] = True
-        if np.all(~matter | (spec.residuals <= np.maximum(tol, rtol * np.abs(spec.values)))) or step >= steps:
-            return spec
+        if np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals)))) or step >= steps:
+            return kr.spectrum(symmetric, count)
         step = min(step + every, steps)

@@ -64,8 +64,12 @@ def _start_state(initial, n):
 
 def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
                 continuation: int = 1, initial=None, device=None, check_stability: bool = True, progress=None,
-                relax_options: RelaxOptions | None = None) -> list[Result]:
-    """The equilibria of several scenes, solved together (shared launches); see ``solve``."""
+                relax_options: RelaxOptions | None = None, model=None) -> list[Result]:
+    """The equilibria of several scenes, solved together (shared launches); see ``solve``.
+
+    ``model``: a ``RodModel`` of one's own to solve on, moved to these scenes in place
+    (``RodModel.set_scenes``: a sweep keeps one per chunk); by default a cached one.
+    """
     scenes = list(scenes)
     check_choice("method", method, METHODS)
     tol = check_tol("tol", tol)
@@ -93,9 +97,10 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         groups.setdefault(law if law is not None and law.is_table else None, []).append(k)
     out: list[Result | None] = [None] * len(scenes)
     for idx in groups.values():
+        own = model if model is not None and len(groups) == 1 else None
         got = _solve_rods([scenes[k] for k in idx], n, method=method, tol=tol, max_iter=max_iter,
                           continuation=continuation, starts=[starts[k] for k in idx], hints=[hints[k] for k in idx],
-                          device=device,
+                          device=device, model=own,
                           check_stability=check_stability, progress=progress, relax_options=relax_options)
         for k, r in zip(idx, got):
             out[k] = r
@@ -118,11 +123,14 @@ def _relax_options(relax_options, tol, max_iter, continuation):
 
 
 def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints, device, check_stability,
-                progress, relax_options):
+                progress, relax_options, model=None):
     B = len(scenes)
     opts = _relax_options(relax_options, tol, max_iter, continuation)
     t0 = time.perf_counter()
-    model = RodModel.cached(scenes, n, device=device)  # refuses a rod it cannot resolve (rod.model)
+    if model is not None and model.count == B and model.n == n:
+        model.set_scenes(scenes)
+    else:  # refuses a rod it cannot resolve (rod.model)
+        model = RodModel.cached(scenes, n, device=device)
     t_model = time.perf_counter() - t0
     t0 = time.perf_counter()
     if method == "dr":

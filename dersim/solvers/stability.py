@@ -68,12 +68,12 @@ COUNT = 6  # Ritz values kept per rod
 # could depend on), is known to RITZ_RTOL of itself: its sign is then certain, its value good to
 # three digits.
 WATCH = 0.1
-FIRST_CHECK = 6  # block steps before the first check (most states of the paper's scenes are done there)
+FIRST_CHECK = 4  # block steps before the first check
 RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
-# scaled): the ratio measured on the ten scenes of docs/solvers.md at tol 1e-6 and 1e-9 is at most
-# 0.54 (docs/stability.md). Where every Ritz value is farther than CLEAR times that from zero the
+# scaled, |dy| <= |g| / |lambda_min|): the ratio e_state / |dy| measured on the ten scenes of
+# docs/solvers.md at tol 1e-6 and 1e-9 is at most 0.54 (docs/stability.md). Where every Ritz value is farther than CLEAR times that from zero the
 # bound stands for the measurement; otherwise e_state is measured.
 STATE_BOUND = 10.0
 CLEAR = 100.0
@@ -127,12 +127,19 @@ def _kept(model, rods, q, slot) -> Stiffness:
     return spares[key].update(q)
 
 
+def _block_size(op) -> int:
+    """Two start vectors where a double eigenvalue can occur (a conservative isotropic rod buckles
+    in any plane), one otherwise: a flow or a fixed tip moment picks a direction, and an anisotropic
+    rod's two bending planes differ."""
+    iso = np.isclose(op.diagonal[:, :, 0], op.diagonal[:, :, 1], rtol=1e-12).all(axis=1)
+    return KRYLOV_BLOCK if np.any(op.symmetric & iso) else 1
+
+
 def _state_bound(spec, g) -> np.ndarray:
-    """``STATE_BOUND |dy|``, ``dy`` the Newton correction ``A^-1 g`` in the Krylov space (``g`` is its
-    first vector): a bound of the state's error's effect on the eigenvalues (module docstring)."""
-    coef = np.swapaxes(spec.basis, 1, 2) @ g[:, :, None]
-    dy = spec.solve(coef[:, :, 0])
-    return STATE_BOUND * np.linalg.norm(dy, axis=1)
+    """``STATE_BOUND |dy|`` with ``|dy| <= |g| / |lambda_min|`` the Newton correction's size (``g`` the
+    scaled residual): a bound of the state's error's effect on the eigenvalues (module docstring)."""
+    gap = np.maximum(np.abs(spec.values[:, 0].real) - spec.residuals[:, 0], 1e-300)
+    return STATE_BOUND * np.linalg.norm(g, axis=1) / gap
 
 
 def _dense_verdict(A, symmetric: bool, tau: float):
@@ -179,18 +186,19 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     m = 3 * n
     op = operator if operator is not None else _kept(model, rods, q, "_stability_operators")
     w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
-    # The start block: the scaled residual g (so that the Krylov space holds the Newton correction)
-    # and a neighbour's lowest mode where one is given.
+    # The start block: a neighbour's lowest mode where one is given (a sweep's previous incidence, a
+    # continuation's previous point, the relaxation's last velocity), then random vectors.
     g = op.G.reshape(B, m) * w
-    gnorm = np.linalg.norm(g, axis=1)
-    block = np.random.default_rng(12345).standard_normal((B, KRYLOV_BLOCK, m))
+    bs = _block_size(op)
+    block = np.random.default_rng(12345).standard_normal((B, bs, m))
     if start is not None:
-        block[:, 1:] = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, :KRYLOV_BLOCK - 1]
-    block[gnorm > 0, 0] = g[gnorm > 0]
+        warm = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, :1]
+        ok = np.linalg.norm(warm[:, 0], axis=1) > 0
+        block[ok, 0] = warm[ok, 0]
     with one_thread():
         spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
                                    rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
-                                   first=FIRST_CHECK)
+                                   first=FIRST_CHECK, block=bs)
     e_state = _state_bound(spec, g)
     clear = np.all(np.abs(spec.values.real) - spec.residuals > CLEAR * e_state[:, None], axis=1)
     if not np.all(clear):
