@@ -155,3 +155,15 @@ def test_flow_verdicts_say_divergence_and_that_flutter_is_not_assessed():
     assert "flutter not assessed" in r.summary()
     conservative = solve(Scene(ISOTROPIC, loads=(LoadBody.weight(-3.0),)), 48).to_dict()
     assert conservative["stability_kind"] == "energy" and conservative["neutral_modes"] == 0
+
+
+@pytest.mark.parametrize("n", [24, 48])
+def test_a_symmetric_warm_start_does_not_hide_an_antisymmetric_unstable_mode(n):
+    # The edge-on untwisted cattail relaxed from the straight rod stays straight: its motion (and its
+    # last velocity, the Krylov start) is mirror-symmetric, while its unstable mode is not. The start
+    # is mixed with a random vector, so the check still sees the unstable mode (-0.297) and the
+    # solver returns the bent, stable state.
+    scene = CASES["cattail"].scene(twist_deg=0.0, psi0_deg=90.0)
+    r = solve(scene, n, tol=1e-5)
+    assert r.unstable_equilibrium["unstable_modes"] == 1 and r.stable
+    assert r.root_bending_moment > 3.0

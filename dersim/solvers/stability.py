@@ -69,6 +69,7 @@ COUNT = 6  # Ritz values kept per rod
 # three digits.
 WATCH = 0.1
 FIRST_CHECK = 4  # block steps before the first check
+WARM_MIX = 0.3  # the share of a random vector in a warm Krylov start
 RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
@@ -192,9 +193,14 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     bs = _block_size(op)
     block = np.random.default_rng(12345).standard_normal((B, bs, m))
     if start is not None:
-        warm = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, :1]
-        ok = np.linalg.norm(warm[:, 0], axis=1) > 0
-        block[ok, 0] = warm[ok, 0]
+        # The warm vector mixed with a random one: a warm start from a symmetric state (an edge-on
+        # straight leaf relaxed from the straight rod moves only within its mirror symmetry) spans
+        # only symmetric modes, and a Krylov space grown from it never sees an antisymmetric one.
+        warm = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, 0]
+        size = np.linalg.norm(warm, axis=1)
+        ok = size > 0
+        rand = block[:, 0] / np.linalg.norm(block[:, 0], axis=1, keepdims=True)
+        block[ok, 0] = warm[ok] / size[ok, None] + WARM_MIX * rand[ok]
     with one_thread():
         spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
                                    rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
