@@ -31,7 +31,7 @@ class Status(enum.Enum):
 # The two kinds of stability verdict (solvers.stability), in the words every report uses.
 KIND_WORDS = {
     "energy": "a minimum of the potential energy (conservative loads: the inertia of the stiffness)",
-    "divergence": ("stable to divergence: no real eigenvalue of the stiffness at or below zero; flutter not "
+    "divergence": ("no real eigenvalue of the stiffness at or below zero (static, divergence); flutter not "
                    "assessed (it needs the plant's inertia and the flow's damping)"),
 }
 

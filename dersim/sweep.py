@@ -184,7 +184,11 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
             if r.converged:
                 previous[key] = r  # warm-start the next incidence from a converged neighbour only
         if accuracy is not None:
-            results = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device)
+            half = ("half", len(scenes))
+            if method != "bvp" and half not in models:
+                models[half] = RodModel.build(scenes, n // COMPANION, device=device)
+            results = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device,
+                                  model=models.get(half))
         for (key, p), sc, r in zip(batch, scenes, results):
             if keep is not None:
                 keep[p] = r
@@ -201,14 +205,15 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
     return [rows[p] for p in points]
 
 
-def _with_error(scenes, results, n, accuracy, *, method, tol, device):
+def _with_error(scenes, results, n, accuracy, *, method, tol, device, model=None):
     """Each result with its ``error_estimate``; those that miss ``accuracy`` solved again finer."""
     ok = [k for k, r in enumerate(results) if r.converged]
     coarse = {}
     if ok:
         # From the fine equilibria themselves, resampled: a few steps each.
         got = solve_batch([scenes[k] for k in ok], n // COMPANION, method=method, tol=tol, device=device,
-                          initial=[results[k].state for k in ok], check_stability=False)
+                          initial=[results[k].state for k in ok], check_stability=False,
+                          model=model if len(ok) == len(scenes) else None)
         coarse = dict(zip(ok, got))
     out = []
     for k, r in enumerate(results):

@@ -48,6 +48,8 @@ class RodState:
         """
         if n == self.n:
             return self.copy()
+        if self.n % n == 0:  # a coarser rod of the same family: its vertices are every (N/n)-th of these
+            return RodState(self.q[:: self.n // n].copy())
         from scipy.interpolate import CubicSpline  # scipy.interpolate: a tenth of a second of start-up
         s_old = vertex_arclength(self.n)
         s_new = vertex_arclength(n)

@@ -25,6 +25,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from dersim import kernels
 from dersim.loads import LoadAero
 from dersim.measure import measure
 from dersim.results import Result
@@ -126,6 +127,7 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
                 progress, relax_options, model=None):
     B = len(scenes)
     opts = _relax_options(relax_options, tol, max_iter, continuation)
+    t_kernels = kernels.prepare(device)  # compiles on a fresh kernel cache (announced), else ~0
     t0 = time.perf_counter()
     if model is not None and model.count == B and model.n == n:
         model.set_scenes(scenes)
@@ -143,6 +145,8 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
                       residual=[o.residual for o in outcomes], floor=[o.floor for o in outcomes], tol=tol)
     for r, o, hint in zip(results, outcomes, hints):
         r.mode_hint = hint if hint is not None else o.velocity
+        if t_kernels > 0.0:
+            r.add_stage("kernels", t_kernels / B)
         r.add_stage("model", t_model / B)
         if o.relax_steps:
             r.add_stage("relaxation", t_solve / B * (1.0 if not o.newton_steps else 0.5), o.relax_steps)

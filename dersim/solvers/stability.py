@@ -249,7 +249,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             sel = np.nonzero(real & (theta.real + res < -t))[0]
             mode = (_fixed_combination(theta.real[sel], spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
         word = "Lanczos" if sym else "Arnoldi"
-        method = (f"block {word}, {spec.steps} steps of {KRYLOV_BLOCK} on the scaled stiffness "
+        method = (f"{'block ' if bs > 1 else ''}{word}, {spec.steps} steps of {bs} on the scaled stiffness "
                   f"(Ritz residual {res[0]:.1e})")
         if not resolved:
             method += "; not resolved: a Ritz value is within its residual of the neutral tolerance"
