@@ -218,7 +218,9 @@ def add_scene_arguments(p: argparse.ArgumentParser, axes: bool = False) -> None:
 
     p.add_argument("--case", default=None,
                    help="start from a named case or specimen (flexible-ribbon, eelgrass, cattail, "
-                        "weightless-rod, daffodil, C1..C6, S1..S5); explicit options override it")
+                        "weightless-rod, daffodil, C1..C6, S1..S5); explicit options override it"
+                        + ("; a sweep takes a list a,b,c or all (the five Table 2 cases: Fig. 5 in one run)"
+                           if axes else ""))
     p.add_argument("--section", choices=["ribbon", "circular"], default=None,
                    help="cross-section: picks the drag/lift law (default ribbon)")
     p.add_argument("--lam", **number("--lam", "lambda = (EI)_y/(EI)_x > 0 (default 0.0022)"))
@@ -412,6 +414,24 @@ def cmd_buckling(args) -> int:
     return 0 if result.converged else 1
 
 
+def sweep_cases(text):
+    """``--case`` of a sweep: one name, a list ``a,b,c``, or ``all`` (the paper's five Table 2 cases)."""
+    from dersim.cases import CASES, get_case
+
+    if text is None:
+        return [None]
+    if text.strip().lower() == "all":
+        return list(CASES)
+    names = [t.strip() for t in text.split(",") if t.strip()]
+    if not names:
+        raise ValueError(f"--case must name a case, a list a,b,c or all, got {text!r}")
+    for name in names:
+        get_case(name)  # refuses an unknown name with the list of known ones
+    if len(set(names)) != len(names):
+        raise ValueError(f"--case names a case twice: {text!r}")
+    return names
+
+
 SWEEP_DEFAULT_AXES = {"twist_deg": "0:720:30", "psi0_deg": "0:180:15"}
 
 
@@ -447,18 +467,24 @@ def cmd_sweep(args) -> int:
 
     # The axes are given as ranges: the scene options carry everything else.
     fixed = argparse.Namespace(**{k: (None if k in AXES else v) for k, v in vars(args).items()})
-    options = SceneOptions.from_args(fixed)
-    axes = sweep_axes(args, options)
+    names = sweep_cases(args.case)
+    cases = [SceneOptions.from_args(argparse.Namespace(**{**vars(fixed), "case": name})) for name in names]
+    options = cases if len(cases) > 1 else cases[0]
+    axes = sweep_axes(args, cases[0])
     if not 0.0 < args.tol < 1.0:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
-    total = math.prod(len(v) for v in axes.values())
-    with tqdm(total=total, desc=f"sweep {options.label}", unit="eq", disable=None) as bar:
+    total = math.prod(len(v) for v in axes.values()) * len(cases)
+    label = ", ".join(c.label for c in cases)
+    with tqdm(total=total, desc=f"sweep {label}", unit="eq", disable=None) as bar:
         n = SWEEP_N if args.n is None and args.accuracy is None else args.n
         counts = run_sweep(options, axes, n=n, accuracy=args.accuracy, method=args.method, tol=args.tol,
                            out=args.out, chunk_lines=args.chunk_lines,
                            workers=args.workers if args.workers > 1 else None, scheduler=args.scheduler,
                            device=args.device, progress=bar.update)
-    at = f" at N = {counts['n']}" if args.accuracy is not None and counts["written"] else ""
+    n_used = counts["n"]
+    if isinstance(n_used, dict):
+        n_used = ", ".join(f"{k} {v}" for k, v in n_used.items())
+    at = f" at N = {n_used}" if args.accuracy is not None and counts["written"] else ""
     print(f"{counts['written']} rows written{at}, {counts['skipped']} already in {args.out}, of {counts['points']}")
     return 0
 

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from dersim import kernels
 from dersim.cases import Case
 from dersim.loads import LoadAero, LoadBody
 from dersim.options import AXES, SceneOptions
@@ -247,12 +248,10 @@ def _refine(scene, r, n, accuracy, *, method, tol, device):
     return again
 
 
-def pick_resolution(options: SceneOptions, axes: dict, accuracy: float, *, method: str = "dr",
-                    executor=None, device=None) -> int:
-    """The N a sweep at ``accuracy`` runs at: the largest that ``solve_to_accuracy`` needs at the
-    corners of the grid (first and last twist, first, middle and last incidence) with the other
-    axes at their hardest (the fastest flow, the heaviest body force, the smallest ``lambda``, the
-    largest ``eta``), made even so that the rows' companion solves at N / 2 are on the ladder."""
+def _probe_plan(options: SceneOptions, axes: dict):
+    """The probes of ``pick_resolution`` (the grid's corners with the other axes at their hardest:
+    the fastest flow, the heaviest body force, the smallest ``lambda``, the largest ``eta``) and the
+    N the companion solves at N / 2 need to resolve the grid's largest twist."""
     hardest = {}
     for name, pick in (("cauchy", max), ("W", lambda v: max(v, key=abs)), ("lam", min), ("eta", max)):
         if name in axes:
@@ -264,16 +263,39 @@ def pick_resolution(options: SceneOptions, axes: dict, accuracy: float, *, metho
         for ps in {psis[0], psis[len(psis) // 2], psis[-1]}:
             values = dict(hardest, **({} if tw is None else {"twist_deg": tw}), **({} if ps is None else {"psi0_deg": ps}))
             probes.append(SweepPoint.of(**values))
+    resolved = COMPANION * max(min_edges(scene_for(options, SweepPoint.of(**({} if tw is None else {"twist_deg": tw}))))
+                               for tw in twists)
+    return probes, resolved
+
+
+def pick_resolution(options: SceneOptions, axes: dict, accuracy: float, *, method: str = "dr",
+                    executor=None, device=None) -> int:
+    """The N a sweep at ``accuracy`` runs at: the largest that ``solve_to_accuracy`` needs at the
+    corners of the grid (first and last twist, first, middle and last incidence; ``_probe_plan``),
+    made even so that the rows' companion solves at N / 2 are on the ladder."""
+    probes, resolved = _probe_plan(options, axes)
     args = [(options, pt, accuracy, method, device) for pt in probes]
     if executor is None:
         needed = [_probe(*a) for a in args]
     else:
         needed = list(executor.map(_probe, *zip(*args)))
-    # The companion solves at N / 2 must resolve the grid's largest twist too.
-    resolved = COMPANION * max(min_edges(scene_for(options, SweepPoint.of(**({} if tw is None else {"twist_deg": tw}))))
-                               for tw in twists)
     n = nested(max(max(needed), resolved))
     return n + n % 2
+
+
+def pick_resolutions(cases, axes: dict, accuracy: float, *, method: str = "dr", executor=None,
+                     device=None) -> list[int]:
+    """``pick_resolution`` for each of ``cases``, their probes all submitted at once to ``executor``."""
+    if executor is None or len(cases) == 1:
+        return [pick_resolution(o, axes, accuracy, method=method, executor=executor, device=device) for o in cases]
+    plans = [_probe_plan(o, axes) for o in cases]
+    futures = [[executor.submit(_probe, o, pt, accuracy, method, device) for pt in probes]
+               for o, (probes, _) in zip(cases, plans)]
+    out = []
+    for fs, (_, resolved) in zip(futures, plans):
+        n = nested(max(max(f.result() for f in fs), resolved))
+        out.append(n + n % 2)
+    return out
 
 
 def _probe(options, point, accuracy, method, device):
@@ -418,7 +440,7 @@ def _append(fh, rows) -> None:
 POOL_RESTARTS = 3  # a pool whose worker died is started again this many times before the sweep gives up
 
 
-def _results(chunks, run, executor, workers, scheduler):
+def _results(chunks, run, executor, workers, scheduler, pool=None):
     """Each chunk's rows: in chunk order from this process, the given executor or a pool of
     ``workers`` processes (started again, with the unfinished chunks, when a worker dies); in the
     order they finish from a Dask scheduler (``dask_results``)."""
@@ -437,7 +459,7 @@ def _results(chunks, run, executor, workers, scheduler):
     pending = list(chunks)
     restarts = 0
     while pending:
-        pool = ProcessPoolExecutor(workers)
+        pool = pool if pool is not None else ProcessPoolExecutor(workers)
         futures = [pool.submit(run, ch) for ch in pending]
         try:
             for k, f in enumerate(futures):
@@ -452,6 +474,7 @@ def _results(chunks, run, executor, workers, scheduler):
                   "chunk(s)", file=sys.stderr)
         finally:
             pool.shutdown(wait=False, cancel_futures=True)
+            pool = None
 
 
 def parse_scheduler(text: str):
@@ -516,23 +539,25 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
 
     Parameters
     ----------
-    options : SceneOptions or Case
-        The scene every point starts from (a ``Case`` means ``SceneOptions(case=case)``).
+    options : SceneOptions, Case, or a list of them
+        The scene every point starts from (a ``Case`` means ``SceneOptions(case=case)``). A list
+        sweeps each over the same axes in one run: the case is an axis (the paper's Fig. 5 is five
+        cases), with one pool of workers for all.
     axes : dict
         ``name -> values`` for any of ``AXES`` (``twist_deg``, ``psi0_deg``, ``cauchy``, ``W``,
         ``lam``, ``eta``); the grid is their product, each value given over ``options``.
     n : int, optional
         Edges of every rod. Give ``n`` or ``accuracy``.
     accuracy : float, optional
-        Relative error asked of ``Mbar`` and ``D``: N is picked by ``pick_resolution`` and each
-        row carries its own Richardson estimate (``solve_chunk``); the counts report the N.
+        Relative error asked of ``Mbar`` and ``D``: N is picked for each case by ``pick_resolution``
+        and each row carries its own Richardson estimate (``solve_chunk``); the counts report the N.
     chunk_lines : int
         Lines (points that differ only in ``psi0``, solved as a warm-start chain) per chunk.
     executor : concurrent.futures.Executor, optional
         Where chunks run; a worker that dies then fails the sweep (the rows finished are kept).
     workers : int, optional
-        Run the chunks on a pool of this many processes, which the sweep starts again (and gives the
-        unfinished chunks again) when a worker dies.
+        Run the chunks (and the accuracy probes) on one pool of this many processes, which the
+        sweep starts again (and gives the unfinished chunks again) when a worker dies.
     scheduler : str, optional
         ``"local:K"`` or a Dask scheduler's address: the chunks run on that cluster
         (``dask_results``), and their rows are written as they arrive.
@@ -541,13 +566,20 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
 
     The sweep's arguments are kept beside the CSV (``settings_path``); a resume with other arguments
     is refused. The sweep holds a lock on ``out`` while it runs (``OutputLock``, ``FILE.lock``): a
-    second sweep on the same file meanwhile raises ``ValueError`` naming the holder's PID. A failed write (a full disk) raises ``OSError`` with what to do: the rows before it
-    are on disk, a half-written last line is dropped on resume.
+    second sweep on the same file meanwhile raises ``ValueError`` naming the holder's PID. A failed
+    write (a full disk) raises ``OSError`` with what to do: the rows before it are on disk, a
+    half-written last line is dropped on resume.
     """
-    if isinstance(options, Case):
-        options = SceneOptions(case=options)
-    if not isinstance(options, SceneOptions):
-        raise ValueError(f"options must be a SceneOptions or a Case, got {type(options).__name__}")
+    many = isinstance(options, (list, tuple))
+    cases = [SceneOptions(case=o) if isinstance(o, Case) else o for o in (options if many else [options])]
+    for o in cases:
+        if not isinstance(o, SceneOptions):
+            raise ValueError(f"options must be SceneOptions or Cases, got {type(o).__name__}")
+    if not cases:
+        raise ValueError("options must name at least one scene")
+    labels = [o.label for o in cases]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"the cases of a sweep must differ, got {labels}")
     check_finite("tol", tol)
     if (n is None) == (accuracy is None):
         raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
@@ -563,58 +595,78 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     chunk_lines = check_int("chunk_lines", chunk_lines, 1)
     points = grid(axes)
     # Every point's scene is built (and so checked) before any work; it also gives the row's key.
-    scenes = [scene_for(options, p) for p in points]
-    if n is not None and method != "bvp":
-        # Refused before any work, with the N that would do.
-        check_resolution(max(scenes, key=lambda sc: sc.rod.largest_twist_rate_deg()), n)
-    idents = [identity(options, sc) for sc in scenes]
-    settings = {"scene": options.to_dict(), "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
+    per_case = []
+    for o in cases:
+        scenes = [scene_for(o, p) for p in points]
+        if n is not None and method != "bvp":
+            # Refused before any work, with the N that would do.
+            check_resolution(max(scenes, key=lambda sc: sc.rod.largest_twist_rate_deg()), n)
+        per_case.append([identity(o, sc) for sc in scenes])
+    scene_settings = [o.to_dict() for o in cases] if many else cases[0].to_dict()
+    settings = {"scene": scene_settings, "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
                 "n": n, "accuracy": accuracy, "method": method, "tol": tol, "chunk_lines": chunk_lines}
     # One writer per file for the life of the sweep: a second sweep on the same --out is refused.
     with OutputLock(out):
         _check_settings(out, settings)
         done = _read_done(out)
-        todo = [p for p, ident in zip(points, idents) if _key(ident, n, method, accuracy) not in done]
-        if accuracy is not None and todo:
-            n = pick_resolution(options, axes, accuracy, method=method, executor=executor, device=device)
-        key_of = {p: _key(ident, n, method, accuracy) for p, ident in zip(points, idents)}
-        # Chunks: a few whole lines, cut from the whole grid, not from what is left, so a resumed chunk
-        # repeats the same warm-start chain and gives the same numbers as an uninterrupted run.
-        lines: dict[tuple, list[SweepPoint]] = {}
-        for p in points:
-            lines.setdefault(p.line, []).append(p)
-        ordered = list(lines.values())
-        chunks = []
-        for k in range(0, len(ordered), chunk_lines):
-            pts = [p for line in ordered[k:k + chunk_lines] for p in line]
-            if any(key_of[p] not in done for p in pts):
-                chunks.append(pts)
-        new_file = not os.path.exists(out) or os.path.getsize(out) == 0
-        _write_settings(out, settings)
-        written = 0
-        run = functools.partial(_run_chunk, options, n=n, method=method, tol=tol, device=device, accuracy=accuracy)
+        todo = [(c, p) for c, idents in enumerate(per_case) for p, ident in zip(points, idents)
+                if _key(ident, n, method, accuracy) not in done]
+        pool = None
+        if workers and executor is None and scheduler is None and (todo or accuracy is not None):
+            kernels.prepare(device)  # loaded before the fork: every worker inherits them
+            pool = ProcessPoolExecutor(workers)
         try:
-            with open(out, "a", newline="") as fh:
-                if new_file:
-                    fh.write(",".join(COLUMNS) + "\n")
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                for rows in _results(chunks, run, executor, workers, scheduler):
-                    rows = [r for r in rows if row_key(r) not in done]
-                    done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
-                    _append(fh, rows)
-                    written += len(rows)
-                    if progress is not None:
-                        progress(len(rows))
-        except OSError as exc:
-            raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows written "
-                                     "before it are kept: free the space and run the same command again to resume") from exc
-        return {"points": len(points), "skipped": len(points) - len(todo), "written": written, "n": n}
+            ns = [n] * len(cases)
+            if accuracy is not None and todo:
+                ns = pick_resolutions(cases, axes, accuracy, method=method, executor=executor or pool, device=device)
+            key_of = {(c, p): _key(ident, ns[c], method, accuracy)
+                      for c, idents in enumerate(per_case) for p, ident in zip(points, idents)}
+            # Chunks: a few whole lines of one case, cut from the whole grid, not from what is left, so
+            # a resumed chunk repeats the same warm-start chain and gives the same numbers.
+            lines: dict[tuple, list[SweepPoint]] = {}
+            for p in points:
+                lines.setdefault(p.line, []).append(p)
+            ordered = list(lines.values())
+            chunks = []
+            for c in range(len(cases)):
+                for k in range(0, len(ordered), chunk_lines):
+                    pts = [p for line in ordered[k:k + chunk_lines] for p in line]
+                    if any(key_of[(c, p)] not in done for p in pts):
+                        chunks.append((c, pts))
+            new_file = not os.path.exists(out) or os.path.getsize(out) == 0
+            _write_settings(out, settings)
+            written = 0
+            run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
+                                    accuracy=accuracy)
+            try:
+                with open(out, "a", newline="") as fh:
+                    if new_file:
+                        fh.write(",".join(COLUMNS) + "\n")
+                        fh.flush()
+                        os.fsync(fh.fileno())
+                    for rows in _results(chunks, run, executor, workers, scheduler, pool=pool):
+                        rows = [r for r in rows if row_key(r) not in done]
+                        done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
+                        _append(fh, rows)
+                        written += len(rows)
+                        if progress is not None:
+                            progress(len(rows))
+            except OSError as exc:
+                raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows "
+                                         "written before it are kept: free the space and run the same command again "
+                                         "to resume") from exc
+        finally:
+            if pool is not None:
+                pool.shutdown(wait=False, cancel_futures=True)
+        n_out = ns[0] if not many else {label: v for label, v in zip(labels, ns)}
+        return {"points": len(points) * len(cases), "skipped": len(points) * len(cases) - len(todo),
+                "written": written, "n": n_out}
 
 
-def _run_chunk(options, points, *, n, method, tol, device, accuracy):
-    return solve_chunk(options, points, n, method, tol, device, accuracy)
+def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy):
+    c, points = chunk
+    return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy)
 
 
-__all__ = ["run_sweep", "solve_chunk", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+__all__ = ["run_sweep", "solve_chunk", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
            "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

@@ -407,3 +407,29 @@ def test_warm_starts_that_do_not_settle_are_solved_again(tmp_path):
     assert all(r["converged"] == "True" for r in rows), [(r["psi0_deg"], r["cauchy"]) for r in rows
                                                          if r["converged"] != "True"]
     assert max(int(r["iterations"]) for r in rows) < 10 * WARM_STEPS
+
+
+def test_several_cases_in_one_sweep_give_the_rows_of_separate_sweeps(tmp_path):
+    # The case is an axis: one run over two cases (one pool) writes, for each case, the rows a sweep
+    # of that case alone writes (same N, same warm-start chains, so the same numbers).
+    from dersim.cli import main
+
+    grid_args = ["--twist-deg", "0,90", "--psi0-deg", "0:90:45", "--n", "24"]
+    both = tmp_path / "both.csv"
+    assert main(["sweep", "--case", "cattail,daffodil", *grid_args, "--out", str(both)]) == 0
+    rows = list(csv.DictReader(open(both)))
+    assert sorted({r["case"] for r in rows}) == ["cattail", "daffodil"] and len(rows) == 12
+    for case in ("cattail", "daffodil"):
+        alone = tmp_path / f"{case}.csv"
+        assert main(["sweep", "--case", case, *grid_args, "--out", str(alone)]) == 0
+        want = {(r["twist_deg"], r["psi0_deg"]): r["Mbar"] for r in csv.DictReader(open(alone))}
+        got = {(r["twist_deg"], r["psi0_deg"]): r["Mbar"] for r in rows if r["case"] == case}
+        assert got == want
+
+
+def test_case_all_and_bad_case_lists(capsys):
+    from dersim.cli import main, sweep_cases
+
+    assert sweep_cases("all") == ["flexible-ribbon", "eelgrass", "cattail", "weightless-rod", "daffodil"]
+    assert main(["sweep", "--case", "cattail,nope", "--out", "/tmp/never.csv"]) == 2
+    assert "nope" in capsys.readouterr().err
