@@ -143,21 +143,50 @@ def _state_bound(spec, g) -> np.ndarray:
     return STATE_BOUND * np.linalg.norm(g, axis=1) / gap
 
 
+def _inertia(A, shift: float) -> int:
+    """The number of eigenvalues of the symmetric ``A`` below ``-shift``: the negative inertia of
+    ``A + shift I`` by ``LDL^T`` (Bunch-Kaufman; Sylvester's law of inertia), a third of an ``eigh``."""
+    import scipy.linalg  # a tenth of a second of start-up, for the assembled checks only
+
+    _, D, _ = scipy.linalg.ldl(A + shift * np.eye(A.shape[0]), lower=True, check_finite=False)
+    count, k, m = 0, 0, D.shape[0]
+    while k < m:
+        if k + 1 < m and D[k + 1, k] != 0.0:
+            count += int(np.sum(np.linalg.eigvalsh(D[k:k + 2, k:k + 2]) < 0.0))
+            k += 2
+        else:
+            count += int(D[k, k] < 0.0)
+            k += 1
+    return count
+
+
 def _dense_verdict(A, symmetric: bool, tau: float):
-    """Every eigenvalue of the scaled ``A``: ``(unstable, neutral, vals, vecs, det_sign)``, exact."""
+    """The counts of the assembled, scaled ``A``, exact: ``(unstable, neutral, vals, vecs, det_sign)``
+    with ``vals, vecs`` its lowest eigenpairs (at least those counted, and the next one).
+
+    Symmetric: the inertia of ``A + tau I`` and ``A - tau I`` (two ``LDL^T``) and the lowest pairs by
+    a subset ``eigh``. Otherwise every eigenvalue, the vectors only where one is unstable."""
     if symmetric:
-        vals, vecs = np.linalg.eigh(0.5 * (A + A.T))
-        real = np.ones(vals.size, dtype=bool)
-        det_sign = int(np.prod(np.sign(vals)))
-    else:
-        vals, vecs = np.linalg.eig(A)
-        order = np.argsort(vals.real, kind="stable")
-        vals, vecs = vals[order], vecs[:, order]
-        real = np.abs(vals.imag) <= tau
-        det_sign = int(np.sign(np.linalg.slogdet(A)[0]))
+        import scipy.linalg
+
+        S = 0.5 * (A + A.T)
+        unstable = _inertia(S, tau)
+        below = _inertia(S, -tau)  # eigenvalues below +tau
+        k = min(below + 1, S.shape[0] - 1)
+        vals, vecs = scipy.linalg.eigh(S, subset_by_index=[0, k], check_finite=False)
+        det_sign = -1 if unstable % 2 else 1
+        return unstable, below - unstable, vals.astype(complex), vecs, det_sign
+    vals = np.linalg.eigvals(A)
+    real = np.abs(vals.imag) <= tau
     unstable = int(np.sum(real & (vals.real < -tau)))
     neutral = int(np.sum(real & (np.abs(vals.real) <= tau)))
-    return unstable, neutral, vals, vecs, det_sign
+    det_sign = int(np.sign(np.linalg.slogdet(A)[0]))
+    if unstable:
+        vals, vecs = np.linalg.eig(A)
+    else:
+        vecs = np.zeros((A.shape[0], vals.size))
+    order = np.argsort(vals.real, kind="stable")
+    return unstable, neutral, vals[order], vecs[:, order], det_sign
 
 
 def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign, resolved) -> Stability:
@@ -228,14 +257,16 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
                 unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t)
             mode = None
             if unstable:
-                lowest_real = np.nonzero((np.abs(vals.imag) <= t) & (vals.real < -t))[0] if not sym else np.arange(vals.size)
-                vals_u = np.real(vals[lowest_real])
-                vecs_u = np.real(vecs[:, lowest_real])
-                mode = (_fixed_combination(vals_u, vecs_u) * w[b]).reshape(n, 3)
-            method = ("all eigenvalues of the scaled stiffness D^-1/2 K D^-1/2 (dense, exact count)"
+                sel = np.nonzero((np.abs(vals.imag) <= t) & (vals.real < -t))[0]
+                mode = (_fixed_combination(np.real(vals[sel]), np.real(vecs[:, sel])) * w[b]).reshape(n, 3)
+            method = (("inertia of the assembled scaled stiffness D^-1/2 K D^-1/2 +- tau (LDL^T, exact count)" if sym
+                       else "all eigenvalues of the assembled scaled stiffness D^-1/2 K D^-1/2 (exact count)")
                       + ("" if sym else f"; sign of det K {det_sign:+d}"))
             out.append(_verdict(kind, unstable, neutral, np.min(vals.real), method, True, mode, t, det_sign, True))
-            out[-1].ritz_vectors = (np.real(vecs[:, :KRYLOV_BLOCK]).T * w[b]).reshape(-1, n, 3)
+            if np.any(vecs):
+                out[-1].ritz_vectors = (np.real(vecs[:, :KRYLOV_BLOCK]).T * w[b]).reshape(-1, n, 3)
+            else:
+                out[-1].ritz_vectors = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
             continue
         real = np.abs(theta.imag) <= np.maximum(res, t)
         unstable = int(np.sum(real & (theta.real + res < -t)))
