@@ -1,9 +1,10 @@
 """The ``dersim`` command line.
 
 ``dersim solve`` relaxes one scene and prints its root moment, drag, tip, curvature nodes and
-stability (or one JSON object with ``--json``), with the scene it solved. Bad input gets one line
-naming the parameter and its valid range, and exit code 2; a solve that does not converge exits
-with 1.
+stability (or one JSON object with ``--json``), with the scene it solved. Exit codes: 0 converged
+and stable; 1 not converged; 2 bad input (one line naming the parameter and its valid range); 3
+converged but still unstable after the pushes along its unstable modes; 4 converged with its
+stability unresolved.
 
 Which loads a scene has (``scene_from_args``):
 
@@ -332,7 +333,23 @@ def cmd_solve(args) -> int:
 
         path = write_vtk(result, args.vtk)
         print(f"vtk: {path}", file=sys.stderr if args.json else sys.stdout)
-    return 0 if result.converged else 1
+    return exit_code(result)
+
+
+# Exit codes of dersim solve (and compare): what a script can tell without reading the output.
+EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_UNSTABLE, EXIT_UNRESOLVED = 0, 1, 2, 3, 4
+
+
+def exit_code(result) -> int:
+    """0 converged and stable (or the BVP, which has no verdict); 1 not converged; 3 converged but
+    still unstable after the pushes along its unstable modes; 4 converged, stability unresolved."""
+    if not result.converged:
+        return EXIT_NOT_CONVERGED
+    if result.stability is not None and result.stability.stable is False:
+        return EXIT_UNSTABLE
+    if result.stability is not None and result.stability.stable is None:
+        return EXIT_UNRESOLVED
+    return EXIT_OK
 
 
 def _all_states(args, scene) -> int:

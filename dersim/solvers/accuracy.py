@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dersim.results import Result, Status
+from dersim.results import Result, Stage, Status
 from dersim.scene import Scene
 from dersim.solvers.solve import solve
 from dersim.rod.model import min_edges
@@ -74,21 +74,21 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
     prev = solve(scene, n_prev, method=method, tol=tol, device=device)
     n = 2 * n_prev
     tried = [n_prev]
-    spent = prev.wall_time_s
+    solves = [prev]
     while True:
         cur = solve(scene, n, method=method, tol=tol, device=device, initial=prev if prev.converged else None)
         if not cur.converged and prev.converged:
+            solves.append(cur)  # the warm attempt's time and steps count too
             cur = solve(scene, n, method=method, tol=tol, device=device)
+        solves.append(cur)
         tried.append(n)
-        spent += cur.wall_time_s
         if not (cur.converged and prev.converged):
             cur.error_estimate = float("nan")
             cur.notes.append(f"resolutions tried: {tried}")
             cur.reason += "; accuracy not established (a solve on the way did not converge)"
             if cur.converged:
                 cur.status = Status.FAILED
-            cur.wall_time_s = spent
-            return cur
+            return _with_every_stage(cur, solves)
         est = richardson(cur, prev, n / n_prev)
         if est <= accuracy / ACCURACY_MARGIN or n >= n_max:
             break
@@ -96,11 +96,19 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
         n = min(max(next_resolution(n, est, accuracy), n + 2), n_max)
     cur.error_estimate = float(est)
     cur.notes.append(f"resolutions tried: {tried}")
-    cur.wall_time_s = spent
     if est > accuracy / ACCURACY_MARGIN:
         cur.status = Status.FAILED
         cur.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
-    return cur
+    return _with_every_stage(cur, solves)
+
+
+def _with_every_stage(result: Result, solves) -> Result:
+    """``result`` with the stages and steps of every solve behind it, each stage named with its N."""
+    result.stages = [Stage(f"n={r.n} {st.name}", st.wall_time_s, st.iterations)
+                     for r in solves for st in (r.stages or [Stage(r.method, r.wall_time_s, r.iterations)])]
+    result.wall_time_s = sum(st.wall_time_s for st in result.stages)
+    result.iterations = sum(r.iterations for r in solves)
+    return result
 
 
 def _bvp_to_accuracy(scene: Scene, accuracy: float) -> Result:
@@ -108,7 +116,7 @@ def _bvp_to_accuracy(scene: Scene, accuracy: float) -> Result:
 
     loose = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO, BVP_TOL_MIN))
     tight = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO**2, BVP_TOL_MIN), initial=loose if loose.converged else None)
-    tight.wall_time_s += loose.wall_time_s
+    tight = _with_every_stage(tight, [loose, tight])
     if not (loose.converged and tight.converged):
         tight.error_estimate = float("nan")
         if tight.converged:

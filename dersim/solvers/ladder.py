@@ -14,6 +14,7 @@ the reason in words.
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 
 import numpy as np
@@ -49,9 +50,7 @@ def relax_rods(model: RodModel, starts: np.ndarray, options: RelaxOptions, *, ro
                         continuation=options.continuation * 2**attempt)
         for b, o in zip(bad, relax_model(model, starts[bad], retry, rods=rods[bad])):
             o.reason += f" (after a blow-up, relaxed again with dt_max = {retry.dt_max:g} and {retry.continuation} load stages)"
-            o.iterations += out[b].iterations
-            o.relax_steps += out[b].relax_steps
-            out[b] = o
+            out[b] = o.after(out[b])
     return out
 
 
@@ -83,17 +82,16 @@ def newton_rods(model: RodModel, starts: list, *, tol: float, max_iter: int | No
     B, n = model.count, model.n
     max_iter = max_iter or NEWTON_ITER
     out: list[Outcome | None] = [None] * B
-    spent = np.zeros(B, dtype=int)
-    spent_krylov = np.zeros(B, dtype=int)
+    tried: dict = {}  # the warm attempts Newton could not finish, counted into the cold run's outcome
     warm = [b for b in range(B) if starts[b] is not None]
     if warm:
         got = _newton(model, np.stack([starts[b].resampled(n).q for b in warm]), tol, min(max_iter, WARM_ITER),
                       np.array(warm))
         for b, o in zip(warm, got):
-            spent[b] += o.iterations
-            spent_krylov[b] += o.krylov_steps
             if o.status.converged:
                 out[b] = o
+            else:
+                tried[b] = o
     cold = [b for b in range(B) if out[b] is None]
     if not cold:
         return out
@@ -103,17 +101,14 @@ def newton_rods(model: RodModel, starts: list, *, tol: float, max_iter: int | No
     if failed:
         # Newton could not finish alone: relax, then let Newton polish.
         rods = np.array([cold[k] for k in failed])
+        t0 = time.perf_counter()
         relaxed = relax_rods(model, straight[failed], replace(relax_options, tol=max(tol, 1e-4)), rods=rods)
+        t_relax = (time.perf_counter() - t0) / len(failed)
         polished = _newton(model, np.stack([o.q for o in relaxed]), tol, max_iter, rods)
         for k, o, r in zip(failed, polished, relaxed):
-            o.relax_steps = r.relax_steps
-            o.newton_steps += results[k].newton_steps
-            o.krylov_steps += results[k].krylov_steps
             o.reason += " (Newton could not finish alone: relaxed first, then polished)"
-            results[k] = o
+            o.timing = {"relaxation": t_relax}
+            results[k] = o.after(r).after(results[k])
     for b, o in zip(cold, results):
-        o.newton_steps += spent[b]
-        o.krylov_steps += spent_krylov[b]
-        o.iterations = o.newton_steps + o.relax_steps
-        out[b] = o
+        out[b] = o.after(tried[b]) if b in tried else o
     return out

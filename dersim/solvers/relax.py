@@ -383,6 +383,15 @@ class Outcome:
     newton_steps: int = 0
     krylov_steps: int = 0  # operator products of Newton-Krylov's linear solves
     velocity: np.ndarray | None = None  # the relaxation's last pseudo-velocity: mostly its slowest mode
+    timing: dict | None = None  # seconds of a part timed apart (Newton's fallback relaxation)
+
+    def after(self, earlier: "Outcome") -> "Outcome":
+        """This outcome, run after ``earlier`` on the same rod: the counts of both."""
+        self.iterations += earlier.iterations
+        self.relax_steps += earlier.relax_steps
+        self.newton_steps += earlier.newton_steps
+        self.krylov_steps += earlier.krylov_steps
+        return self
 
 
 STATUS = {CONVERGED: Status.CONVERGED, FLOOR: Status.FLOOR, MAX_ITER: Status.MAX_ITER, DIVERGED: Status.DIVERGED}

@@ -71,6 +71,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     ``model``: a ``RodModel`` of one's own to solve on, moved to these scenes in place
     (``RodModel.set_scenes``: a sweep keeps one per chunk); by default a cached one.
     """
+    t_call = time.perf_counter()
     scenes = list(scenes)
     check_choice("method", method, METHODS)
     tol = check_tol("tol", tol)
@@ -105,7 +106,19 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
                           check_stability=check_stability, progress=progress, relax_options=relax_options)
         for k, r in zip(idx, got):
             out[k] = r
+    _close_the_books(out, time.perf_counter() - t_call)
     return out
+
+
+def _close_the_books(results, elapsed):
+    """Each result's share of the call's elapsed time that no stage measured (input checks, warm-start
+    resampling, the size check) as the stage ``other``: ``wall_time_s``, the sum of the stages, is then
+    the clock's own figure (for one scene, the whole call)."""
+    share = elapsed / max(len(results), 1)
+    for r in results:
+        rest = share - r.wall_time_s
+        if rest > 0.0:
+            r.add_stage("other", rest)
 
 
 def _warm_mode(initial, n):
@@ -140,47 +153,63 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
     else:
         outcomes = ladder.newton_rods(model, starts, tol=tol, max_iter=max_iter, relax_options=opts)
     t_solve = time.perf_counter() - t0
+    t0 = time.perf_counter()
     results = measure(model, np.stack([o.q for o in outcomes]), method=method, status=[o.status for o in outcomes],
                       reason=[o.reason for o in outcomes], iterations=[o.iterations for o in outcomes],
                       residual=[o.residual for o in outcomes], floor=[o.floor for o in outcomes], tol=tol)
+    t_measure = time.perf_counter() - t0
     for r, o, hint in zip(results, outcomes, hints):
         r.mode_hint = hint if hint is not None else o.velocity
         if t_kernels > 0.0:
             r.add_stage("kernels", t_kernels / B)
         r.add_stage("model", t_model / B)
-        if o.relax_steps:
-            r.add_stage("relaxation", t_solve / B * (1.0 if not o.newton_steps else 0.5), o.relax_steps)
+        # The solver's time, split where the outcome timed a fallback (Newton's relaxation) apart.
+        own = t_solve / B
+        fallback = (o.timing or {}).get("relaxation", 0.0)
         if o.newton_steps:
-            r.add_stage("newton", t_solve / B * (1.0 if not o.relax_steps else 0.5), o.newton_steps)
-        if not o.relax_steps and not o.newton_steps:
-            r.add_stage(method, t_solve / B)
+            r.add_stage("newton", max(own - fallback, 0.0), o.newton_steps)
+            if o.relax_steps:
+                r.add_stage("relaxation", fallback, o.relax_steps)
+        elif o.relax_steps:
+            r.add_stage("relaxation", own, o.relax_steps)
+        else:
+            r.add_stage(method, own)
+        r.add_stage("measure", t_measure / B)
     if check_stability:
         results = _stabilise(model, results, opts)
     return results
 
 
 def _relax_from(model, scenes, starts, opts, progress):
-    """Relax every rod from its start; warm-started rods get ``WARM_STEPS`` and, if they do not
-    settle there, are relaxed again from the straight rod with the whole budget."""
+    """Relax every rod from its start. Cold rods (from the straight rod) get the whole budget and the
+    load ramp asked for; warm-started rods start loaded, so at full load, with ``WARM_STEPS``, and
+    those that do not settle there are relaxed again from the straight rod with the whole budget
+    (``Result.iterations`` counts both runs)."""
     n = model.n
     straight = [RodState.straight(sc, n).q for sc in scenes]
     warm = np.array([st is not None for st in starts])
-    q0 = np.stack([st.q if st is not None else q for st, q in zip(starts, straight)])
-    if not warm.any() or opts.max_iter <= WARM_STEPS:
-        return ladder.relax_rods(model, q0, opts, progress=progress)
-    first = ladder.relax_rods(model, q0, replace(opts, max_iter=WARM_STEPS), progress=progress)
-    again = np.array([b for b, o in enumerate(first) if not o.status.converged], dtype=int)
-    if not again.size:
-        return first
-    cold = ladder.relax_rods(model, np.stack([straight[b] for b in again]), opts, rods=again)
-    for b, o in zip(again, cold):
-        if warm[b]:
+    out = [None] * len(scenes)
+    cold = np.nonzero(~warm)[0]
+    if cold.size:
+        for b, o in zip(cold, ladder.relax_rods(model, np.stack([straight[b] for b in cold]), opts, rods=cold,
+                                                progress=progress)):
+            out[b] = o
+    hot = np.nonzero(warm)[0]
+    if not hot.size:
+        return out
+    first = ladder.relax_rods(model, np.stack([starts[b].q for b in hot]),
+                              replace(opts, max_iter=min(opts.max_iter, WARM_STEPS), continuation=1), rods=hot,
+                              progress=progress)
+    again = [k for k, o in enumerate(first) if not o.status.converged and opts.max_iter > WARM_STEPS]
+    for k, o in enumerate(first):
+        out[hot[k]] = o
+    if again:
+        rods = hot[again]
+        for k, o in zip(again, ladder.relax_rods(model, np.stack([straight[b] for b in rods]), opts, rods=rods)):
             o.reason += (f"; the warm start had not settled after {WARM_STEPS} steps (residual "
-                         f"{first[b].residual:.1e}), so it was relaxed again from the straight rod")
-        o.iterations += first[b].iterations
-        o.relax_steps += first[b].relax_steps
-        first[b] = o
-    return first
+                         f"{first[k].residual:.1e}), so it was relaxed again from the straight rod")
+            out[hot[k]] = o.after(first[k])
+    return out
 
 
 def _mode_hints(results, n):
@@ -240,6 +269,9 @@ def _escape(model, olds, rods, opts):
     stable state near: measured on the untwisted ribbon at C_Y = 40, psi0 = 120 deg, where one side
     circles for 200,000 steps and the other settles in a few hundred); if neither settles, the first
     side gets the whole budget."""
+    # A pushed state is loaded already: it relaxes at full load (a ramp from a fraction of the load
+    # could take it back toward the branch it was pushed off).
+    opts = replace(opts, continuation=1)
     budget = replace(opts, max_iter=min(opts.max_iter, 2 * WARM_STEPS))
     push = lambda sign, ks: np.stack([stability.kick(olds[k].state.q, olds[k].stability.mode, sign=sign)  # noqa: E731
                                       for k in ks])

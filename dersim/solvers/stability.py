@@ -271,9 +271,11 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         real = np.abs(theta.imag) <= np.maximum(res, t)
         unstable = int(np.sum(real & (theta.real + res < -t)))
         neutral = int(np.sum(real & (np.abs(theta.real) + res <= t)))
-        # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open.
+        # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open, or an iteration
+        # that ended before the lowest Ritz value converged (a lower eigenvalue may not be found yet).
         undecided = np.sum(real & (np.abs(np.abs(theta.real) - t) <= res) & (theta.real - res <= t))
-        resolved = bool(undecided == 0)
+        settled = res[0] <= max(1e-10, RITZ_RTOL * abs(theta[0]))
+        resolved = bool(undecided == 0 and settled)
         det_sign = int((-1) ** unstable) if resolved else None
         mode = None
         if unstable:
@@ -283,7 +285,8 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         method = (f"{'block ' if bs > 1 else ''}{word}, {spec.steps} steps of {bs} on the scaled stiffness "
                   f"(Ritz residual {res[0]:.1e})")
         if not resolved:
-            method += "; not resolved: a Ritz value is within its residual of the neutral tolerance"
+            method += ("; not resolved: a Ritz value is within its residual of the neutral tolerance" if settled else
+                       "; not resolved: the lowest Ritz value had not converged")
         out.append(_verdict(kind, unstable, neutral, theta.real[0], method, False, mode, t, det_sign, resolved))
         out[-1].ritz_vectors = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)  # a warm start
     return out
