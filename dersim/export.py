@@ -18,7 +18,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = ["node_frames", "node_fields", "result_to_polydata", "write_vtk", "write_pvd"]
+__all__ = ["node_frames", "node_fields", "positions", "result_to_polydata", "write_vtk", "write_pvd"]
 
 # meshio can read these back; ".vtp" is written through pyvista (meshio has no .vtp reader).
 _MESHIO_FORMATS = {".vtu": "vtu", ".vtk": "vtk"}
@@ -117,7 +117,7 @@ def node_fields(result) -> dict[str, np.ndarray]:
     return out
 
 
-def _positions(result) -> np.ndarray:
+def positions(result) -> np.ndarray:
     pos = np.asarray(result.positions, dtype=float)
     n_nodes = np.asarray(result.s_nodes).size
     if pos.shape != (n_nodes, 3):
@@ -143,7 +143,7 @@ def result_to_polydata(result):
     """
     import pyvista as pv
 
-    pos = _positions(result)
+    pos = positions(result)
     fields = node_fields(result)
     n = pos.shape[0]
     poly = pv.PolyData(pos, lines=np.concatenate([[n], np.arange(n)]))

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
-from dersim.export import _positions, node_fields
+from dersim.export import node_fields, positions
 from dersim.params import Section
 
 __all__ = ["render_result", "default_camera", "ribbon_surface", "choose_offscreen_backend"]
@@ -196,7 +196,7 @@ def render_result(
     choose_offscreen_backend()
     import pyvista as pv
 
-    pos = _positions(result)
+    pos = positions(result)
     if pos.shape[0] < 2:
         raise ValueError("a result needs at least two centreline points to be drawn")
     fields = node_fields(result)

@@ -36,7 +36,7 @@ import warp as wp
 from dersim.loads.aero import aero_force
 from dersim.rod.buffers import HostArray, record
 from dersim.rod.kinematics import vertex_turn
-from dersim.rod.model import AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays
+from dersim.rod.model import AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays, vertex_length
 
 wp.set_module_options({"enable_backward": False})
 
@@ -100,10 +100,9 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
     pos = zero
     w.x[nb] = pos
     for i in range(n):
-        l = h
+        l = vertex_length(i, h)
         clamp_vertex = int(0)
         if i == 0:
-            l = half * h
             clamp_vertex = 1
         e1, e2, et, j1, j2, j3 = vertex_turn(e1, e2, et, q[cb + i], l, clamp_vertex)
         w.j1[cb + i] = j1
@@ -138,9 +137,7 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
         S = S + f
         w.s[cb + i] = S
         w.m[cb + i] = M
-        l = h
-        if i == 0:
-            l = half * h
+        l = vertex_length(i, h)
         dq = q[cb + i] - ar.rest[vb + i]
         ei = ar.stiffness[vb + i]
         elastic = wp.vec3d(ei[0] * dq[0], ei[1] * dq[1], ei[2] * dq[2])

@@ -33,7 +33,7 @@ from dersim.scene import Scene
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
+__all__ = ["vertex_length", "RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
            "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
@@ -49,6 +49,14 @@ AERO_TABLE = 16
 # bounded by this multiple of its largest magnitude (drag ~ (1 - c31^2) |cos psi|, lift ~ sin 2 psi:
 # their derivatives are at most about twice the largest value). Enters the masses' load bound.
 FOLLOWER_FACTOR = 2.0
+
+
+@wp.func
+def vertex_length(i: int, h: wp.float64):
+    """The Voronoi length of vertex ``i``: ``h``, half of it at the clamp vertex (``vertex_lengths``)."""
+    if i == 0:
+        return wp.float64(0.5) * h
+    return h
 
 
 @wp.struct

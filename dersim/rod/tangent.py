@@ -47,7 +47,7 @@ import warp as wp
 
 from dersim.loads.aero import LIFT_GUARD, TABLE_SIZE
 from dersim.rod.forces import RodWork, rod_forces
-from dersim.rod.model import AERO_TABLE, HAS_AERO, RodArrays
+from dersim.rod.model import AERO_TABLE, HAS_AERO, RodArrays, vertex_length
 
 wp.set_module_options({"enable_backward": False})
 
@@ -248,10 +248,9 @@ def rod_linearize(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), 
     e2 = L.clamp_d2
     et = L.clamp_t
     for i in range(n):
-        l = h
+        l = vertex_length(i, h)
         clamp_vertex = int(0)
         if i == 0:
-            l = wp.float64(0.5) * h
             clamp_vertex = 1
         L1, L2, L3 = turn_derivatives(e1, e2, et, q[cb + i], l, clamp_vertex)
         lin.l1[cb + i] = L1
@@ -308,9 +307,7 @@ def rod_jvp(ar: RodArrays, rod: int, c: int, w: RodWork, lin: RodLinear, v: wp.a
         dj1 = wp.cross(prev, j1) + lin.l1[cb + i] * dq
         dj2 = wp.cross(prev, j2) + lin.l2[cb + i] * dq
         dj3 = wp.cross(prev, j3) + lin.l3[cb + i] * dq
-        l = h
-        if i == 0:
-            l = half * h
+        l = vertex_length(i, h)
         ei = ar.stiffness[vb + i]
         dg = wp.vec3d(wp.dot(dj1, M) + wp.dot(j1, dM), wp.dot(dj2, M) + wp.dot(j2, dM), wp.dot(dj3, M) + wp.dot(j3, dM))
         dg = dg - wp.vec3d(ei[0] * dq[0], ei[1] * dq[1], ei[2] * dq[2]) * l
@@ -350,9 +347,7 @@ def rod_vjp(ar: RodArrays, rod: int, c: int, w: RodWork, lin: RodLinear, v: wp.a
             turn[kb + i - 1] = turn[kb + i - 1] + (wp.cross(j1, M) * wi[0] + wp.cross(j2, M) * wi[1]
                                                    + wp.cross(j3, M) * wi[2])
         turn[kb + i] = tb
-        l = h
-        if i == 0:
-            l = half * h
+        l = vertex_length(i, h)
         ei = ar.stiffness[vb + i]
         local = (wp.transpose(lin.l1[cb + i]) * M * wi[0] + wp.transpose(lin.l2[cb + i]) * M * wi[1]
                  + wp.transpose(lin.l3[cb + i]) * M * wi[2])

@@ -37,7 +37,7 @@ import warp as wp
 
 from dersim.results import Status
 from dersim.rod.forces import RodWork, rod_forces, work_arrays
-from dersim.rod.model import RodArrays, RodModel
+from dersim.rod.model import RodArrays, RodModel, vertex_length
 from dersim.validate import check_in, check_int, check_positive, check_tol
 
 wp.set_module_options({"enable_backward": False})
@@ -52,6 +52,8 @@ MAX_ITER = 3
 DIVERGED = 4
 
 DAMPING = {"fire": 0, "kinetic": 1, "viscous": 2}
+_CONVERGED, _FLOOR, _MAX_ITER, _DIVERGED = (wp.constant(v) for v in (1, 2, 3, 4))
+_FIRE, _KINETIC, _VISCOUS = (wp.constant(DAMPING[k]) for k in ("fire", "kinetic", "viscous"))
 # The share of the loads' stiffness bound in the masses (docs/solvers.md: a scan from 1e-4 to 1).
 MASS_LOAD = 0.001
 
@@ -77,7 +79,12 @@ class RelaxOptions:
     chunk : int
         Steps per kernel launch (between checks of the batch's progress).
     dt0, dt_max : float
-        FIRE's first and largest pseudo-time steps (the masses make ``dt = 1`` stable).
+        FIRE's first and largest pseudo-time steps. With the masses from the elastic diagonal the
+        mass-scaled stiffness tops out at about 2.81, so an explicit step is stable up to
+        ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it on purpose: the top modes are
+        few and fast, FIRE's uphill test catches their growth within a step and cuts ``dt``, and
+        the larger step speeds the slow global modes that set the step count (measured in
+        docs/solvers.md, "FIRE's largest step").
     n_delay : int
         Steps downhill before the step may grow.
     f_inc, f_dec : float
@@ -189,9 +196,7 @@ def _start_stage(ar: RodArrays, b: int, st: RelaxState, fp: FireParams, lf: wp.f
     vb = st.rod_of[b] * n
     for i in range(n):
         k = b * n + i
-        l = h
-        if i == 0:
-            l = wp.float64(0.5) * h
+        l = vertex_length(i, h)
         bound = lf * fp.mass_load * ar.load_bound[vb + i]
         ei = ar.stiffness[vb + i]
         st.mass[k] = wp.vec3d(ei[0] + bound, ei[1] + bound, ei[2] + bound) * l
@@ -224,9 +229,7 @@ def _move(ar: RodArrays, b: int, st: RelaxState, dt: wp.float64):
         k = b * n + i
         qk = st.q[k] + st.v[k] * dt
         st.q[k] = qk
-        l = ar.h
-        if i == 0:
-            l = half * ar.h
+        l = vertex_length(i, ar.h)
         if l * wp.sqrt(qk[0] * qk[0] + qk[1] * qk[1]) > turn_limit:
             blown = 1
     return blown
@@ -291,7 +294,7 @@ def _damped_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams):
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     dt = fp.dt_max
     keep = wp.float64(1.0)
-    if fp.damping == 2:
+    if fp.damping == _VISCOUS:
         keep = wp.exp(-fp.viscous_c * dt)  # the exact decay of v' = -c v over the step
     energy = wp.float64(0.0)
     for i in range(n):
@@ -301,7 +304,7 @@ def _damped_step(ar: RodArrays, b: int, st: RelaxState, fp: FireParams):
         vk = st.v[k] * keep + wp.vec3d(gk[0] / m[0], gk[1] / m[1], gk[2] / m[2]) * dt
         st.v[k] = vk
         energy = energy + m[0] * vk[0] * vk[0] + m[1] * vk[1] * vk[1] + m[2] * vk[2] * vk[2]
-    if fp.damping == 1 and energy < st.kinetic[b]:
+    if fp.damping == _KINETIC and energy < st.kinetic[b]:
         # Past a peak of the kinetic energy: the state is near the energy's minimum along the path.
         for i in range(n):
             st.v[b * n + i] = zero
@@ -327,7 +330,7 @@ def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol
     res = st.residual[b]
     for step in range(steps):
         if not wp.isfinite(res):
-            status = 4
+            status = _DIVERGED
             break
         target = tol
         if stage < stages:
@@ -344,21 +347,21 @@ def _relax_kernel(ar: RodArrays, st: RelaxState, fp: FireParams, steps: int, tol
                 alpha = fp.alpha0
                 n_pos = 0
                 continue
-            status = 1
+            status = _CONVERGED
             if res >= tol:
-                status = 2
+                status = _FLOOR
             break
         if iters >= max_iter:
-            status = 3
+            status = _MAX_ITER
             break
         blown = int(0)
-        if fp.damping == 0:
+        if fp.damping == _FIRE:
             dt, alpha, n_pos, blown = _fire_step(ar, b, st, fp, dt, alpha, n_pos)
         else:
             blown = _damped_step(ar, b, st, fp)
         iters = iters + 1
         if blown != 0:
-            status = 4
+            status = _DIVERGED
             break
         res = _evaluate(ar, b, st, lf)
     st.dt[b] = dt

@@ -277,7 +277,6 @@ def _escape(model, olds, rods, opts):
                                       for k in ks])
     everyone = np.arange(len(olds))
     outcomes = ladder.relax_rods(model, push(1.0, everyone), budget, rods=rods)
-    spent = [o.iterations for o in outcomes]
     for sign, options, note in ((-1.0, budget, "pushed the other way (the first push had not settled)"),
                                 (1.0, opts, "pushed again with the whole budget (neither side had settled)")):
         left = np.array([k for k, o in enumerate(outcomes) if not o.status.converged], dtype=int)
@@ -285,9 +284,7 @@ def _escape(model, olds, rods, opts):
             break
         for k, o in zip(left, ladder.relax_rods(model, push(sign, left), options, rods=rods[left])):
             o.reason += f"; {note}"
-            spent[k] += o.iterations
-            o.iterations = spent[k]
-            outcomes[k] = o
+            outcomes[k] = o.after(outcomes[k])
     return outcomes
 
 
