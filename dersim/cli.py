@@ -108,7 +108,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="cap on pseudo-time steps (dr, default 200000) or Newton steps (newton, default 60)")
     solve.add_argument("--continuation", type=_int_at_least("--continuation", 1), default=1,
                        help="load stages of the relaxation (default 1: full load at once)")
-    solve.add_argument("--device", default=None, help="Warp device, e.g. cpu or cuda:0 (default: Warp's)")
+    solve.add_argument("--device", default=None, help="Warp device, cpu or cuda:0 (default cpu)")
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.add_argument("--all-states", action="store_true",
                        help="list the distinct equilibria found by the relaxation, by continuations in psi0 from "
@@ -147,7 +147,7 @@ def build_parser() -> argparse.ArgumentParser:
                             "LocalCluster of K workers (pip install 'dersim[dask]')")
     sweep.add_argument("--chunk-lines", "--chunk-twists", dest="chunk_lines", type=_int_at_least("--chunk-lines", 1),
                        default=5, help="lines (all incidences of one twist, flow, ...) per chunk (default 5)")
-    sweep.add_argument("--device", default=None, help="Warp device (default: Warp's)")
+    sweep.add_argument("--device", default=None, help="Warp device, cpu or cuda:0 (default cpu)")
     branch = sub.add_parser("branch", help="follow an equilibrium through a parameter: folds, branch points, "
                                            "branch switching, two-parameter loci")
     add_scene_arguments(branch)

@@ -30,9 +30,11 @@ def _cached(module, device) -> bool:
 
 
 def prepare(device=None) -> float:
-    """Load the kernel modules on ``device`` (Warp's default when ``None``); the seconds it took,
+    """Load the kernel modules on ``device`` (the CPU when ``None``); the seconds it took,
     0 when they were loaded already in this process."""
-    dev = wp.get_device(device)
+    from dersim.rod.model import resolve_device
+
+    dev = resolve_device(device)
     key = str(dev)
     if key in _READY:
         return 0.0

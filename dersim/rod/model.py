@@ -33,7 +33,7 @@ from dersim.scene import Scene
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["vertex_length", "RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
+__all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
            "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
@@ -49,6 +49,22 @@ AERO_TABLE = 16
 # bounded by this multiple of its largest magnitude (drag ~ (1 - c31^2) |cos psi|, lift ~ sin 2 psi:
 # their derivatives are at most about twice the largest value). Enters the masses' load bound.
 FOLLOWER_FACTOR = 2.0
+
+
+DEFAULT_DEVICE = "cpu"
+
+
+def resolve_device(device=None):
+    """The Warp device a solve runs on: ``device`` ("cpu", "cuda:0", ...), the CPU when ``None``.
+
+    The CPU is the default even where a GPU exists: the kernels give each rod one thread, so one rod
+    (or a few) runs faster on a CPU core than on one GPU thread; a batch of thousands of rods is what
+    fills a GPU (docs/solvers.md, "Devices"). ``--device cuda:0`` asks for it."""
+    try:
+        return wp.get_device(DEFAULT_DEVICE if device is None else device)
+    except (RuntimeError, ValueError) as exc:
+        extra = "" if wp.get_cuda_device_count() else " (no CUDA device: no NVIDIA driver was found)"
+        raise ValueError(f"device must be cpu or an available CUDA device, got {device!r}{extra}: {exc}") from None
 
 
 @wp.func
@@ -312,7 +328,7 @@ class RodModel:
             if not isinstance(sc, Scene):
                 raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
             check_resolution(sc, n)
-        dev = wp.get_device(device)
+        dev = resolve_device(device)
         B = len(scenes)
         stiffness = np.empty((B, n, 3))
         rest = np.empty((B, n, 3))
@@ -383,7 +399,7 @@ class RodModel:
             hash(scenes)
         except TypeError:  # a custom law built from unhashable callables
             return cls.build(scenes, n, device=device)
-        return _cached(scenes, int(n), str(wp.get_device(device)))
+        return _cached(scenes, int(n), str(resolve_device(device)))
 
     @property
     def count(self) -> int:

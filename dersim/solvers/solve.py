@@ -48,6 +48,7 @@ ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported 
 # warm-started along psi0 past 115 deg circled for 200,000 steps at a residual of 3e-3, where a start
 # from the straight rod converges in a few hundred); it is solved again from the straight rod.
 WARM_STEPS = 5000
+THREAD_MIN_RODS = 8  # a threaded batch gives each thread at least this many rods
 BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked
 
 
@@ -65,12 +66,22 @@ def _start_state(initial, n):
 
 def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
                 continuation: int = 1, initial=None, device=None, check_stability: bool = True, progress=None,
-                relax_options: RelaxOptions | None = None, model=None) -> list[Result]:
+                relax_options: RelaxOptions | None = None, model=None, threads: int = 1) -> list[Result]:
     """The equilibria of several scenes, solved together (shared launches); see ``solve``.
 
     ``model``: a ``RodModel`` of one's own to solve on, moved to these scenes in place
     (``RodModel.set_scenes``: a sweep keeps one per chunk); by default a cached one.
+    ``threads``: split the batch into this many parts solved in as many threads (``0``: one per
+    core). A Warp launch runs on one CPU thread and releases the GIL, so two threads launching their
+    own parts use two cores (measured in docs/solvers.md, "Both cores").
     """
+    threads = check_int("threads", threads, 0)
+    if threads == 0:
+        threads = os.cpu_count() or 1
+    if threads > 1 and len(list(scenes)) >= 2 * THREAD_MIN_RODS and model is None:
+        return _threaded(list(scenes), n, threads, method=method, tol=tol, max_iter=max_iter,
+                         continuation=continuation, initial=initial, device=device, check_stability=check_stability,
+                         relax_options=relax_options)
     t_call = time.perf_counter()
     scenes = list(scenes)
     check_choice("method", method, METHODS)
@@ -107,6 +118,22 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         for k, r in zip(idx, got):
             out[k] = r
     _close_the_books(out, time.perf_counter() - t_call)
+    return out
+
+
+def _threaded(scenes, n, threads, *, initial, **options):
+    """``solve_batch`` on ``threads`` contiguous parts of the batch at once (one model each)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    kernels.prepare(options.get("device"))  # loaded once, before the threads share them
+    initial = [None] * len(scenes) if initial is None else list(initial)
+    parts = [p for p in np.array_split(np.arange(len(scenes)), min(threads, len(scenes) // THREAD_MIN_RODS)) if p.size]
+    with ThreadPoolExecutor(len(parts)) as pool:
+        futures = [pool.submit(solve_batch, [scenes[k] for k in p], n, initial=[initial[k] for k in p], threads=1,
+                               **options) for p in parts]
+        out = []
+        for f in futures:
+            out += f.result()
     return out
 
 
@@ -385,7 +412,7 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     initial : Result or RodState, optional
         A warm start (any resolution: its strains are resampled).
     device : str, optional
-        Warp device (``"cpu"``, ``"cuda:0"``); Warp's default when ``None``.
+        Warp device (``"cpu"``, ``"cuda:0"``); the CPU when ``None`` (``rod.model.resolve_device``).
     check_stability : bool
         Give the equilibrium a stability verdict (``Result.stability``); an unstable one is
         replaced by the stable state the relaxation reaches from it along its unstable mode.
