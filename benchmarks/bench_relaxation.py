@@ -10,9 +10,13 @@ and writes them to ``docs/solvers.md``, with the machine they ran on:
 3. FIRE against kinetic and viscous damping;
 4. the share of the loads' stiffness bound in the masses;
 5. the residual's float64 floor: the estimate against where the relaxation stalls;
-6. the relaxation against Newton on the default scene (same equations, one run);
-7. batching: 1,000 rods in one launch against one launch per rod;
-8. the stability check's cost, per method.
+6. FIRE's largest step against the explicit limit;
+7. batching: 1,000 rods in one launch against one launch per rod, and one batch on two threads;
+8. the stability check's cost, per method;
+9. where a solve's time goes: its stages in the process, and a sweep row's.
+
+Newton-Krylov against the relaxation is measured by ``benchmarks/bench_newton.py``
+(docs/benchmarks-newton.md).
 
 Times come from ``time.perf_counter`` around the solver calls, after a warm-up that compiles the
 kernels; ratios are measured within one run.
@@ -37,7 +41,7 @@ from dersim.rod.state import RodState  # noqa: E402
 from dersim.solvers import solve  # noqa: E402
 from dersim.solvers.relax import RelaxOptions, relax_model  # noqa: E402
 from dersim.solvers.stability import assess  # noqa: E402
-from dersim.solvers.stiffness import jacobian  # noqa: E402
+from dersim.solvers.stiffness import Stiffness, elastic_diagonal  # noqa: E402
 
 NS = (50, 100, 200, 400, 1000)
 TOL = 1e-6
@@ -92,19 +96,34 @@ def step_table(sc) -> list[str]:
 
 
 def spectrum_table() -> list[str]:
-    lines = ["| N | lowest | highest | condition number | with the full load bound: lowest | highest | condition |",
-             "|---|---|---|---|---|---|---|"]
+    lines = ["| N | scaled by D = l (EI): lowest | highest | condition | relaxation's masses: lowest | highest | "
+             "condition | full load bound: lowest | highest | condition |", "|---|---|---|---|---|---|---|---|---|---|"]
     scene = scenes()["default scene"]
     for n in (25, 50, 100, 200):
         _, _, r = relax_once(scene, n)
         model = RodModel.build([scene], n)
-        K = -jacobian(Evaluator(model), r.state.q[None])[0]
+        K = Stiffness(model, r.state.q[None]).dense()[0]  # exact (rod.tangent)
         row = [str(n)]
-        for weight in (RelaxOptions().mass_load, 1.0):
-            w = 1.0 / np.sqrt(model.masses(load_weight=weight)[0].reshape(-1))
+        scales = [elastic_diagonal(model)[0].reshape(-1)] + [model.masses(load_weight=wt)[0].reshape(-1)
+                                                              for wt in (RelaxOptions().mass_load, 1.0)]
+        for m in scales:
+            w = 1.0 / np.sqrt(m)
             vals = np.linalg.eigvals(K * w[:, None] * w[None, :]).real
             row += [f"{vals.min():.4f}", f"{vals.max():.3f}", f"{vals.max() / vals.min():.1f}"]
         lines.append("| " + " | ".join(row) + " |")
+        print(lines[-1], flush=True)
+    return lines
+
+
+def dt_table(sc) -> list[str]:
+    steps = (1.0, 1.19, 1.5, 2.0)
+    lines = ["| scene | " + " | ".join(f"dt_max = {d:g}" for d in steps) + " |", "|---|" + "---|" * len(steps)]
+    for name, scene in sc.items():
+        cells = []
+        for d in steps:
+            it, _, r = relax_once(scene, 100, RelaxOptions(dt_max=d), max_iter=20_000)
+            cells.append(f"{it}" + ("" if r.converged else " (cap)"))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
     return lines
 
@@ -168,21 +187,6 @@ def floor_table() -> list[str]:
     return lines
 
 
-def newton_table() -> list[str]:
-    scene = scenes()["default scene"]
-    lines = ["| N | dr: steps | dr: solver [ms] | newton: steps | newton: solver [ms] | newton / dr | "
-             "relative difference in Mbar |", "|---|---|---|---|---|---|---|"]
-    for n in (50, 100, 200):
-        a = solve(scene, n, tol=TOL, check_stability=False)
-        b = solve(scene, n, method="newton", tol=TOL, check_stability=False)
-        ta = sum(s.wall_time_s for s in a.stages if s.name == "relaxation")
-        tb = sum(s.wall_time_s for s in b.stages if s.name in ("newton", "relaxation"))
-        lines.append(f"| {n} | {a.iterations} | {1e3 * ta:.1f} | {b.iterations} | {1e3 * tb:.1f} | {tb / ta:.0f} | "
-                     f"{abs(a.root_bending_moment / b.root_bending_moment - 1):.1e} |")
-        print(lines[-1], flush=True)
-    return lines
-
-
 def batch_table() -> list[str]:
     n, count = 100, 1000
     base = scenes()["default scene"]
@@ -207,18 +211,84 @@ def batch_table() -> list[str]:
     return ["| batch | in one launch | one at a time | ratio |", "|---|---|---|---|", line]
 
 
+def threads_table() -> list[str]:
+    from dersim.solvers import solve_batch
+
+    base = scenes()["default scene"]
+    batch = [base.with_(psi0_deg=float(p), twist_deg=float(t)) for t in range(0, 721, 60) for p in range(0, 181, 12)]
+    solve_batch(batch[:16], 100, threads=2)
+    out = {}
+    for threads in (1, 2, 1, 2):
+        t0 = time.perf_counter()
+        solve_batch(batch, 100, threads=threads)
+        out.setdefault(threads, []).append(time.perf_counter() - t0)
+    one, two = (min(out[k]) for k in (1, 2))
+    line = (f"| {len(batch)} rods, N = 100, with the stability check | {one:.2f} s | {two:.2f} s | {one / two:.2f} |")
+    print(line, flush=True)
+    return ["| batch | 1 thread | 2 threads | speed-up |", "|---|---|---|---|", line]
+
+
 def stability_table() -> list[str]:
-    lines = ["| scene | N | method | verdict | lowest eigenvalue | time [ms] |", "|---|---|---|---|---|---|"]
+    lines = ["| scene | N | kind | method | verdict | lowest eigenvalue | check [ms] | relaxation [ms] |",
+             "|---|---|---|---|---|---|---|---|"]
     sc = scenes()
     picks = [("default scene", 100), ("default scene", 400), ("default scene", 1000), ("cantilever, W = 3", 100),
              ("cantilever, W = 3", 400)]
     for name, n in picks:
-        r = solve(sc[name], n, tol=TOL)
+        solve(sc[name], n, tol=TOL)
+        r = min((solve(sc[name], n, tol=TOL) for _ in range(5)), key=lambda x: x.wall_time_s)
         sec = sum(s.wall_time_s for s in r.stages if s.name == "stability")
+        rel = sum(s.wall_time_s for s in r.stages if s.name == "relaxation")
         st = r.stability
-        lines.append(f"| {name} | {n} | {st.method} | {'stable' if st.stable else 'unstable'} | "
-                     f"{st.lowest_eigenvalue:.4f} | {1e3 * sec:.1f} |")
+        lines.append(f"| {name} | {n} | {st.kind} | {st.method} | {st.words().split(' [')[0]} | "
+                     f"{st.lowest_eigenvalue:.4f} | {1e3 * sec:.2f} | {1e3 * rel:.2f} |")
         print(lines[-1], flush=True)
+    return lines
+
+
+def time_table() -> list[str]:
+    """A solve's stages in the process (medians of 9), and a sweep row's parts."""
+    sc = scenes()
+    lines = ["| what | N | whole [ms] | stages [ms] | whole / relaxation |", "|---|---|---|---|---|"]
+    for name, n in (("default scene", 50), ("default scene", 100), ("cantilever, W = 3", 100)):
+        runs = []
+        for _ in range(9):
+            t0 = time.perf_counter()
+            r = solve(sc[name], n, tol=TOL)
+            runs.append((time.perf_counter() - t0, r))
+        elapsed, r = sorted(runs, key=lambda x: x[0])[len(runs) // 2]
+        stages = {}
+        for st in r.stages:
+            stages[st.name] = stages.get(st.name, 0.0) + st.wall_time_s
+        rel = stages.get("relaxation", float("nan"))
+        text = ", ".join(f"{k} {1e3 * v:.2f}" for k, v in stages.items())
+        lines.append(f"| {name} | {n} | {1e3 * elapsed:.2f} | {text} | {elapsed / rel:.2f} |")
+        print(lines[-1], flush=True)
+    from dersim.options import SceneOptions
+    from dersim.sweep import grid, solve_chunk
+
+    opts = SceneOptions(case="cattail")
+    pts = grid({"twist_deg": [0.0, 30.0, 60.0, 90.0, 120.0], "psi0_deg": [float(p) for p in range(0, 181, 15)]})
+    solve_chunk(opts, pts[:13], 150, "dr", TOL)
+    best = None
+    for _ in range(3):
+        keep = {}
+        t0 = time.perf_counter()
+        solve_chunk(opts, pts, 150, "dr", TOL, results=keep)
+        elapsed = time.perf_counter() - t0
+        if best is None or elapsed < best[0]:
+            best = (elapsed, keep)
+    elapsed, keep = best
+    parts = {}
+    for r in keep.values():
+        for st in r.stages:
+            parts[st.name] = parts.get(st.name, 0.0) + st.wall_time_s
+    rows = len(keep)
+    rel = parts.get("relaxation", 0.0) + parts.get("escape", 0.0)
+    text = ", ".join(f"{k} {1e3 * v / rows:.2f}" for k, v in parts.items())
+    lines.append(f"| a cattail sweep row (5 lines x 13 incidences, warm starts) | 150 | {1e3 * elapsed / rows:.2f} | "
+                 f"{text} | {elapsed / rel:.2f} |")
+    print(lines[-1], flush=True)
     return lines
 
 
@@ -232,12 +302,12 @@ def main():
             f"Pseudo-time steps / solver time (the relaxation stage alone) to `tol = {TOL:g}` from the straight rod,",
             "`method=\"dr\"` with its defaults; every cell converged unless it says otherwise.", ""],
          step_table(sc)),
-        ("## Why the steps do not grow: the spectrum of the mass-scaled stiffness", [
-            "Eigenvalues of `M^-1/2 K M^-1/2` at the default scene's equilibrium, `K = -dG/dq` formed by central",
-            "differences (`solvers.stiffness.jacobian`), with the relaxation's masses (the elastic diagonal",
-            f"`l (EI)_k` plus {RelaxOptions().mass_load:g} of the loads' bound) and with the full Gershgorin bound.",
-            "In node coordinates (the previous design) the condition number was 4.6e7, 7.4e8 and 1.2e10 at",
-            "N = 25, 50, 100: it grew like N^4 / lambda.", ""],
+        ("## Why the steps do not grow: the spectrum of the scaled stiffness", [
+            "Eigenvalues of `S K S` at the default scene's equilibrium, `K = -dG/dq` the exact stiffness",
+            "(`solvers.stiffness.Stiffness`, assembled), `S = M^-1/2` with `M` the rod's elastic diagonal",
+            f"`D = l (EI)_k`, the relaxation's masses (`D` plus {RelaxOptions().mass_load:g} of the loads' bound) and",
+            "the full Gershgorin bound. The condition number does not grow with N: neither do the relaxation's",
+            "steps, nor the Krylov iterations of Newton and of the stability check.", ""],
          spectrum_table()),
         ("## Damping: FIRE, kinetic, viscous", [
             "Steps to `tol = 1e-6` at N = 100 (cap 20,000). Kinetic damping zeroes the velocities at each peak of",
@@ -258,18 +328,31 @@ def main():
             "with status `floor`. The last column is where the residual really stalls: the lowest it reaches in",
             "3,000 steps with that stop switched off (restarting FIRE every 100 steps).", ""],
          floor_table()),
-        ("## The relaxation against Newton (same discrete equations)", [
-            f"The default scene from the straight rod to `tol = {TOL:g}`, without the stability check; Newton's",
-            "steps are those of every level of its coarse-to-fine ladder (each one a dense Jacobian of 6N force",
-            "evaluations in one launch and a dense solve).", ""],
-         newton_table()),
+        ("## FIRE's largest step", [
+            "Steps to `tol = 1e-6` at N = 100 for FIRE's `dt_max`. The scaled stiffness tops out near 2.81, so a",
+            "plain explicit step is stable to `dt = 2 / sqrt(2.81) = 1.19`; FIRE's uphill test (`G . v < 0`)",
+            "stops and shortens a step that excites the few fast modes, so a larger `dt_max` still converges and",
+            "moves the slow global modes faster. The default is 1.5.", ""],
+         dt_table(sc)),
         ("## Batching", [
             "The default scene at 1,000 incidences psi0 relaxed in one launch (one thread per rod), against one",
             "launch per rod (every 50th of them); the relaxation alone.", ""],
          batch_table()),
+        ("## Both cores", [
+            "A Warp launch runs on one CPU thread and releases the GIL: `solve_batch(..., threads=2)` splits a",
+            "batch into two halves launched from two threads (best of two runs each).", ""],
+         threads_table()),
         ("## The stability check", [
-            "Its method and cost on a converged equilibrium (`solvers.stability`).", ""],
+            "Its method and cost on a converged equilibrium (`solvers.stability`; best of five solves), beside",
+            "the relaxation of the same solve. docs/stability.md explains the verdicts.", ""],
          stability_table()),
+        ("## Where the time goes", [
+            "A whole `solve()` in the process (median of nine, after a warm-up): its elapsed time, its stages",
+            "(`Result.stages`; `other` is what no stage measured) and the ratio of the whole to the",
+            "relaxation. Then a sweep row: one chunk of `dersim sweep --case cattail` at N = 150 (five lines of",
+            "thirteen incidences, each warm-started from its neighbour), its elapsed time per row and the stages",
+            "summed over its rows (best of three).", ""],
+         time_table()),
     ]
     body = []
     for title, intro, lines in sections:

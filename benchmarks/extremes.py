@@ -52,6 +52,52 @@ CORNERS = [
 ]
 
 
+def state_error_table() -> list[str]:
+    """``e_state / |dy|`` on the ten scenes of docs/solvers.md at two residual tolerances."""
+    sys.path.insert(0, str(__import__("pathlib").Path(__file__).resolve().parents[1] / "tests"))
+    from test_verification import MUST_SHOW
+
+    from dersim.solvers import stability as st
+    from dersim.solvers.krylov import gmres
+    from dersim.solvers.stiffness import Stiffness
+
+    lines = ["| scene | tol | scaled residual abs(g) | Newton correction abs(dy) | e_state (measured) | e_state / abs(dy) |",
+             "|---|---|---|---|---|---|"]
+    worst = 0.0
+    for name, sc in MUST_SHOW.items():
+        for tol in (1e-6, 1e-9):
+            r = solve(sc, 100, tol=tol, check_stability=False)
+            model = RodModel.build([sc], 100)
+            op = Stiffness(model, r.state.q[None])
+            D = op.diagonal.reshape(1, -1)
+            dq = gmres(op.matvec, op.G.reshape(1, -1), precond=D, tol=1e-6, maxiter=60).x[0]
+            dy = float(np.linalg.norm(dq * np.sqrt(D[0])))
+            g = float(np.linalg.norm(op.G.reshape(-1) / np.sqrt(D[0])))
+            v = st.assess(model, r.state.q[None], dense=False)[0]
+            w = 1.0 / np.sqrt(op.diagonal.reshape(1, -1))
+            vecs = v.ritz_vectors.reshape(1, -1, w.shape[1]) / w[:, None, :]
+            vecs = vecs / np.linalg.norm(vecs, axis=2, keepdims=True)
+            e = float(st._state_error(model, op, np.array([0]), w, vecs)[0])
+            ratio = e / dy if dy > 0 else 0.0
+            worst = max(worst, ratio)
+            lines.append(f"| {name} | {tol:g} | {g:.1e} | {dy:.1e} | {e:.1e} | {ratio:.2f} |")
+            print(lines[-1], flush=True)
+    return lines + ["", f"Largest ratio: {worst:.2f} (the bound uses 10)."]
+
+
+def neutral_table() -> list[str]:
+    rod = RodParams(lam=1.0, eta=0.667, section="circular")
+    lines = ["| W | tol | verdict | unstable | neutral | lowest eigenvalue | tolerance |", "|---|---|---|---|---|---|---|"]
+    for W in (-7.9, -8.0, -8.5, -10.0):
+        for tol in (1e-6, 1e-10):
+            r = solve(Scene(rod, 0.0, (LoadBody.weight(W),)), 100, tol=tol)
+            s_ = r.stability
+            lines.append(f"| {W:g} | {tol:g} | {s_.words().split(' [')[0]} | {s_.unstable_modes} | {s_.neutral_modes} | "
+                         f"{s_.lowest_eigenvalue:.2e} | {s_.tolerance:.1e} |")
+            print(lines[-1], flush=True)
+    return lines
+
+
 def make_scene(p) -> Scene:
     loads = []
     if p["W"] != 0.0:
@@ -194,6 +240,8 @@ def main():
         seen.add(key)
         rows.append(cell(p))
         print(rows[-1], flush=True)
+    judged = state_error_table()
+    neutral = neutral_table()
     unstable = unstable_table()
     res = resolution_table()
     size = size_table()
@@ -202,12 +250,75 @@ def main():
         "",
         f"Written by `benchmarks/extremes.py` on {machine()}.",
         "",
+        "## How stability is judged",
+        "",
+        "The stiffness `K = -dG/dq` (exact to round-off, `solvers.stiffness`) is scaled by the rod's own",
+        "elastic diagonal `D = l (EI)`, the plant's stiffness rather than any solver's choice:",
+        "`A = D^-1/2 K D^-1/2` has eigenvalue 1 for an unloaded rod and an eigenvalue crosses zero where an",
+        "equilibrium loses stability. There are two kinds of verdict, named in every result",
+        "(`stability_kind` in the JSON, the same words in the summary):",
+        "",
+        "* `energy`: conservative loads (weight, a dead tip force). `K` is the Hessian of the total",
+        "  potential and the equilibrium is stable when it is a minimum of it: no eigenvalue of `A` below",
+        "  zero. The number of unstable modes is the inertia of `A`, which no positive scaling changes",
+        "  (Sylvester's law of inertia).",
+        "* `divergence`: the flow or a tip moment of fixed direction. `K` is not symmetric and its complex",
+        "  eigenvalues depend on the inertia a dynamics would give the plant, which a static model does not",
+        "  have. What does not depend on it is a real eigenvalue crossing zero (`det K` changing sign): the",
+        "  verdict counts the real eigenvalues of `A` below zero and gives the sign of `det K`. Flutter, a",
+        "  complex pair crossing into the right half-plane, is not assessed (it needs the plant's inertia and",
+        "  the flow's damping); the result says so (`flutter_assessed: false`).",
+        "",
+        "### The neutral tolerance",
+        "",
+        "An eigenvalue indistinguishable from zero is neutral, neither stable nor unstable: the bent",
+        "isotropic column can turn its plane of bending about the vertical at no cost, an exact zero mode.",
+        "What decides whether a computed eigenvalue is zero is its error, which has two sources:",
+        "",
+        "1. The state. An equilibrium is exact only to its residual `g = D^-1/2 G` (scaled): the exact one",
+        "   is `y* = y + dy` with `A dy = g` to first order, so `|dy| <= |g| / |lambda_min|`, and the",
+        "   eigenvalues move by about `e_state = |y^T (A(y + dy) - A(y)) y|` for the low eigenvectors `y`.",
+        "   Where every Ritz value is farther than 100 times `10 |dy|` from zero this bound stands for",
+        "   `e_state` (the ratio `e_state / |dy|` is measured below: at most 0.54); otherwise `e_state` is",
+        "   measured: one Newton correction (GMRES on `A`) and the quadratic forms of the low Ritz vectors at",
+        "   the corrected state.",
+        "2. The operator's round-off: `eps (N + 1) max(1, |A|)`, a sum over the N vertices of the sweeps.",
+        "",
+        "The tolerance is `tau = 10 e_state + 100 eps (N + 1) max(1, |A|)`; an eigenvalue below `-tau` is",
+        "unstable and one within `tau` of zero neutral (`neutral_modes`). An equilibrium is never pushed",
+        "along a neutral mode, only along an unstable one.",
+        "",
+        *judged,
+        "",
+        "The bent isotropic column (`lambda = 1`, circular) past Greenhill's load, relaxed to 1e-6 and to",
+        "1e-10: stable, with its one neutral mode inside a tolerance that follows the state's residual.",
+        "",
+        *neutral,
+        "",
+        "### How the low end is found",
+        "",
+        "Block Lanczos (block Arnoldi where `K` is not symmetric) on `A`, inside one Warp launch per check",
+        "(`solvers.lanczos`: the products by the exact tangent sweep, Gram-Schmidt twice, the block's QR),",
+        "every rod of a batch at once. Two start vectors where a double eigenvalue can occur (a conservative",
+        "isotropic rod: it buckles in any plane), one otherwise; the start is a neighbour's lowest mode (a",
+        "sweep's previous incidence, a continuation's previous point, or the relaxation's last velocity)",
+        "mixed with a random vector (a start with a symmetry would never see a mode without it). The",
+        "iteration stops when the lowest Ritz value, and any that its residual leaves below 0.1, is known to",
+        "1e-3 of itself. Where the lowest Ritz value comes within its residual of `tau` and the rod has at",
+        "most 400 edges, `A` is assembled (`3N` products in one launch) and the counts are exact: for a",
+        "symmetric `A` the inertia of `A + tau I` and `A - tau I` (two `LDL^T`), otherwise every eigenvalue.",
+        "Beyond 400 edges the Krylov counts stand (`unstable_modes_exact: false`). A verdict whose lowest",
+        "Ritz value has not converged, or whose residual leaves the side of `tau` open, is unresolved:",
+        "`stable` is `null` in the JSON, the summary says `stability UNRESOLVED`, and `dersim solve` exits",
+        "with 4 (3 for a converged equilibrium still unstable after the pushes along its unstable modes,",
+        "1 for one that did not converge).",
+        "",
         "## The extremes matrix",
         "",
         "Base cell: upright ribbon, lambda = 0.0022,",
         "eta = 0.675, tau0 = 360 deg, psi0 = 0, W = -1.93, C_Y = 30, N = 100; each row changes what its",
         "label says. Discrete rod: the relaxation (the default method), tol 1e-8 (or its float64 floor), with",
-        "its stability check (`stable`: no eigenvalue of the stiffness below -1e-6, solvers.stability). BVP:",
+        "its stability check (`stable`: above, How stability is judged). BVP:",
         "`solve_bvp`, tol 1e-8. `diff`: relative difference in Mbar / D between the two where both converged.",
         "",
         "| cell | converged | residual | iterations | rod [s] | stable | Mbar | D | BVP converged | BVP [s] | diff Mbar / D | reason |",
@@ -240,7 +351,7 @@ def main():
         "## Size",
         "",
         "The default scene (upright ribbon, 360 deg, C_Y = 30) by `solve` (the relaxation, to 1e-6, with its",
-        "stability check: Arnoldi beyond 400 edges), each N in a fresh process. Memory: the process's peak",
+        "stability check: the Krylov verdict beyond 400 edges), each N in a fresh process. Memory: the process's peak",
         "resident size during the solve (reset after a first solve at N = 50, which loads Warp's kernels), and",
         "that peak less the resident size before the solve. Time and memory grow linearly with N.",
         "",

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim import kernels
+from dersim.solvers import kernels
 from dersim.cases import Case
 from dersim.loads import LoadAero, LoadBody
 from dersim.options import AXES, SceneOptions

@@ -7,9 +7,9 @@ stiffness is exactly linear in the load::
 
     K(|W|) = D - |W| A,      D = diag(l_i (EI)_k),   A = d(J^T M)/dq at unit weight
 
-(``rod.forces``: ``D`` is the elastic part, ``A`` the load's, from the Jacobian of the force kernel
-by central differences, ``solvers.stiffness``). The weight is a dead load, so ``A`` is symmetric
-(to the differencing error, reported). The straight rod loses stability where ``K`` becomes
+(``rod.forces``: ``D`` is the elastic part, ``A`` the load's, from the exact stiffness operator
+assembled, ``solvers.stiffness``). The weight is a dead load, so ``A`` is symmetric (to round-off,
+reported). The straight rod loses stability where ``K`` becomes
 singular: the critical weights are ``|W|_k = 1 / mu_k`` for the positive eigenvalues of the
 symmetric-definite problem ``A v = mu D v``, and ``v_k`` their modes. The first is ``|W_cr|``; the
 next ones are the rest of the self-weight sequence (for an untwisted rod, Greenhill's
@@ -40,12 +40,11 @@ import scipy.special
 from dersim.loads import LoadBody
 from dersim.params import RodParams
 from dersim.results import jsonable
-from dersim.rod.forces import Evaluator
 from dersim.rod.kinematics import geometry
 from dersim.rod.model import RodModel, check_resolution, vertex_lengths
 from dersim.rod.state import RodState
 from dersim.scene import Scene
-from dersim.solvers.stiffness import jacobian
+from dersim.solvers.stiffness import Stiffness
 from dersim.validate import check_finite, check_int, check_positive
 
 __all__ = ["GREENHILL", "greenhill_sequence", "BucklingResult", "critical_weight", "critical_weights",
@@ -88,7 +87,7 @@ def straight_stiffness(rod: RodParams, n: int, psi0_deg: float = 0.0, device=Non
     scene = weight_scene(rod, psi0_deg, 1.0)
     model = RodModel.cached([scene], n, device=device)
     q0 = RodState.straight(scene, n).q[None]
-    J = jacobian(Evaluator(model), q0)[0]
+    J = -Stiffness(model, q0).dense()[0]  # dG/dq, exact (rod.tangent)
     D = (vertex_lengths(n)[:, None] * model.stiffness[0]).reshape(-1)
     A = J + np.diag(D)
     scale = np.abs(A).max()
@@ -146,7 +145,7 @@ class BucklingResult:
     mode_plane_deg : (N+1,)
         Direction of the lateral displacement in the ``X-Y`` plane, degrees from ``e_X``.
     max_asymmetry : float
-        ``|A - A^T| / |A|`` (the load is conservative: differencing error only).
+        ``|A - A^T| / |A|`` (the load is conservative: round-off only).
     wall_time_s : float
     """
 

@@ -2,8 +2,9 @@
 
 ``solve`` / ``solve_batch`` (``solvers.solve``) run any method; ``solve_to_accuracy``
 (``solvers.accuracy``) picks the resolution for an accuracy. The pieces: ``relax`` (the default
-relaxation), ``newton``, ``bvp``, ``ladder`` (retries, coarse to fine, fallbacks), ``stiffness``
-(Jacobians and the low end of the spectrum), ``stability``, ``guards`` (resolution and size).
+relaxation), ``newton`` (Newton-Krylov), ``bvp`` and ``bvp_fold`` (the continuum reference and its
+folds), ``stiffness`` (the exact operator ``K``), ``krylov`` and ``lanczos`` (Krylov methods on it),
+``stability``, ``ladder`` (retries and fallbacks), ``kernels`` (loading the Warp modules).
 """
 
 from dersim.solvers.accuracy import solve_to_accuracy

@@ -4,17 +4,20 @@ Methods
 -------
 ``"dr"`` (default)
     Dynamic relaxation of the discrete rod in its own coordinates (``solvers.relax``): FIRE
-    pseudo-time steps on the vertex strains, a few hundred whatever ``N``.
+    pseudo-time steps on the vertex strains, the same number at any ``N`` (51-80 to 1e-6 for the
+    scenes of docs/solvers.md).
 ``"newton"``
-    Newton's method on the same discrete equations (``solvers.newton``), coarse to fine
-    (``solvers.ladder``): the yardstick; it agrees with ``"dr"`` to the tolerances.
+    Newton-Krylov on the same discrete equations (``solvers.newton``): GMRES on the exact
+    stiffness, from a warm start or the straight rod at ``N``; it agrees with ``"dr"`` to the
+    tolerances.
 ``"bvp"``
     The continuum Kirchhoff rod with ``scipy.integrate.solve_bvp`` (``solvers.bvp``), the reference.
 
 Every discrete equilibrium gets a stability verdict (``solvers.stability``); an unstable one (the
 straight upright rod past its buckling weight) is left along its unstable mode by the relaxation,
 which settles on a stable state, and the result says so. Every result carries the time of each
-stage (``Result.stages``) and ``wall_time_s`` is their sum.
+stage (``Result.stages``; ``other`` is what no stage measured) and ``wall_time_s`` is their sum: the
+elapsed time of the call (a batch's rods share it equally).
 """
 
 from __future__ import annotations
@@ -25,7 +28,7 @@ from dataclasses import replace
 
 import numpy as np
 
-from dersim import kernels
+from dersim.solvers import kernels
 from dersim.loads import LoadAero
 from dersim.measure import measure
 from dersim.results import Result
