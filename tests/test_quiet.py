@@ -22,6 +22,19 @@ def _bare_env():
     return env
 
 
+@pytest.fixture(autouse=True)
+def _keep_vtk_window_choice():
+    """``choose_offscreen_backend`` writes ``os.environ`` itself; the probes here pretend other
+    machines, so the process's own choice is put back after each test (a later render would
+    otherwise ask VTK for a window this machine cannot make, and VTK crashes)."""
+    saved = os.environ.get(render.OPENGL_WINDOW)
+    yield
+    if saved is None:
+        os.environ.pop(render.OPENGL_WINDOW, None)
+    else:
+        os.environ[render.OPENGL_WINDOW] = saved
+
+
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="the headless case is Linux's")
 def test_the_quick_start_says_nothing_it_need_not(tmp_path):
     # N = 12: the smallest N that resolves the default scene's 360 deg of twist (30 deg per edge).
