@@ -361,7 +361,9 @@ def main():
         "# The solvers, measured",
         "",
         f"Written by `benchmarks/bench_relaxation.py` on {machine()}. docs/architecture.md describes the",
-        "solvers; this page holds the measurements behind their design.",
+        "solvers; this page holds the measurements behind their design. Newton-Krylov's steps, Krylov",
+        "products and time against the relaxation from N = 50 to 10,000 are in docs/benchmarks-newton.md,",
+        "the continuation's in docs/benchmarks-branch.md.",
         "",
     ]
     text = "\n".join(head + body)

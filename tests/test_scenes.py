@@ -9,6 +9,7 @@ the plots skip without it, and one test checks that a scene then says why it ski
 from __future__ import annotations
 
 import csv
+import importlib.util
 import json
 import os
 import subprocess
@@ -232,11 +233,61 @@ def test_sweep_figures(outputs):
         assert (out / name).is_file()
 
 
+def test_branches_fig2b(outputs):
+    """Continuation in W: the branch points are the eigenproblem's critical weights, the bent
+    branches switched onto are stable, the locus of the branch point in (W, tau0) is Fig. 2b."""
+    _, out = outputs("branches_fig2b")
+    events = rows(out / "data" / "branches_fig2b_events.csv")
+    bps = [r for r in events if r["type"] == "branch_point"]
+    assert {r["rod"] for r in bps} == {"lam0.0022_tau0", "lam0.0022_tau360", "isotropic_tau0"}
+    for r in bps:
+        assert abs(float(r["rel_diff"])) < 1e-8, r
+        assert int(r["multiplicity"]) == (2 if r["rod"].startswith("isotropic") else 1)
+    points = rows(out / "data" / "branches_fig2b.csv")
+    bent = [r for r in points if r["branch_kind"] == "bent" and r["index"] != "0"]
+    assert bent and all(r["stable"] == "1" and r["unstable_modes"] == "0" for r in bent)
+    assert max(float(r["tip_lateral"]) for r in bent) > 0.5
+    straight = [r for r in points if r["branch_kind"] == "straight"]
+    assert max(float(r["tip_lateral"]) for r in straight) < 1e-9
+    summary = json.loads((out / "data" / "branches_fig2b.json").read_text())
+    assert "double branch point" in summary["double_locus_refused"]
+    assert all(abs(c["rel_diff"]) < 1e-8 for c in summary["locus_vs_critical_weight"])
+    locus = rows(out / "data" / "branches_fig2b_locus.csv")
+    lr = [float(r["L_r"]) for r in locus]
+    assert lr[0] == pytest.approx(1.0) and lr[-1] > 1.1 and float(locus[-1]["tau0_deg"]) == pytest.approx(360.0)
+    if importlib.util.find_spec("matplotlib"):
+        assert_picture(out / "branches_fig2b_locus.png")
+
+
+def test_fig5_branches(outputs):
+    """Continuation in psi0 from both ends: the cattail at tau0 = 120 deg has two stable branches
+    between two folds, both states exist at psi0 = 45 deg, and the folds' locus lands on the folds."""
+    _, out = outputs("fig5_branches")
+    segs = rows(out / "data" / "fig5_branches.csv")
+    by_tau = {}
+    for r in segs:
+        by_tau.setdefault(float(r["tau0_deg"]), []).append(r)
+    assert len(by_tau[120.0]) == 2 and len(by_tau[360.0]) == 1
+    hi, lo = sorted(by_tau[120.0], key=lambda r: int(r["rank"]))
+    assert float(hi["Mbar_max"]) > float(lo["Mbar_max"])
+    assert hi["lo_end"] == "fold" and lo["hi_end"] == "fold"  # the two stable branches end at folds
+    folds = [float(r["psi0_deg"]) for r in rows(out / "data" / "fig5_folds.csv") if r["tau0_deg"] == "120"]
+    assert len(folds) == 2 and min(folds) < 45.0 < max(folds)
+    summary = json.loads((out / "data" / "fig5_branches.json").read_text())
+    two = summary["two_states"]
+    assert len(two) == 2 and all(s["stable"] and abs(s["Mbar_branch"] - s["Mbar_solve"]) < 1e-6 for s in two)
+    assert abs(two[0]["Mbar_branch"] - two[1]["Mbar_branch"]) > 1.0
+    assert summary["landings"] and all(abs(l["locus_psi0"] - l["fold_psi0"]) < 1e-5 for l in summary["landings"])
+    if importlib.util.find_spec("matplotlib"):
+        assert_picture(out / "fig5_branches.png")
+
+
 # --- the optional plots ----------------------------------------------------------------------
 
 PLOTS = {"cantilever_fig2a": "fig2a_cantilever.png", "curvature_maps": "fig4ef_curvature_maps.png",
          "root_moment_fig5": "fig5_root_moment.png", "drag_fig3": "fig3_drag.png",
-         "sweep_figures": "sweep_fig5.png"}
+         "sweep_figures": "sweep_fig5.png", "branches_fig2b": "branches_fig2b.png",
+         "fig5_branches": "fig5_folds.png"}
 
 
 @pytest.mark.parametrize("scene", sorted(PLOTS))
