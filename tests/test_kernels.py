@@ -1,6 +1,6 @@
 """The kernels' first use: announced when they must be compiled, timed apart from the solve."""
 
-import dersim.kernels as kernels
+import dersim.solvers.kernels as kernels
 from dersim.options import SceneOptions
 from dersim.solvers import solve
 
