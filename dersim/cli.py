@@ -552,6 +552,9 @@ def cmd_branch(args) -> int:
             print(f"branch {b.id}{origin}: {len(b.points)} points, {b.reason}, {b.wall_time_s:.2f} s")
             for e in b.events:
                 double = " (double)" if e.multiplicity == 2 else ""
+                if not e.smooth:
+                    double += (f" (at a corner of the drag law: the lowest eigenvalue jumps to {e.eigenvalue:.2g} "
+                               "without passing zero)")
                 print(f"  {e.label:5s} {e.type}{double} at {args.param} = {e.value:.10g}, Mbar = {e.Mbar:.6g}, "
                       f"unstable modes {e.unstable_before} -> {e.unstable_after}")
         if loc is not None:

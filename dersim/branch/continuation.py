@@ -54,6 +54,8 @@ MAX_TURN_COS = math.cos(math.radians(25.0))  # the tangent may turn by at most t
 GROW, SHRINK = 1.5, 0.5
 EASY, HARD = 3, 6  # corrector iterations below which the step grows, above which it shrinks
 SPECTRUM_STEPS = 15
+# An event whose nearest eigenvalue is farther than this from zero is not smooth (a corner).
+CORNER_EIGENVALUE = 1e-3
 
 
 @dataclass
@@ -119,6 +121,8 @@ class BranchEvent:
     state: np.ndarray = field(repr=False, default=None)
     tangent: np.ndarray = field(repr=False, default=None)  # the branch's scaled tangent there
     x: np.ndarray = field(repr=False, default=None)  # the scaled state (y, r) there
+    eigenvalue: float = 0.0  # the eigenvalue of the scaled stiffness nearest zero there
+    smooth: bool = True  # False: a turn of the branch at a corner of the drag law, no eigenvalue at zero
     branch: int = 0
     index: int = 0  # the branch point after which it lies
 
@@ -127,7 +131,8 @@ class BranchEvent:
                          "tip": self.tip, "multiplicity": self.multiplicity,
                          "double": self.multiplicity == 2, "unstable_before": self.unstable_before,
                          "unstable_after": self.unstable_after, "bracket": list(self.bracket),
-                         "branch": self.branch, "index": self.index, "null_vector": self.null_vector})
+                         "branch": self.branch, "index": self.index, "eigenvalue": self.eigenvalue,
+                         "smooth": self.smooth, "null_vector": self.null_vector})
 
 
 @dataclass
@@ -477,7 +482,7 @@ def continuation(scene: Scene, param: str, to: float, *, start: float | None = N
             h *= SHRINK
             if h < ds_min:
                 reason = (f"the corrector failed at {param} = {x[-1] * problem.unit:.8g} with the step at its "
-                          f"least (ds_min = {ds_min:g})")
+                          f"least (ds_min = {ds_min:g})") + _lift_note(problem, x)
                 break
             continue
         p_old, p_new = x[-1] * problem.unit, x_new[-1] * problem.unit
@@ -535,6 +540,25 @@ def continuation(scene: Scene, param: str, to: float, *, start: float | None = N
                   completed=completed, wall_time_s=time.perf_counter() - t_start, id=branch_id, parent=parent)
 
 
+def _lift_note(problem, x) -> str:
+    """Why a corrector can fail in flow: the sectional lift's direction ``e_Y - (t . e_Y) t`` is
+    undefined where an edge points along ``e_Y`` (docs/physics.md, "Loads"), and the residual jumps
+    as an edge's tangent passes it."""
+    from dersim.loads import LoadAero
+    from dersim.rod.kinematics import geometry
+
+    aero = problem.scene_at(x[-1] * problem.unit).load(LoadAero)
+    if aero is None or aero.cauchy == 0.0:
+        return ""
+    q, _ = problem.from_scaled(x)
+    _, frames = geometry(problem.model, q[None])
+    closest = float(np.min(1.0 - frames[0, :, 2, 1] ** 2))
+    if closest < 1e-4:
+        return (f"; an edge points along e_Y there (1 - t_Y^2 = {closest:.1e}), where the lift's direction is "
+                "undefined and the residual jumps: the branch cannot be followed through it")
+    return ""
+
+
 def _no_verdict():
     from dersim.results import Stability
 
@@ -545,8 +569,13 @@ def _no_verdict():
 def _event(it: Continuer, kind, label, x, t, value, null, before, after, bracket, branch_id, index, number):
     q, _ = it.problem.from_scaled(x)
     pt = it.point(x, t, index=0, ds=0.0, newton=0, residual=0.0, branch=branch_id)
+    nearest = it._nearest(x)
+    # At a corner of the ribbon's |cos psi| drag law (an edge's incidence passing 90 deg) a branch can
+    # turn back with its lowest eigenvalue jumping across zero instead of passing through it.
+    smooth = abs(nearest) <= CORNER_EIGENVALUE
     ev = BranchEvent(type=kind, label=f"{label}{number}", value=float(value), Mbar=pt.Mbar, tip=pt.tip,
                      multiplicity=int(null.shape[0]), null_vector=null, unstable_before=int(before),
                      unstable_after=int(after), bracket=tuple(float(b) for b in bracket), state=q.copy(),
-                     tangent=t.copy(), x=x.copy(), branch=branch_id, index=index)
+                     tangent=t.copy(), x=x.copy(), branch=branch_id, index=index, eigenvalue=float(nearest),
+                     smooth=bool(smooth))
     return ev

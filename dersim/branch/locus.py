@@ -43,6 +43,7 @@ __all__ = ["LocusPoint", "Locus", "locus"]
 GMRES_TOL = 1e-10
 GMRES_MAX = 150
 MAX_NEWTON = 10
+MAX_TURN_COS = 0.9063  # cos 25 deg: the tangent may turn by at most this much per step
 DIFF_STEP = 1e-5  # relative step of the difference of transposed products (error ~1e-10)
 
 
@@ -334,6 +335,12 @@ def locus(event: BranchEvent, scene: Scene, param: str, param2: str, to2: float,
                 break
             continue
         tn, v, w = tangent(Xn, parts, t)
+        if float(tn @ t) < MAX_TURN_COS:  # a sharp turn: the step jumped across the curve or past a cusp
+            h *= 0.5
+            if h < 1e-6:
+                reason = f"the locus turns too sharply near {param2} = {X[lp.m + 1] * lp.units[1]:.8g} (a cusp?)"
+                break
+            continue
         lp.update_borders(v, w)
         p_old, p_new = X[lp.m + 1] * lp.units[1], Xn[lp.m + 1] * lp.units[1]
         if (p_new - to2) * (p_old - to2) <= 0 and p_new != p_old:
@@ -353,6 +360,10 @@ def locus(event: BranchEvent, scene: Scene, param: str, param2: str, to2: float,
             break
         record(Xn, it)
         X, t = Xn, tn
+        start = np.array([points[0].values[0] / lp.units[0], points[0].values[1] / lp.units[1]])
+        if len(points) > 10 and np.linalg.norm(X[lp.m:lp.m + 2] - start) < 0.5 * h:
+            reason, completed = "the locus closed on itself (a closed curve)", True
+            break
         h = min(h * 1.5, ds_max) if it <= 3 else (h * 0.5 if it >= 7 else h)
     return Locus(kind=kind, params=(param, param2), n=n, points=points, reason=reason, completed=completed,
                  wall_time_s=time.perf_counter() - t0)
