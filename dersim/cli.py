@@ -148,6 +148,9 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument("--chunk-lines", "--chunk-twists", dest="chunk_lines", type=_int_at_least("--chunk-lines", 1),
                        default=5, help="lines (all incidences of one twist, flow, ...) per chunk (default 5)")
     sweep.add_argument("--device", default=None, help="Warp device, cpu or cuda:0 (default cpu)")
+    sweep.add_argument("--states", action="store_true",
+                       help="also solve each point from the straight rod; rows where the two paths reach two "
+                            "distinct stable states get states = 2 and the other's Mbar (Mbar_other)")
     branch = sub.add_parser("branch", help="follow an equilibrium through a parameter: folds, branch points, "
                                            "branch switching, two-parameter loci")
     add_scene_arguments(branch)
@@ -497,7 +500,7 @@ def cmd_sweep(args) -> int:
         counts = run_sweep(options, axes, n=n, accuracy=args.accuracy, method=args.method, tol=args.tol,
                            out=args.out, chunk_lines=args.chunk_lines,
                            workers=args.workers if args.workers > 1 else None, scheduler=args.scheduler,
-                           device=args.device, progress=bar.update)
+                           device=args.device, progress=bar.update, states=args.states)
     n_used = counts["n"]
     if isinstance(n_used, dict):
         n_used = ", ".join(f"{k} {v}" for k, v in n_used.items())

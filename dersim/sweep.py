@@ -45,7 +45,10 @@ from dersim.solvers.solve import solve_batch
 from dersim.validate import check_finite, check_in, check_int
 
 COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta", "n", "method", "accuracy", "Mbar", "D",
-           "error_estimate", "tip_x", "tip_y", "tip_z", "converged", "residual", "iterations", "reason"]
+           "error_estimate", "tip_x", "tip_y", "tip_z", "converged", "residual", "iterations", "states", "Mbar_other",
+           "reason"]
+# Two equilibria farther apart than this (relative, in the energy norm of the strains) are two states.
+DISTINCT_STATES = 1e-4
 # The columns that say which scene a row is (with the method and the resolution: its key).
 IDENTITY = ("case", "twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta")
 # The order of the grid: psi0 innermost (the warm-start chain of a line), twist next, so that a
@@ -143,7 +146,8 @@ def _key(ident: dict, n, method, accuracy) -> tuple:
 
 
 def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method: str, tol: float,
-                device: str | None = None, accuracy: float | None = None, results: dict | None = None) -> list[dict]:
+                device: str | None = None, accuracy: float | None = None, results: dict | None = None,
+                states: bool = False) -> list[dict]:
     """Solve a chunk: one batch per incidence, each warm-started from the previous incidence.
 
     ``points`` holds whole lines (points that differ only in ``psi0``), each in incidence order;
@@ -155,15 +159,20 @@ def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method:
     above ``accuracy / ACCURACY_MARGIN`` is solved again by ``solve_to_accuracy`` (a finer N).
 
     ``results``, a dict given in the same process, receives each point's ``Result`` (its state).
+
+    With ``states``, each point is also solved from the straight rod (a load ramp), the other path
+    to it: where the two give distinct stable equilibria the row says ``states = 2`` and gives the
+    other's root moment (``Mbar_other``), so that a maximum over a line can say which branch it is
+    on (docs/branches.md); ``states = 1`` where both paths reach one state.
     """
     # One BLAS thread: the chunks are the parallelism. Several worker processes each running
     # OpenBLAS's default pool fight over the cores (measured: the cattail sweep at N = 128 on 2
     # workers took 22 s with it, 9.5 s without; one process alone is not slower).
     with threadpool_limits(limits=1, user_api="blas"):
-        return _solve_chunk(options, points, n, method, tol, device, accuracy, results)
+        return _solve_chunk(options, points, n, method, tol, device, accuracy, results, states)
 
 
-def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
+def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states=False):
     lines: dict[tuple, list[SweepPoint]] = {}
     for p in points:
         lines.setdefault(p.line, []).append(p)
@@ -190,10 +199,14 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
                 models[half] = RodModel.build(scenes, n // COMPANION, device=device)
             results = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device,
                                   model=models.get(half))
-        for (key, p), sc, r in zip(batch, scenes, results):
+        others = [None] * len(scenes)
+        if states and method != "bvp":
+            others = solve_batch(scenes, n, method=method, tol=tol, device=device, model=models.get(len(scenes)))
+        for (key, p), sc, r, other in zip(batch, scenes, results, others):
             if keep is not None:
                 keep[p] = r
             est = r.error_estimate
+            count, other_mbar = _states(r, other) if states else ("", "")
             rows[p] = {
                 **identity(options, sc), "n": str(r.n), "method": method,
                 "accuracy": "" if accuracy is None else f"{accuracy:g}",
@@ -201,9 +214,24 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep):
                 "error_estimate": "" if est is None else f"{est:.2e}",
                 "tip_x": repr(float(r.tip[0])), "tip_y": repr(float(r.tip[1])), "tip_z": repr(float(r.tip[2])),
                 "converged": str(bool(r.converged)), "residual": f"{r.residual:.3e}",
-                "iterations": str(r.iterations), "reason": r.reason,
+                "iterations": str(r.iterations), "states": count, "Mbar_other": other_mbar, "reason": r.reason,
             }
     return [rows[p] for p in points]
+
+
+def _states(r, other):
+    """``(states, Mbar_other)`` of a row from its result and the one the other path reached."""
+    if other is None or not (other.converged and r.converged and other.stable and r.stable):
+        return "1", ""
+    a, b = r.state.q, other.state.q
+    if a.shape != b.shape:
+        return "1", ""
+    weight = np.ones(3) if r.scene is None else np.array([r.scene.rod.ei_x, r.scene.rod.ei_y, r.scene.rod.gj])
+    dist = np.sqrt(np.sum(weight * (a - b) ** 2))
+    size = max(np.sqrt(np.sum(weight * a**2)), np.sqrt(np.sum(weight * b**2)), 1.0)
+    if dist <= DISTINCT_STATES * size:
+        return "1", ""
+    return "2", repr(other.root_bending_moment)
 
 
 def _with_error(scenes, results, n, accuracy, *, method, tol, device, model=None):
@@ -534,7 +562,7 @@ def dask_results(chunks, run, scheduler):
 
 def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: float, out: str,
               accuracy: float | None = None, chunk_lines: int = 5, executor=None, workers: int | None = None,
-              scheduler=None, device=None, progress=None) -> dict:
+              scheduler=None, device=None, progress=None, states: bool = False) -> dict:
     """Solve every point of the grid not already in ``out`` and append its row; returns counts.
 
     Parameters
@@ -563,6 +591,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         (``dask_results``), and their rows are written as they arrive.
     progress : callable, optional
         ``progress(rows_done)`` after each chunk.
+    states : bool
+        Also solve every point from the straight rod and mark the rows where the two paths reach two
+        distinct stable states (``states``, ``Mbar_other``; ``solve_chunk``).
 
     The sweep's arguments are kept beside the CSV (``settings_path``); a resume with other arguments
     is refused. The sweep holds a lock on ``out`` while it runs (``OutputLock``, ``FILE.lock``): a
@@ -604,7 +635,8 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         per_case.append([identity(o, sc) for sc in scenes])
     scene_settings = [o.to_dict() for o in cases] if many else cases[0].to_dict()
     settings = {"scene": scene_settings, "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
-                "n": n, "accuracy": accuracy, "method": method, "tol": tol, "chunk_lines": chunk_lines}
+                "n": n, "accuracy": accuracy, "method": method, "tol": tol, "chunk_lines": chunk_lines,
+                "states": bool(states)}
     # One writer per file for the life of the sweep: a second sweep on the same --out is refused.
     with OutputLock(out):
         _check_settings(out, settings)
@@ -637,7 +669,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
             _write_settings(out, settings)
             written = 0
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
-                                    accuracy=accuracy)
+                                    accuracy=accuracy, states=bool(states))
             try:
                 with open(out, "a", newline="") as fh:
                     if new_file:
@@ -663,9 +695,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
                 "written": written, "n": n_out}
 
 
-def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy):
+def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy, states=False):
     c, points = chunk
-    return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy)
+    return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy, states=states)
 
 
 __all__ = ["run_sweep", "solve_chunk", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",

@@ -433,3 +433,20 @@ def test_case_all_and_bad_case_lists(capsys):
     assert sweep_cases("all") == ["flexible-ribbon", "eelgrass", "cattail", "weightless-rod", "daffodil"]
     assert main(["sweep", "--case", "cattail,nope", "--out", "/tmp/never.csv"]) == 2
     assert "nope" in capsys.readouterr().err
+
+
+def test_states_column_marks_the_points_with_two_stable_states(tmp_path):
+    # The cattail at tau0 = 120 deg: its psi0 branch folds at 42.8 and 48.0 deg (docs/branches.md).
+    # Along the warm-start chain from psi0 = 0 the sweep stays on the lower branch at 45 deg, where
+    # the ramp from the straight rod reaches the upper one: two stable states there, one at 0 deg.
+    from dersim.options import SceneOptions
+    from dersim.sweep import run_sweep
+
+    out = tmp_path / "cat.csv"
+    run_sweep(SceneOptions(case="cattail"), {"twist_deg": [120.0], "psi0_deg": [0.0, 15.0, 30.0, 45.0]}, n=48,
+              method="dr", tol=1e-6, out=str(out), states=True)
+    rows = {float(r["psi0_deg"]): r for r in csv.DictReader(open(out))}
+    assert rows[0.0]["states"] == "1" and rows[0.0]["Mbar_other"] == ""
+    assert rows[45.0]["states"] == "2"
+    low, high = sorted([float(rows[45.0]["Mbar"]), float(rows[45.0]["Mbar_other"])])
+    assert low < 6.5 < 8.0 < high  # 6.1 and 8.3 at N = 76
