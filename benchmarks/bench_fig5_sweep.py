@@ -124,6 +124,34 @@ ACCURACY_NOTE = [
 ]
 
 
+def one_command(tmp, acc, workers) -> list[str]:
+    """``dersim sweep --case all --accuracy acc --workers K`` as a user types it (a fresh process,
+    start-up included), and its rows against the per-case runs above (same N, same chains)."""
+    import subprocess
+    import sys
+
+    out = str(Path(tmp) / "all.csv")
+    exe = str(Path(sys.executable).with_name("dersim"))
+    t0 = time.perf_counter()
+    done = subprocess.run([exe, "sweep", "--case", "all", "--accuracy", f"{acc:g}", "--workers", str(workers),
+                           "--out", out], capture_output=True, text=True)
+    wall = time.perf_counter() - t0
+    with open(out) as fh:
+        rows = list(csv.DictReader(fh))
+    worst = 0.0
+    for name in CASES:
+        with open(Path(tmp) / f"{name}-acc{acc:g}.csv") as fh:
+            alone = {(r["twist_deg"], r["psi0_deg"]): float(r["Mbar"]) for r in csv.DictReader(fh)}
+        for r in rows:
+            if r["case"] == name:
+                worst = max(worst, relative_change(float(r["Mbar"]), alone[(r["twist_deg"], r["psi0_deg"])]))
+    line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.1f} | "
+            f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | {done.stdout.strip().splitlines()[-1]} |")
+    print(line, flush=True)
+    return ["| command | equilibria | wall, start-up included [s] | ms per equilibrium | largest relative "
+            "difference in Mbar from the per-case runs | it said |", "|---|---|---|---|---|---|", line]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--accuracy", type=float, nargs="*", default=[1e-3])
@@ -136,6 +164,10 @@ def main(argv=None):
         list(pool.map(time.sleep, [0.0] * args.workers))
         for acc in args.accuracy:
             sections += [f"## `accuracy = {acc:g}`", "", *ACCURACY_NOTE, "", *accuracy_table(pool, tmp, acc), ""]
+            sections += [f"### All five cases in one command (`accuracy = {acc:g}`)", "",
+                         "The whole figure as one `dersim sweep` (one pool for the accuracy probes and the chunks",
+                         "of every case), timed as a process from the shell, its rows compared with the per-case",
+                         "runs above.", "", *one_command(tmp, acc, args.workers), ""]
         for n in args.n:
             lines, total_points, total_wall = [], 0, 0.0
             for name, case in CASES.items():

@@ -8,7 +8,7 @@ Run: ``.venv/bin/python benchmarks/bench_speed.py [--quick]``. All in one run, o
 2. ``solve_to_accuracy(default scene, 1e-4)`` with each method, against the BVP of the same scene.
 3. Steps per equilibrium along a psi0 sweep, with and without warm starts.
 4. The cost per equilibrium against N and its fitted exponent.
-5. The Fig. 5 sweep at ``accuracy = 1e-3`` (``bench_fig5_sweep.accuracy_table``).
+5. (The Fig. 5 sweep is ``bench_fig5_sweep.py``'s.)
 
 Batching is measured in ``benchmarks/bench_relaxation.py`` (docs/solvers.md).
 
@@ -170,24 +170,6 @@ def plot(points):
     return True
 
 
-def fig5_sweep(accuracy):
-    """The Fig. 5 sweep table of ``bench_fig5_sweep`` at ``accuracy``, on both cores."""
-    import tempfile
-    from concurrent.futures import ProcessPoolExecutor
-
-    from bench_fig5_sweep import accuracy_table
-
-    with tempfile.TemporaryDirectory() as tmp, ProcessPoolExecutor(2) as pool:
-        list(pool.map(time.sleep, [0.0] * 2))  # start the workers outside the timings
-        return accuracy_table(pool, tmp, accuracy)
-
-
-def fig5_note():
-    from bench_fig5_sweep import ACCURACY_NOTE
-
-    return ACCURACY_NOTE
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true")
@@ -199,7 +181,6 @@ def main(argv=None):
     warm = warm_vs_cold()
     cost, ns = cost_exponent(points)
     has_plot = plot(points)
-    fig5 = fig5_sweep(1e-3)
     text = "\n".join([
         "# Speed against accuracy",
         "",
@@ -214,15 +195,8 @@ def main(argv=None):
         "|---|---|---|---|",
         *knob,
         "",
-        "## The Fig. 5 sweep at `accuracy = 1e-3` (1,625 equilibria, 2 worker processes)",
-        "",
-        "The five Table 2 cases, tau0 = 0..720 by 30 deg, psi0 = 0..180 by 15 deg, through `run_sweep(...,",
-        "accuracy=1e-3)` (what `dersim sweep --accuracy 1e-3 --workers 2` runs), in chunks of 5 twists.",
-        *fig5_note(),
-        "",
-        *fig5,
-        "",
-        "`docs/benchmarks-fig5.md` (`benchmarks/bench_fig5_sweep.py`) has the same sweep at fixed N = 64 and 128.",
+        "The Fig. 5 sweep (1,625 equilibria) at `accuracy = 1e-3` and at fixed N is measured by",
+        "`benchmarks/bench_fig5_sweep.py` (docs/benchmarks-fig5.md).",
         "",
         "## Cheapest setting per error level (Pareto front)",
         "",

@@ -165,7 +165,14 @@ def big_sweep(tmp, args):
           f"converged; {done.stdout.strip()}", flush=True)
     return dict(total=total, kept=kept, first=first, second=second, rows=len(rows), distinct=len(set(keys)),
                 unconverged=unconverged, reasons=reasons, where=where, n=n, largest_estimate=max(estimates) if estimates else None,
-                said=done.stdout.strip().splitlines()[-1] if done.stdout.strip() else "")
+                said=_without_dirs(done.stdout.strip().splitlines()[-1] if done.stdout.strip() else ""))
+
+
+def _without_dirs(text: str) -> str:
+    """What the command said, its file paths shortened to their names (no machine's directories)."""
+    import re
+
+    return re.sub(r"(/[^\s,]+/)([^/\s,]+)", r"\2", text)
 
 
 def main(argv=None):
