@@ -39,29 +39,50 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     l = vertex_lengths(n)
     out = []
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
-    for b, (rod, scene) in enumerate((r, model.scenes[r]) for r in rods):
-        d1, d2, t = frames[b, :, 0], frames[b, :, 1], frames[b, :, 2]
+    scenes = [model.scenes[r] for r in rods]
+    drags = _drags(model, rods, scenes, frames, load_factor)
+    # What every rod needs, for the whole batch at once.
+    kappa = np.hypot(q[:, :, 0], q[:, :, 1])
+    halves = 0.5 * l[None, :] * kappa
+    turns = np.degrees(np.max(2.0 * np.arctan(halves), axis=1))
+    strains = np.max(np.abs(np.linalg.norm(np.diff(x, axis=1), axis=2) * n - 1.0), axis=1)
+    curv = np.max(kappa * (1.0 + halves**2), axis=1)
+    psis = np.arctan2(-frames[:, :, 1, 0], frames[:, :, 0, 0])
+    for b, (rod, scene) in enumerate(zip(rods, scenes)):
         kx, ky, tw = q[b, :, 0], q[b, :, 1], q[b, :, 2]
-        kappa_t = np.hypot(kx, ky)
-        aero = scene.load(LoadAero)
-        drag = 0.0
-        if aero is not None and aero.cauchy > 0.0:
-            width = model.edge_factor[rod, :, 0]
-            drag = float(np.sum(width * aero.per_length(t, d1, d2)[:, 0]) / n) * float(per(load_factor, b))
-        lengths = np.linalg.norm(np.diff(x[b], axis=0), axis=1)
-        half = 0.5 * l * kappa_t
-        turn = float(np.degrees(np.max(2.0 * np.arctan(half))))
+        kappa_t = kappa[b]
+        drag = drags[b]
+        turn = float(turns[b])
         st = per(status, b)
-        note = turn_note(turn, float(np.max(kappa_t * (1.0 + half**2))))
+        note = turn_note(turn, float(curv[b]))
         out.append(Result(
             method=method, status=st if isinstance(st, Status) else Status(st), reason=per(reason, b),
             iterations=int(per(iterations, b)), residual=float(residual[b]), floor=float(floor[b]), tol=float(tol),
             wall_time_s=float(per(wall_time_s, b)), n=n,
             s_nodes=np.arange(n + 1) / n, positions=x[b], s_frames=edge_arclength(n), frames=frames[b],
             s=s_v, kx=kx.copy(), ky=ky.copy(), twist=tw.copy(), kappa_t=kappa_t,
-            psi=np.arctan2(-d2[:, 0], d1[:, 0]), root_force=root_force[b], root_moment=root_moment[b],
+            psi=psis[b], root_force=root_force[b], root_moment=root_moment[b],
             root_bending_moment=bending_moment(root_moment[b], scene.clamp_frame()), drag=drag, tip=x[b, -1].copy(),
-            curvature_nodes=curvature_nodes(s_v, kappa_t), max_strain=float(np.max(np.abs(lengths * n - 1.0))),
+            curvature_nodes=curvature_nodes(s_v, kappa_t), max_strain=float(strains[b]),
             max_turn_deg=turn, scene=scene, state=RodState(q[b].copy()), notes=[note] if note else [],
         ))
+    return out
+
+
+def _drags(model, rods, scenes, frames, load_factor) -> list[float]:
+    """``D`` of each rod: its edges' flow load along ``e_X``, one numpy evaluation per drag law."""
+    n = model.n
+    lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (len(rods),))
+    out = [0.0] * len(rods)
+    groups: dict = {}
+    for b, scene in enumerate(scenes):
+        aero = scene.load(LoadAero)
+        if aero is not None and aero.cauchy > 0.0:
+            groups.setdefault(aero, []).append(b)
+    for aero, idx in groups.items():
+        f = frames[idx]
+        fx = aero.per_length(f[:, :, 2], f[:, :, 0], f[:, :, 1])[:, :, 0]
+        width = model.edge_factor[np.asarray(rods)[idx], :, 0]
+        for k, b in enumerate(idx):
+            out[b] = float(np.sum(width[k] * fx[k]) / n) * float(lf[b])
     return out

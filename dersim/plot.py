@@ -168,12 +168,7 @@ def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: 
         fig.suptitle(title, fontsize=11)
         top = 0.93
     fig.tight_layout(rect=(0, bottom, 1, top))
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(out.stem + ".tmp" + out.suffix)
-    fig.savefig(tmp, dpi=110)
-    plt.close(fig)
-    os.replace(tmp, out)  # a half-drawn picture never takes the name
-    return out
+    return _save(plt, fig, out)
 
 
 def _check_axis(name, rows, what):
@@ -366,6 +361,11 @@ def plot_branch(paths, out, *, quantity: str = "Mbar", title: str | None = None,
     if title:
         ax.set_title(title, fontsize=11)
     fig.tight_layout()
+    return _save(plt, fig, out)
+
+
+def _save(plt, fig, out: Path) -> Path:
+    """``fig`` to ``out`` through a temporary file: a half-drawn picture never takes the name."""
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.stem + ".tmp" + out.suffix)
     fig.savefig(tmp, dpi=110)

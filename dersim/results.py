@@ -131,7 +131,7 @@ def curvature_nodes(s: np.ndarray, kappa_t: np.ndarray, prominence: float = NODE
     if kmax <= 0.0:
         return np.zeros(0)
     threshold = prominence * kmax
-    candidates = [i for i in range(1, k.size - 1) if k[i] > k[i - 1] and k[i] >= k[i + 1]]
+    candidates = list(np.nonzero((k[1:-1] > k[:-2]) & (k[1:-1] >= k[2:]))[0] + 1)
     if k[0] > k[1]:
         candidates.insert(0, 0)
     if k[-1] > k[-2]:

@@ -155,8 +155,8 @@ def test_resampled_state_is_a_close_start():
 @pytest.mark.parametrize("n", [32, 64])
 def test_thin_twisted_ribbon_by_newton_krylov_from_the_straight_rod(n):
     # The flexible ribbon at tau0 = 480 deg, psi0 = 30 deg (a thin ribbon, lambda = 0.0022, with
-    # more than a turn of twist): Newton-Krylov from the straight rod needs no relaxation to help
-    # and a few steps (4 measured at N = 64 and 1000).
+    # more than a turn of twist): Newton-Krylov from the short relaxation of the straight rod (its
+    # globalisation) finishes without the fallback (a full relaxation and a polish), in few steps.
     sc = CASES["flexible-ribbon"].scene(twist_deg=480.0, psi0_deg=30.0)
     r = solve(sc, n, method="newton", check_stability=False)
     assert r.converged

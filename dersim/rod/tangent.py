@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import warp as wp
 
-from dersim.loads.aero import LIFT_GUARD, TABLE_SIZE
+from dersim.loads.aero import LIFT_GUARD, aero_coefficient_table
 from dersim.rod.forces import RodWork, rod_forces
 from dersim.rod.model import AERO_TABLE, HAS_AERO, RodArrays, vertex_length
 
@@ -144,18 +144,6 @@ def _table_slope(table: wp.array(dtype=wp.float64), psi: wp.float64):
 
 
 @wp.func
-def _table_value(table: wp.array(dtype=wp.float64), psi: wp.float64):
-    k = table.shape[0]
-    u = psi / _TWO_PI * wp.float64(k)
-    u = u - wp.float64(k) * wp.floor(u / wp.float64(k))
-    i0 = int(wp.floor(u))
-    a = u - wp.float64(i0)
-    i0 = i0 % k
-    i1 = (i0 + 1) % k
-    return table[i0] * (wp.float64(1.0) - a) + table[i1] * a
-
-
-@wp.func
 def aero_tangent(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, dt: wp.vec3d, dd1: wp.vec3d, dd2: wp.vec3d,
                  cauchy: wp.float64, cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, use_table: int,
                  table_cd: wp.array(dtype=wp.float64), table_cl: wp.array(dtype=wp.float64)):
@@ -181,8 +169,8 @@ def aero_tangent(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, dt: wp.vec3d, dd1: wp.
     if use_table != 0:
         psi = wp.atan2(-c21, c11)
         dpsi = (c21 * dc11 - c11 * dc21) / rr
-        cd = _table_value(table_cd, psi)
-        cl = _table_value(table_cl, psi)
+        cd = aero_coefficient_table(table_cd, psi)
+        cl = aero_coefficient_table(table_cl, psi)
         dcd = _table_slope(table_cd, psi) * dpsi
         dcl = _table_slope(table_cl, psi) * dpsi
     else:

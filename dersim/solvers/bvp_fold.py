@@ -40,6 +40,7 @@ from scipy.interpolate import CubicHermiteSpline
 
 from dersim.results import Result
 from dersim.scene import Scene
+from dersim.validate import check_finite, check_tol
 from dersim.solvers.bvp import N_STATE, _RodBVP, _make_result, _solve_at_load, _state_from_result, solve_bvp
 
 __all__ = ["bvp_fold", "bvp_branch", "shooting_singularity", "BvpFold", "BvpBranch"]
@@ -174,21 +175,11 @@ def _scene(scene_of, p: float, name: str) -> Scene:
     return scene
 
 
-def _check_number(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a finite number, got {value!r}") from None
-    if not math.isfinite(v):
-        raise ValueError(f"{name} must be a finite number, got {value!r}")
-    return v
+_check_number = check_finite
 
 
 def _check_tol(tol) -> float:
-    v = _check_number("tol", tol)
-    if not (0.0 < v < 1.0):
-        raise ValueError(f"tol must be in (0, 1), got {tol!r}")
-    return v
+    return check_tol("tol", tol)
 
 
 def _check_count(name: str, value, low: int = 1) -> int:

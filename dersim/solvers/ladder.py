@@ -5,8 +5,9 @@ one place, and the nested resolutions of the accuracy knob.
   not depend on ``N`` (docs/solvers.md), so there is no ladder. A rod that blows up is relaxed
   again from its start with half the largest step and twice the load stages, up to
   ``RECOVERY_TRIES`` times.
-* ``newton``: Newton-Krylov from the start (a warm start, or the straight rod) at ``N`` itself; a
-  rod Newton cannot finish is relaxed (``dr``) and Newton polishes the relaxed state.
+* ``newton``: Newton-Krylov at ``N`` from a warm start, or, cold, from a short relaxation of the
+  straight rod (to ``NEWTON_START_TOL``: its globalisation); a rod Newton cannot finish is relaxed
+  (``dr``) and Newton polishes the relaxed state.
 
 Each function returns ``Outcome``s: the strains, a ``Status``, the iterations, residual, floor and
 the reason in words.
@@ -33,6 +34,7 @@ RECOVERY_TRIES = 2
 LADDER_MIN = 12
 LADDER_MAX = 24
 WARM_ITER = 15  # Newton steps a warm start gets before Newton starts again from the straight rod
+NEWTON_START_TOL = 1e-2  # a cold Newton solve starts from the relaxation at this residual
 NEWTON_ITER = 60
 
 
@@ -75,9 +77,9 @@ def newton_rods(model: RodModel, starts: list, *, tol: float, max_iter: int | No
     """Newton-Krylov for each rod of ``model``; ``starts[b]`` a ``RodState`` (warm) or ``None`` (cold).
 
     A warm start gets ``WARM_ITER`` steps; a cold one (or a warm one Newton cannot finish there)
-    starts from the straight rod at the model's own ``N`` (Newton-Krylov's steps do not grow with
-    ``N``: docs/solvers.md); a rod Newton cannot finish is relaxed and Newton polishes the relaxed
-    state.
+    starts from the straight rod relaxed to ``NEWTON_START_TOL`` at the model's own ``N``
+    (Newton-Krylov's steps do not grow with ``N``: docs/benchmarks-newton.md); a rod Newton cannot
+    finish is relaxed and Newton polishes the relaxed state.
     """
     B, n = model.count, model.n
     max_iter = max_iter or NEWTON_ITER
@@ -96,7 +98,20 @@ def newton_rods(model: RodModel, starts: list, *, tol: float, max_iter: int | No
     if not cold:
         return out
     straight = np.stack([RodState.straight(model.scenes[b], n).q for b in cold])
-    results = _newton(model, straight, tol, max_iter, np.array(cold))
+    # The globalisation: a short relaxation (to NEWTON_START_TOL) brings the rod into the basin of
+    # the stable state damped motion reaches, where Newton converges in a few steps; from the straight
+    # rod itself Newton can take many damped steps and end on an unstable branch (measured on the
+    # cattail at N = 1000: 15 steps and an escape, docs/benchmarks-newton.md).
+    t0 = time.perf_counter()
+    rough = relax_rods(model, straight, replace(relax_options, tol=max(tol, NEWTON_START_TOL)), rods=np.array(cold))
+    t_rough = time.perf_counter() - t0
+    starts_q = np.stack([o.q if o.status.converged else q for o, q in zip(rough, straight)])
+    results = _newton(model, starts_q, tol, max_iter, np.array(cold))
+    for k, (o, r) in enumerate(zip(results, rough)):
+        if r.status.converged:
+            o.reason += f" (from the relaxation's state at residual {NEWTON_START_TOL:g})"
+            o.timing = {"relaxation": t_rough / len(cold)}
+            results[k] = o.after(r)
     failed = [k for k, o in enumerate(results) if not o.status.converged]
     if failed:
         # Newton could not finish alone: relax, then let Newton polish.
