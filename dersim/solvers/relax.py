@@ -71,7 +71,10 @@ class RelaxOptions:
     tol : float
         Stop when the residual falls below this (in (0, 1)).
     max_iter : int
-        Cap on pseudo-time steps per rod, over all continuation stages.
+        Cap on the pseudo-time steps of one relaxation run of a rod, over all its continuation
+        stages. Each run has its own: a retry after a blow-up, a re-run from the straight rod after a
+        warm start that did not settle, a push off an unstable state (``solvers.solve``);
+        ``Result.iterations`` counts the steps of every run.
     continuation : int
         Load stages: the loads are ramped as ``k / continuation``; stages before the last stop at
         ``stage_tol``.

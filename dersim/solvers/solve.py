@@ -409,7 +409,9 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         scale (``"dr"``, ``"newton"``; a tolerance below the residual's float64 floor ends at the
         floor, and the result says so); the collocation tolerance for ``"bvp"`` (at most 1e-6).
     max_iter : int, optional
-        Cap on pseudo-time steps (``"dr"``) or Newton steps per resolution (``"newton"``).
+        Cap on the pseudo-time steps of each relaxation run (``"dr"``; a retry, a re-run from the
+        straight rod and a push off an unstable state each have their own) or on the Newton steps
+        of each Newton run (``"newton"``); ``Result.iterations`` counts every run's steps.
     continuation : int
         Load stages of the relaxation.
     initial : Result or RodState, optional
