@@ -51,7 +51,7 @@ TOLS = (1e-6, 1e-10)
 WHOLE_N = 1000
 WHOLE_REPEATS = 5
 CLI_REPEATS = 5
-LIMIT = 5.0  # the bound on a whole Newton solve over a whole default one at N = 1000
+LIMIT = 5.0  # the design's bound on a whole Newton solve over a whole default one at N = 1000
 SPLIT = (("default", 100), ("default", 1000), ("default", 10000), ("cattail", 100), ("cattail", 1000),
          ("cattail", 10000))
 SPLIT_TOL = 1e-10
@@ -341,7 +341,7 @@ def main():
         "",
         *whole,
         "",
-        f"The issue's bound is a whole Newton solve at most {LIMIT:g} times the default method's at N = {WHOLE_N}: "
+        f"Newton-Krylov is meant to cost at most {LIMIT:g} times the default method at N = {WHOLE_N}: "
         f"{verdict}.",
         "",
         "As a process (`dersim solve`, the default scene, Python and Warp start-up included, kernels from",

@@ -367,12 +367,14 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
     if method == "newton":
         # the linearisation (11 vec3d and 4 mat33d per vertex) and the GMRES basis
         per_rod += (11 * vec + 4 * 72) * n + (KRYLOV_MAX + 2) * 8 * 3 * n
+    once = 0
     if check_stability:
+        # the operator (twice: the state and its Newton correction) and the Krylov basis, per rod;
+        # an assembled check (small rods near zero) holds one rod's matrix and its factors at a time
+        per_rod += (KRYLOV_BLOCK * (KRYLOV_STEPS + 1) + 4) * 8 * 3 * n + (11 * vec + 4 * 72) * n * 2
         if 3 * n <= DENSE_DOF:
-            per_rod += 4 * 8 * (3 * n) ** 2
-        else:
-            per_rod += (KRYLOV_BLOCK * (KRYLOV_STEPS + 1) + 4) * 8 * 3 * n + (11 * vec + 4 * 72) * n * 2
-    return per_rod * rods
+            once = 4 * 8 * (3 * n) ** 2
+    return per_rod * rods + once
 
 
 def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
