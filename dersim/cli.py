@@ -178,10 +178,15 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# dersim.branch.params.PARAMETERS, written out so that building the parser imports no solver (a
+# test holds the two equal).
+BRANCH_PARAMETERS = ("W", "cauchy", "twist_deg", "psi0_deg", "lam", "eta", "tip_force_x", "tip_force_y",
+                     "tip_force_z", "moment_x", "moment_y", "moment_z")
+
+
 def add_branch_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``dersim branch`` (besides the scene's)."""
-    from dersim.branch.params import PARAMETERS
-
+    PARAMETERS = BRANCH_PARAMETERS
     p.add_argument("--param", required=True, choices=PARAMETERS, metavar="PARAM",
                    help="the parameter continued: " + ", ".join(PARAMETERS))
     p.add_argument("--to", type=_finite("--to"), required=True, help="where the branch should end")

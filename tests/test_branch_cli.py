@@ -104,3 +104,10 @@ def test_solve_all_states_lists_both_stable_states_of_the_cattail(capsys):
     assert rc == 0 and data["stable_states"] >= 2
     mbar = sorted(s["root_bending_moment"] for s in data["states"] if s["stable"])
     assert mbar[0] < 6.5 and mbar[-1] > 8.0
+
+
+def test_the_command_line_knows_every_branch_parameter():
+    from dersim.branch.params import PARAMETERS
+    from dersim.cli import BRANCH_PARAMETERS
+
+    assert BRANCH_PARAMETERS == PARAMETERS
