@@ -69,7 +69,9 @@ def test_gale_on_a_many_turn_thin_ribbon_agrees_with_bvp():
     # measured as 3.5e-3, 9e-4, 2e-4 in Mbar at N = 100, 200, 400 (a sharp root curvature).
     sc = scene(0.0022, 0.675, 720.0, 0.0, 1000.0, -1.93, "ribbon")
     r = solve(sc, 200, tol=1e-8)
-    ref = solve_bvp(sc, tol=1e-8)
+    # The reference at collocation tolerance 1e-6: Mbar and D agree with tol 1e-7 to 1e-11 (measured),
+    # far inside the 2e-3 compared; tol 1e-8 only makes it three times slower (50 s against 15 s).
+    ref = solve_bvp(sc, tol=1e-6)
     assert r.converged and ref.converged, (r.reason, ref.reason)
     assert r.stable
     assert r.root_bending_moment == pytest.approx(ref.root_bending_moment, rel=2e-3)
