@@ -52,7 +52,7 @@ import numpy as np
 
 from dersim import LoadBody, LoadTipForce, RodParams, Scene
 from dersim.rod.forces import Evaluator
-from dersim.rod.kinematics import geometry
+from dersim.rod.forces import geometry
 from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.solvers import solve

@@ -12,7 +12,8 @@ from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment, Rod
 from dersim.cases import CASES
 from dersim.results import Status
 from dersim.rod.forces import Evaluator
-from dersim.rod.kinematics import geometry, strains_from_frames
+from dersim.rod.forces import geometry
+from dersim.rod.kinematics import strains_from_frames
 from dersim.rod.model import RodModel, vertex_lengths
 from dersim.rod.state import RodState
 from dersim.solvers import solve

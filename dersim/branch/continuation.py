@@ -545,7 +545,7 @@ def _lift_note(problem, x) -> str:
     undefined where an edge points along ``e_Y`` (docs/physics.md, "Loads"), and the residual jumps
     as an edge's tangent passes it."""
     from dersim.loads import LoadAero
-    from dersim.rod.kinematics import geometry
+    from dersim.rod.forces import geometry
 
     aero = problem.scene_at(x[-1] * problem.unit).load(LoadAero)
     if aero is None or aero.cauchy == 0.0:

@@ -40,7 +40,7 @@ import scipy.special
 from dersim.loads import LoadBody
 from dersim.params import RodParams
 from dersim.results import jsonable
-from dersim.rod.kinematics import geometry
+from dersim.rod.forces import geometry
 from dersim.rod.model import RodModel, check_resolution, vertex_lengths
 from dersim.rod.state import RodState
 from dersim.scene import Scene

@@ -40,7 +40,7 @@ from dersim.rod.model import AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["RodWork", "rod_forces", "Evaluator", "FLOOR_FACTOR"]
+__all__ = ["RodWork", "rod_forces", "Evaluator", "geometry", "FLOOR_FACTOR"]
 
 _HAS_BODY = wp.constant(HAS_BODY)
 _HAS_AERO = wp.constant(HAS_AERO)
@@ -224,3 +224,30 @@ class Evaluator:
         x = w.x.numpy().reshape(C, n + 1, 3).copy()
         frames = np.stack([getattr(w, k).numpy().reshape(C, n, 3) for k in ("d1", "d2", "t")], axis=2)
         return x, frames
+
+
+def geometry(model, q, rods=None):
+    """Centrelines and frames of rods of ``model`` at strains ``q``: the root-to-tip sweep of the
+    force kernel, one launch.
+
+    Parameters
+    ----------
+    model : RodModel
+    q : array_like, shape (C, N, 3)
+        Strains of ``C`` states.
+    rods : array_like of int, shape (C,), optional
+        The rod of ``model`` each state belongs to (default ``0..C-1``).
+
+    Returns
+    -------
+    x : ndarray, shape (C, N + 1, 3)
+        Node positions.
+    frames : ndarray, shape (C, N, 3, 3)
+        Each edge's ``e_x, e_y, e_z`` as rows.
+    """
+    q = np.asarray(q, dtype=float)
+    if q.shape[1] != model.n:
+        raise ValueError(f"the strains have {q.shape[1]} vertices, the model {model.n}")
+    ev = Evaluator.of(model)
+    ev(q, rods)
+    return ev.last_geometry()

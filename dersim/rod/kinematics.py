@@ -34,7 +34,7 @@ from dersim.rod.model import vertex_lengths
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["cayley", "vertex_turn", "geometry", "strains_from_frames", "curvature_binormals"]
+__all__ = ["cayley", "vertex_turn", "strains_from_frames", "curvature_binormals"]
 
 
 @wp.func
@@ -80,35 +80,6 @@ def vertex_turn(d1: wp.vec3d, d2: wp.vec3d, t: wp.vec3d, q: wp.vec3d, l: wp.floa
     j2 = (A2 + wp.cross(g, A2)) * (l * den)
     j3 = (t * (one - w) + tn * w) * l
     return n1, n2, tn, j1, j2, j3
-
-
-def geometry(model, q, rods=None):
-    """Centrelines and frames of rods of ``model`` at strains ``q``: the root-to-tip sweep of the
-    force kernel (``rod.forces``), one launch.
-
-    Parameters
-    ----------
-    model : RodModel
-    q : array_like, shape (C, N, 3)
-        Strains of ``C`` states.
-    rods : array_like of int, shape (C,), optional
-        The rod of ``model`` each state belongs to (default ``0..C-1``).
-
-    Returns
-    -------
-    x : ndarray, shape (C, N + 1, 3)
-        Node positions.
-    frames : ndarray, shape (C, N, 3, 3)
-        Each edge's ``e_x, e_y, e_z`` as rows.
-    """
-    from dersim.rod.forces import Evaluator
-
-    q = np.asarray(q, dtype=float)
-    if q.shape[1] != model.n:
-        raise ValueError(f"the strains have {q.shape[1]} vertices, the model {model.n}")
-    ev = Evaluator.of(model)
-    ev(q, rods)
-    return ev.last_geometry()
 
 
 def _cross(a, b):
