@@ -12,6 +12,7 @@ BVP. Writes ``docs/benchmarks-fig5.md``.
 from __future__ import annotations
 
 import argparse
+import re
 import csv
 import tempfile
 import time
@@ -146,7 +147,8 @@ def one_command(tmp, acc, workers) -> list[str]:
             if r["case"] == name:
                 worst = max(worst, relative_change(float(r["Mbar"]), alone[(r["twist_deg"], r["psi0_deg"])]))
     line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.1f} | "
-            f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | {done.stdout.strip().splitlines()[-1]} |")
+            f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
+            f"{re.sub(r'/[^ ,]*/', '', done.stdout.strip().splitlines()[-1])} |")
     print(line, flush=True)
     return ["| command | equilibria | wall, start-up included [s] | ms per equilibrium | largest relative "
             "difference in Mbar from the per-case runs | it said |", "|---|---|---|---|---|---|", line]
