@@ -50,9 +50,12 @@ def test_column_branch_points_are_the_euler_and_greenhill_loads(param, to, exact
     errors = np.array(errors)
     # within 2e-3 of the closed form at N = 100 (measured 2e-5 to 3e-4 relative)
     assert np.all(np.abs(errors[-1]) < 2e-3 * np.array(exact))
-    # second order in h: the fitted slope of log error against log N
+    # Second order in h: each halving of h divides the error by 4 (measured 3.997 to 4.002; the next
+    # term, O(h^4), moves the ratio by a few parts in 1e3 at these N), and the fitted slope is 2.
     for k in range(2):
-        assert 1.9 < _order(errors[:, k], ns) < 2.1
+        ratios = errors[:-1, k] / errors[1:, k]
+        assert np.all(np.abs(ratios - 4.0) < 0.02), ratios
+        assert abs(_order(errors[:, k], ns) - 2.0) < 0.005
 
 
 def test_events_are_pinned_in_the_parameter():
@@ -120,8 +123,11 @@ def test_fold_converges_at_second_order_to_the_continuum_fold():
         folds = [e for e in b.events if e.type == "fold"]
         assert len(folds) == 1 and folds[0].unstable_before != folds[0].unstable_after
         errors.append(folds[0].value - exact)
-    # errors 5.0e-3, 1.2e-3, 3.1e-4 measured: second order
-    assert 1.9 < _order(errors, ns) < 2.1
+    # errors 5.0e-3, 1.24e-3, 3.08e-4 measured: each halving of h divides the error by about 4
+    # (4.05, then 4.02: the O(h^4) term fading), so the fitted slope is 2 within 0.03
+    ratios = np.array(errors[:-1]) / np.array(errors[1:])
+    assert np.all(np.abs(ratios - 4.0) < 0.1), ratios
+    assert abs(_order(errors, ns) - 2.0) < 0.03
     assert abs(errors[-1]) < 1e-3
 
 

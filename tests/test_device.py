@@ -19,10 +19,10 @@ def test_the_default_device_is_the_cpu():
 
 
 def test_a_missing_cuda_device_is_refused_with_one_line():
-    if HAS_CUDA:
-        pytest.skip("this machine has a CUDA device")
-    with pytest.raises(ValueError, match="no CUDA device"):
-        solve(SceneOptions().scene(), 12, device="cuda:0")
+    # cuda:0 where there is no GPU, the device after the last one where there are GPUs.
+    count = wp.get_cuda_device_count()
+    with pytest.raises(ValueError, match="no CUDA device" if count == 0 else "device must be"):
+        solve(SceneOptions().scene(), 12, device=f"cuda:{count}")
 
 
 def test_a_threaded_batch_gives_the_same_rows():

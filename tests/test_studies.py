@@ -39,10 +39,15 @@ def test_convergence_study_is_second_order_and_matches_its_page(convergence):
     assert summary is not None  # the BVP converged
     per_n = [r for r in rows if "| fit |" not in r]
     assert len(per_n) == 3 and all("| yes |" in r for r in per_n)
-    for row in per_n[1:]:
-        mbar, drag, tip, kt = _orders(row)
-        assert drag is None  # no flow, no drag
-        assert 1.8 < tip < 2.2 and 1.7 < kt < 2.2 and mbar > 1.8
+    orders = [_orders(row) for row in per_n[1:]]  # (Mbar, D, tip, k_t) between N = 25-50 and 50-100
+    assert all(drag is None for _, drag, _, _ in orders)  # no flow, no drag
+    (mbar50, _, tip50, kt50), (mbar100, _, tip100, kt100) = orders
+    # The tip converges at second order from the start (measured 2.03, 2.01); k_t and Mbar approach
+    # 2 as h falls (k_t from below: 1.82, 1.92; Mbar from above: 2.48, 2.31), the higher-order terms
+    # of the clamp's curvature fading: each order is closer to 2 at the finer pair.
+    assert abs(tip50 - 2.0) < 0.05 and abs(tip100 - 2.0) < 0.05
+    assert abs(kt100 - 2.0) < abs(kt50 - 2.0) < 0.25
+    assert abs(mbar100 - 2.0) < abs(mbar50 - 2.0) < 0.6
     page = (ROOT / "docs" / "convergence.md").read_text()
     reported = re.search(r"^\| " + re.escape(name) + r" \| ([0-9.]+) \| ([0-9.]+) \| \(([^)]*)\)", page, re.M)
     assert reported is not None, "docs/convergence.md has no BVP reference row for the case"
