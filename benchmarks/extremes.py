@@ -75,7 +75,7 @@ def state_error_table() -> list[str]:
             g = float(np.linalg.norm(op.G.reshape(-1) / np.sqrt(D[0])))
             v = st.assess(model, r.state.q[None], dense=False)[0]
             w = 1.0 / np.sqrt(op.diagonal.reshape(1, -1))
-            vecs = v.ritz_vectors.reshape(1, -1, w.shape[1]) / w[:, None, :]
+            vecs = v.modes.reshape(1, -1, w.shape[1]) / w[:, None, :]
             vecs = vecs / np.linalg.norm(vecs, axis=2, keepdims=True)
             e = float(st._state_error(model, op, np.array([0]), w, vecs)[0])
             ratio = e / dy if dy > 0 else 0.0

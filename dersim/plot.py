@@ -144,9 +144,7 @@ def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: 
         return plot_branch(paths, out, quantity=quantity, title=title, plt=plt)
     if quantity not in QUANTITIES:
         raise ValueError(f"--quantity must be one of {list(QUANTITIES)}, got {quantity!r}")
-    out = Path(out)
-    if out.suffix.lower() not in (".png", ".svg"):
-        raise ValueError(f"the picture must be .png or .svg, got {str(out)!r}")
+    out = _picture_path(out)
     rows, notes = read_rows(paths)
     notes = list(dict.fromkeys(notes))  # the files' settings, each distinct one once
     rows = _select(rows, at or {})
@@ -320,9 +318,7 @@ def plot_branch(paths, out, *, quantity: str = "Mbar", title: str | None = None,
     """A bifurcation diagram: ``quantity`` against the parameter of ``dersim branch`` CSVs."""
     if quantity not in BRANCH_QUANTITIES:
         raise ValueError(f"--quantity must be one of {list(BRANCH_QUANTITIES)} for a branch, got {quantity!r}")
-    out = Path(out)
-    if out.suffix.lower() not in (".png", ".svg"):
-        raise ValueError(f"the picture must be .png or .svg, got {str(out)!r}")
+    out = _picture_path(out)
     rows, param = read_branch(paths)
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
     curves = defaultdict(list)
@@ -362,6 +358,13 @@ def plot_branch(paths, out, *, quantity: str = "Mbar", title: str | None = None,
         ax.set_title(title, fontsize=11)
     fig.tight_layout()
     return _save(plt, fig, out)
+
+
+def _picture_path(out) -> Path:
+    out = Path(out)
+    if out.suffix.lower() not in (".png", ".svg"):
+        raise ValueError(f"the picture must be .png or .svg, got {str(out)!r}")
+    return out
 
 
 def _save(plt, fig, out: Path) -> Path:

@@ -71,6 +71,8 @@ class Stability:
     resolved : bool
     mode : ndarray, shape (N, 3), optional
         The unstable mode pushed along (strains), when there is one.
+    modes : ndarray, shape (k, N, 3), optional
+        The lowest eigenvectors found (strains): the start of a neighbouring state's check.
     """
 
     stable: bool | None
@@ -84,6 +86,7 @@ class Stability:
     tolerance: float = 0.0
     det_sign: int | None = None
     resolved: bool = True
+    modes: np.ndarray | None = field(default=None, repr=False)
 
     def words(self) -> str:
         """The verdict in words, as the summary prints it."""
@@ -250,6 +253,9 @@ class Result:
         What happened on the way, for a reader (escapes from unstable equilibria, refinements).
     unstable_equilibrium : dict, optional
         The unstable equilibrium found first, when the one returned was relaxed from it.
+    mode_hint : ndarray, shape (N, 3), optional
+        Where the stability check's Krylov iteration starts: the warm start's lowest mode, or the
+        relaxation's last velocity.
     """
 
     method: str
@@ -287,6 +293,7 @@ class Result:
     notes: list = field(default_factory=list)
     unstable_equilibrium: dict | None = None
     bvp: object = None  # the BVP's own solution object (method "bvp")
+    mode_hint: np.ndarray | None = field(default=None, repr=False)
 
     @property
     def converged(self) -> bool:
@@ -305,7 +312,7 @@ class Result:
         scene that was solved, the per-stage times. The state and the BVP object are left out."""
         out = {}
         for f in fields(self):
-            if f.name in ("state", "bvp", "stability"):
+            if f.name in ("state", "bvp", "stability", "mode_hint"):
                 continue
             out[f.name] = jsonable(getattr(self, f.name))
         out["converged"] = self.converged

@@ -41,7 +41,9 @@ from dersim.measure import measure
 from dersim.results import Status, jsonable
 from dersim.rod.state import RodState
 from dersim.scene import Scene
-from dersim.solvers.krylov import gmres, low_spectrum
+from dersim.solvers.dense import one_thread
+from dersim.solvers.krylov import gmres
+from dersim.solvers.lanczos import low_spectrum_kernel
 from dersim.solvers.stability import assess
 from dersim.validate import check_finite, check_int, check_positive
 
@@ -239,7 +241,7 @@ class Continuer:
         v = assess(self.problem.model, q[None], operator=op, start=self._modes, exact_counts=False)[0]
         if expect is not None and v.unstable_modes != expect:
             v = assess(self.problem.model, q[None], operator=op, exact_counts=True, thorough=True)[0]
-        self._modes = getattr(v, "ritz_vectors", None)
+        self._modes = v.modes
         return v
 
     def point(self, x, t, *, index, ds, newton, residual, branch, label="", verdict=None) -> BranchPoint:
@@ -330,10 +332,13 @@ class Continuer:
         return x, t, value, null.reshape(count, -1, 3), (lo[1][-1] * u, hi[1][-1] * u)
 
     def _spectrum(self, x, count):
-        apply, *_ = self.problem.jacobian_apply(x)
         op = self.problem.operator(x)
-        sp = low_spectrum(lambda V, idx: apply(V), 1, x.size - 1, symmetric=op.symmetric, block=2,
-                          steps=SPECTRUM_STEPS, count=max(count + 2, 4))
+        m = x.size - 1
+        start = np.random.default_rng(12345).standard_normal((1, 2, m))
+        with one_thread():
+            sp = low_spectrum_kernel(op, (1.0 / self.problem.sqrt_d).reshape(1, -1, 3), op.symmetric,
+                                     steps=SPECTRUM_STEPS, count=max(count + 2, 4), start=start, rtol=0.0,
+                                     tol=1e-12, watch=np.inf, block=2)
         self.products += sp.products
         return sp.values[0], sp.vectors[0]
 

@@ -42,10 +42,6 @@ MAX_TURN = 0.5  # radians per vertex per step (a trust region)
 NEWTON_MAX = 60
 
 
-def _norm(d, e):
-    return float(np.sqrt(np.sum(d * e * e))) if e is not None else float(np.linalg.norm(e))
-
-
 def deflated_newton(model: RodModel, q0: np.ndarray, known: list, *, tol: float = 1e-9, max_iter: int = NEWTON_MAX):
     """Newton-Krylov from ``q0`` on the residual deflated at the ``known`` states; ``(q, converged)``."""
     n = model.n

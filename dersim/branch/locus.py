@@ -84,7 +84,9 @@ class Locus:
 class _LocusProblem:
     """The augmented system in ``X = (y, r1, r2[, mu])`` on one model moved in place."""
 
-    def __init__(self, scene: Scene, params, n: int, kind: str, phi, psi, y0):
+    def __init__(self, scene: Scene, params, n: int, kind: str, null_q, state_q):
+        """``null_q``, ``state_q``: the event's null vector and state in strains ``(N, 3)``, scaled here
+        with this problem's own metric."""
         self.params = params
         self.units = np.array([UNITS[p] for p in params])
         self.base = scene
@@ -92,15 +94,13 @@ class _LocusProblem:
         self.inner = BranchProblem(scene, params[0], n)  # owns the model, the metric and the operator
         self.n = n
         self.m = 3 * n
-        self.b = psi.copy()  # border: left null vector
-        self.c = phi.copy()  # border: right null vector
+        phi = np.asarray(null_q, dtype=float).reshape(-1) * self.inner.sqrt_d
         self.phi = phi / np.linalg.norm(phi)
-        self.psi = psi / np.linalg.norm(psi)
-        self.y0 = y0.copy()
+        self.psi = self.phi.copy()  # the left null vector: the same for a symmetric stiffness
+        self.b = self.psi.copy()  # border: left null vector
+        self.c = self.phi.copy()  # border: right null vector
+        self.y0 = np.asarray(state_q, dtype=float).reshape(-1) * self.inner.sqrt_d
         self.unfold = kind == "branch_point"
-
-    def size(self):
-        return self.m + 2 + (1 if self.unfold else 0)
 
     def scene_at(self, r):
         p = r * self.units
@@ -112,7 +112,6 @@ class _LocusProblem:
         if getattr(self, "_at", None) != key:
             pb.model.set_scene(0, self.scene_at(r))
             pb.p = float(r[0] * self.units[0])
-            pb._op_key = None
             self._at = key
 
     def _op(self, y, r):
@@ -257,11 +256,9 @@ def locus(event: BranchEvent, scene: Scene, param: str, param2: str, to2: float,
     if to2 == p2:
         raise ValueError(f"the range is empty: {param2} starts at {p2:g}, the value asked for")
     kind = event.type
-    problem0 = BranchProblem(scene, param, n)
-    phi = event.null_vector[0].reshape(-1) * problem0.sqrt_d
-    # The left null vector: the same for a symmetric stiffness, from the transposed system otherwise.
-    y_event = event.state.reshape(-1) * problem0.sqrt_d
-    lp = _LocusProblem(with_param(scene, param, p1), (param, param2), n, kind, phi, phi, y_event)
+    lp = _LocusProblem(with_param(scene, param, p1), (param, param2), n, kind, event.null_vector[0], event.state)
+    y_event = lp.y0
+    # The left null vector: from the transposed system where the stiffness is not symmetric.
     op = lp._op(y_event, np.array([p1 / lp.units[0], p2 / lp.units[1]]))
     if not bool(op.symmetric[0]):
         A, AT = lp._A(op)

@@ -64,6 +64,8 @@ class BranchProblem:
         self.sqrt_d = np.sqrt(self.d)
         self._op = None
         self._op_key = None
+        self._f_r = None
+        self._f_r_key = None
 
     # --- the parameter ----------------------------------------------------------------------
     def scene_at(self, p: float) -> Scene:
@@ -91,13 +93,6 @@ class BranchProblem:
         return (x[:-1] / self.sqrt_d).reshape(self.n, 3), float(x[-1] * self.unit)
 
     # --- the residual and its derivatives ---------------------------------------------------
-    def residual(self, x: np.ndarray) -> tuple[np.ndarray, float]:
-        """``F(x)`` (scaled, ``3N``) and the rod's own residual measure (``rod.forces``)."""
-        q, p = self.from_scaled(x)
-        self.set(p)
-        G, res, *_ = self.evaluator(q[None])
-        return G.reshape(-1) / self.sqrt_d, float(res[0])
-
     def operator(self, x: np.ndarray) -> Stiffness:
         """The stiffness at ``x``, linearised once per state (its ``G``, ``residual`` too)."""
         q, p = self.from_scaled(x)
@@ -117,7 +112,10 @@ class BranchProblem:
         s = self.sqrt_d
         F = op.G.reshape(-1) / s
         res = float(op.residual[0])
-        f_r = self.param_derivative(x)
+        key = x.tobytes()
+        if self._f_r_key != key:  # the corrector's last state is the tangent's first: computed once
+            self._f_r, self._f_r_key = self.param_derivative(x), key
+        f_r = self._f_r
 
         def apply(V, states=None):
             V = np.atleast_2d(V)
@@ -164,9 +162,6 @@ class BranchProblem:
             unit.arrays.stiffness.zero_()
             self._unit = unit
         return self._unit
-
-    def load_scale(self, p: float | None = None) -> float:
-        return self.scene_at(self.p if p is None else p).load_scale()
 
     @property
     def lengths(self) -> np.ndarray:

@@ -175,9 +175,6 @@ def _scene(scene_of, p: float, name: str) -> Scene:
     return scene
 
 
-_check_number = check_finite
-
-
 def _check_tol(tol) -> float:
     return check_tol("tol", tol)
 
@@ -427,7 +424,7 @@ def bvp_fold(scene_of, value, initial: Result, *, tol: float = 1e-8, n_mesh: int
     """
     t0 = time.perf_counter()
     _check_scene_of(scene_of)
-    p0 = _check_number("value", value)
+    p0 = check_finite("value", value)
     _check_initial(initial)
     tol = _check_tol(tol)
     _check_count("max_nodes", max_nodes)

@@ -7,10 +7,10 @@ routines advance every system together and multiply only those still running.
 * ``gmres``: right-preconditioned GMRES without restarts for ``A x = b`` (Saad and Schultz 1986),
   the small least-squares problem kept in QR form by Givens rotations accumulated into one
   orthogonal matrix per system (one batched product per step instead of a loop over rotations).
-* ``low_spectrum``: block Arnoldi (block Lanczos with full reorthogonalisation where the operator
-  is symmetric) for the eigenvalues of smallest real part, with Ritz residuals. A block of ``b``
-  start vectors resolves eigenvalues of multiplicity up to ``b`` (an isotropic column buckles in
-  any plane: its eigenvalues are double).
+* ``Spectrum`` and ``_ritz``: the Ritz values, vectors and residuals of a block Arnoldi iteration
+  (block Lanczos with full reorthogonalisation where the operator is symmetric), which
+  ``solvers.lanczos`` runs inside one launch. A block of ``b`` start vectors resolves eigenvalues
+  of multiplicity up to ``b`` (an isotropic column buckles in any plane: its eigenvalues are double).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ import numpy as np
 
 from dersim.solvers.dense import one_thread
 
-__all__ = ["gmres", "GmresResult", "low_spectrum", "Spectrum"]
+__all__ = ["gmres", "GmresResult", "Spectrum"]
 
 
 @dataclass
@@ -110,100 +110,13 @@ def _gmres(apply, b, *, precond=None, tol=1e-8, maxiter=100) -> GmresResult:
 class Spectrum:
     """The low end of ``C`` operators: ``values (C, k)`` (complex, by increasing real part), Ritz
     vectors ``vectors (C, k, m)`` (real parts), ``residuals (C, k)`` (``|A y - theta y|``), the
-    Krylov ``steps`` taken and the products used."""
+    Krylov ``steps`` taken and the products used (``solvers.lanczos``)."""
 
     values: np.ndarray
     vectors: np.ndarray
     residuals: np.ndarray
     steps: int
     products: int
-    basis: np.ndarray = None  # (C, m, block * steps): the orthonormal Krylov basis
-    projected: np.ndarray = None  # (C, block * steps, block * steps): the operator in that basis
-
-    def solve(self, rhs_coefficients):
-        """The Galerkin solution ``V H^-1 c`` of ``A x = V c`` in the Krylov space (``c (C, d)``),
-        ``inf`` where the projected matrix is singular."""
-        d = self.projected.shape[1]
-        try:
-            y = np.linalg.solve(self.projected, rhs_coefficients[:, :d, None])[:, :, 0]
-        except np.linalg.LinAlgError:
-            return np.full((self.basis.shape[0], self.basis.shape[1]), np.inf)
-        return (self.basis[:, :, :d] @ y[:, :, None])[:, :, 0]
-
-
-def low_spectrum(apply, C: int, m: int, **options) -> Spectrum:
-    """Eigenvalues of smallest real part of ``C`` operators of size ``m``, by block Arnoldi.
-
-    Parameters
-    ----------
-    apply : callable
-        ``apply(V, idx)`` as for ``gmres``.
-    symmetric : array_like of bool, shape (C,)
-        Where the operator is symmetric the small projected matrix is symmetrised (Lanczos with full
-        reorthogonalisation) and its eigenvalues are real.
-    block : int
-        Start vectors per system (the largest multiplicity resolved).
-    steps : int
-        Block steps at most (a space of ``block * steps`` vectors).
-    count : int
-        Ritz values returned.
-    start : ndarray, shape (C, m) or (C, k, m), optional
-        Vectors to start each block with (e.g. the previous state's lowest modes, ``k <= block``).
-    tol, rtol : float
-        Stop early when the Ritz values that matter (the lowest, and those below ``watch`` among the
-        ``count`` lowest) of every system have residuals below ``max(tol, rtol |theta|)``; the projected
-        eigenproblem is solved every other step from the fourth (each solve costs more than a
-        product on a short rod).
-    watch : float
-    """
-    with one_thread():
-        return _low_spectrum(apply, C, m, **options)
-
-
-def _low_spectrum(apply, C: int, m: int, *, symmetric, block: int = 2, steps: int = 12, count: int = 6,
-                  start=None, seed: int = 12345, tol: float = 1e-10, rtol: float = 0.0,
-                  watch: float = np.inf) -> Spectrum:
-    rng = np.random.default_rng(seed)
-    sym = np.broadcast_to(np.asarray(symmetric, dtype=bool), (C,))
-    b = int(block)
-    kmax = int(min(steps, max(1, m // b - 1)))
-    S0 = rng.standard_normal((C, m, b))
-    if start is not None:
-        start = np.asarray(start, dtype=float).reshape(C, -1, m)[:, :b]
-        S0[:, :, :start.shape[1]] = np.swapaxes(start, 1, 2)
-    Q0, _ = np.linalg.qr(S0)
-    basis = np.zeros((C, m, b * (kmax + 1)))
-    H = np.zeros((C, b * (kmax + 1), b * kmax))
-    basis[:, :, :b] = Q0
-    products = 0
-    count = min(count, b * kmax)
-    for j in range(kmax):
-        cols = slice(j * b, (j + 1) * b)
-        V = np.swapaxes(basis[:, :, cols], 1, 2).reshape(C * b, m)
-        W = apply(V, np.repeat(np.arange(C), b)).reshape(C, b, m).swapaxes(1, 2)
-        products += C * b
-        used = basis[:, :, :(j + 1) * b]
-        usedT = np.swapaxes(used, 1, 2)
-        for _ in range(2):  # block classical Gram-Schmidt, twice (batched matrix products: BLAS)
-            coef = usedT @ W
-            W = W - used @ coef
-            H[:, :(j + 1) * b, cols] += coef
-        Qn, Rn = np.linalg.qr(W)
-        basis[:, :, (j + 1) * b:(j + 2) * b] = Qn
-        H[:, (j + 1) * b:(j + 2) * b, cols] = Rn
-        if j + 1 >= 4 and (j + 1) % 2 == 0 and (j + 1) * b >= count and j + 1 < kmax:
-            vals, vecs, res = _ritz(H, basis, j + 1, b, sym, count)
-            matter = vals.real - res < watch  # anything its residual leaves below ``watch``
-            matter[:, 0] = True  # the lowest always, the rest where they lie below ``watch``
-            if np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals)))):
-                return _spectrum(H, basis, j + 1, b, vals, vecs, res, products)
-    vals, vecs, res = _ritz(H, basis, kmax, b, sym, count)
-    return _spectrum(H, basis, kmax, b, vals, vecs, res, products)
-
-
-def _spectrum(H, basis, k, b, vals, vecs, res, products):
-    d = k * b
-    return Spectrum(vals, vecs, res, k, products, basis=basis[:, :, :d], projected=H[:, :d, :d])
 
 
 def _ritz(H, basis, k, b, sym, count):

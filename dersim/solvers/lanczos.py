@@ -1,8 +1,8 @@
 """Block Arnoldi (Lanczos where symmetric) on the scaled stiffness, inside one Warp launch.
 
-``krylov.low_spectrum`` runs the same iteration from Python, a launch and a dozen numpy calls per
-step; on a batch of short rods that overhead is most of the cost of a stability check
-(docs/solvers.md, "Where the time goes"). Here each thread advances one state's whole block
+Run from Python, the iteration would cost a launch and a dozen numpy calls per step; on a batch
+of short rods that overhead would be most of the cost of a stability check (docs/solvers.md,
+"Where the time goes"). Here each thread advances one state's whole block
 iteration: the products ``S K S v`` (``S = D^-1/2``) by the exact tangent sweep (``rod.tangent``),
 classical Gram-Schmidt twice against the basis, and a Gram-Schmidt QR of the new block, writing
 the projected matrix ``H``. Python then solves the small eigenproblems of all states in one
@@ -163,16 +163,17 @@ class BlockKrylov:
         k = self.done
         vals, vecs, res = _ritz(H, basis, k, self.block, np.broadcast_to(np.asarray(symmetric, bool), (C,)),
                                 min(count, k * self.block))
-        d = k * self.block
-        return Spectrum(vals, vecs, res, k, self.products, basis=basis[:, :, :d], projected=H[:, :d, :d])
+        return Spectrum(vals, vecs, res, k, self.products)
 
 
 def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, rtol: float, watch: float,
                         tol: float = 1e-10, first: int = 4, every: int = 2, block: int = BLOCK) -> Spectrum:
-    """``krylov.low_spectrum`` of ``S K S`` (``scale`` = ``S`` per DOF, ``(C, N, 3)``) on the kernel
-    iteration, with the same stop rule (checked every ``every`` steps from ``first``; the states of a
-    batch advance together, so that each state's basis and projected matrix stay those of one
-    Krylov space)."""
+    """The eigenvalues of smallest real part of ``S K S`` (``op`` the stiffness ``K``, ``scale`` = ``S``
+    per DOF, ``(C, N, 3)``), by ``block``-vector block Arnoldi from ``start (C, block, m)``, at most
+    ``steps`` blocks. It stops when the lowest Ritz value, and every one its residual leaves below
+    ``watch``, has a residual below ``max(tol, rtol |theta|)``, checked every ``every`` steps from
+    ``first`` (the states of a batch advance together, so that each state's basis and projected
+    matrix stay those of one Krylov space)."""
     kr = getattr(op, "_block_krylov", None)
     if kr is None or kr.steps != steps or kr.block != block:
         kr = op._block_krylov = BlockKrylov(op, scale, steps, block)

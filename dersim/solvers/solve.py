@@ -154,7 +154,7 @@ def _close_the_books(results, elapsed):
 def _warm_mode(initial, n):
     """The lowest mode of a warm start's own stability check, where it has one at this ``n``."""
     st = getattr(initial, "stability", None)
-    modes = getattr(st, "ritz_vectors", None)
+    modes = getattr(st, "modes", None)
     return modes[0] if modes is not None and modes.shape[1] == n else None
 
 
@@ -247,7 +247,7 @@ def _mode_hints(results, n):
     from (a sweep's neighbour), else the relaxation's last velocity (mostly its slowest mode)."""
     hints = []
     for r in results:
-        h = getattr(r, "mode_hint", None)
+        h = r.mode_hint
         hints.append(np.random.default_rng(1).standard_normal((n, 3)) if h is None or not np.any(h) else h)
     return np.stack(hints)[:, None]
 

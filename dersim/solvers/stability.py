@@ -264,9 +264,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
                       + ("" if sym else f"; sign of det K {det_sign:+d}"))
             out.append(_verdict(kind, unstable, neutral, np.min(vals.real), method, True, mode, t, det_sign, True))
             if np.any(vecs):
-                out[-1].ritz_vectors = (np.real(vecs[:, :KRYLOV_BLOCK]).T * w[b]).reshape(-1, n, 3)
+                out[-1].modes = (np.real(vecs[:, :KRYLOV_BLOCK]).T * w[b]).reshape(-1, n, 3)
             else:
-                out[-1].ritz_vectors = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
+                out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
             continue
         real = np.abs(theta.imag) <= np.maximum(res, t)
         unstable = int(np.sum(real & (theta.real + res < -t)))
@@ -288,7 +288,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             method += ("; not resolved: a Ritz value is within its residual of the neutral tolerance" if settled else
                        "; not resolved: the lowest Ritz value had not converged")
         out.append(_verdict(kind, unstable, neutral, theta.real[0], method, False, mode, t, det_sign, resolved))
-        out[-1].ritz_vectors = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)  # a warm start
+        out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
     return out
 
 
