@@ -25,14 +25,11 @@ if not _VERBOSE:
 CUDA_DRIVER_MISSING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
 
 
-def _cuda_driver_loadable() -> bool:
-    """Whether Warp will find a CUDA driver: its own search (``libcuda.so``, ``libcuda.so.1``;
-    ``nvcuda.dll``). A failed load costs well under a millisecond."""
+def library_loads(names) -> bool:
+    """Whether a shared library of one of ``names`` loads (``ctypes``; a failed load costs well
+    under a millisecond)."""
     import ctypes
 
-    names = {"linux": ("libcuda.so", "libcuda.so.1"), "win32": ("nvcuda.dll",)}.get(_sys.platform)
-    if names is None:  # macOS: Warp has no CUDA there and says nothing
-        return True
     for name in names:
         try:
             ctypes.CDLL(name)
@@ -40,6 +37,13 @@ def _cuda_driver_loadable() -> bool:
         except OSError:
             continue
     return False
+
+
+def _cuda_driver_loadable() -> bool:
+    """Whether Warp will find a CUDA driver: its own search (``libcuda.so``, ``libcuda.so.1``;
+    ``nvcuda.dll``)."""
+    names = {"linux": ("libcuda.so", "libcuda.so.1"), "win32": ("nvcuda.dll",)}.get(_sys.platform)
+    return True if names is None else library_loads(names)  # None: macOS, where Warp has no CUDA and says nothing
 
 
 def drop_harmless_warp_lines(text: str) -> str:

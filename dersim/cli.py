@@ -515,31 +515,19 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_branch(args) -> int:
-    from dersim.branch import continuation
     from dersim.branch.output import BranchWriter, write_series
-    from dersim.branch.switching import switch
+    from dersim.branch.switching import diagram
 
     scene = scene_from_args(args)
     if (args.locus is None) != (args.locus_to is None):
         raise ValueError("--locus and --locus-to go together: the second parameter and where it should end")
     writer = BranchWriter(args.out, args.param, header={"scene": scene.to_dict()}) if args.out else None
     hooks = dict(on_point=writer.on_point if writer else None, on_event=writer.on_event if writer else None)
-    opts = dict(n=args.n, ds=args.ds, ds_max=args.ds_max, tol=args.tol, max_points=args.max_points, device=args.device)
+    depth = args.depth or (1 if args.switch else 0)
     try:
-        root = continuation(scene, args.param, args.to, start=args.start, **opts, **hooks)
-        branches = [root]
-        depth = args.depth or (1 if args.switch else 0)
-        frontier = [root]
-        for _ in range(depth):
-            nxt = []
-            for b in frontier:
-                for ev in b.events:
-                    if ev.type == "branch_point":
-                        nxt += switch(b, ev, to=args.to, ds=args.ds, max_points=args.max_points, ds_max=args.ds_max,
-                                      tol=args.tol, **hooks)
-            branches += nxt
-            frontier = nxt
-        loc = _branch_locus(args, scene, root) if args.locus else None
+        branches = diagram(scene, args.param, args.to, depth=depth, start=args.start, n=args.n, ds=args.ds,
+                           ds_max=args.ds_max, tol=args.tol, max_points=args.max_points, device=args.device, **hooks)
+        loc = _branch_locus(args, scene, branches[0]) if args.locus else None
     finally:
         if writer:
             writer.close()
@@ -576,32 +564,22 @@ def cmd_branch(args) -> int:
 
 def _branch_locus(args, scene, root):
     """The two-parameter locus of the branch's first event (or ``--locus-event``), written beside ``--out``."""
+    from pathlib import Path
+
     from dersim.branch.locus import locus
+    from dersim.branch.output import LocusWriter
 
     events = [e for e in root.events if args.locus_event in (None, e.label)]
     if not events:
         found = ", ".join(e.label for e in root.events) or "none"
         raise ValueError(f"--locus-event {args.locus_event or '(first)'} is not an event of the branch (found: {found})")
-    writer = None
-    if args.out:
-        import csv
-        from pathlib import Path
-
-        path = Path(args.out).with_suffix(".locus.csv")
-        f = open(path, "w", newline="")
-        cols = ["index", args.param, args.locus, "Mbar", "tip_x", "tip_y", "tip_z", "mu", "newton"]
-        w = csv.DictWriter(f, fieldnames=cols)
-        w.writeheader()
-
-        def writer(pt):
-            w.writerow(pt.row((args.param, args.locus)))
-            f.flush()
+    writer = LocusWriter(Path(args.out).with_suffix(".locus.csv"), (args.param, args.locus)) if args.out else None
     try:
-        return locus(events[0], scene, args.param, args.locus, args.locus_to, n=args.n, ds=args.ds, ds_max=args.ds_max, tol=args.tol,
-                     max_points=args.max_points, on_point=writer)
+        return locus(events[0], scene, args.param, args.locus, args.locus_to, n=args.n, ds=args.ds, ds_max=args.ds_max,
+                     tol=args.tol, max_points=args.max_points, on_point=writer.on_point if writer else None)
     finally:
         if writer:
-            f.close()
+            writer.close()
 
 
 def cmd_plot(args) -> int:

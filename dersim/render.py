@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from dersim import library_loads
 from dersim.export import node_fields, positions
 from dersim.params import Section
 
@@ -299,15 +300,7 @@ EGL_PLATFORM_DEVICE = 0x313F  # EGL_PLATFORM_DEVICE_EXT
 
 
 def _osmesa_loads() -> bool:
-    import ctypes
-
-    for name in ("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"):
-        try:
-            ctypes.CDLL(name)
-            return True
-        except OSError:
-            continue
-    return False
+    return library_loads(("libOSMesa.so.8", "libOSMesa.so.6", "libOSMesa.so"))
 
 
 SCALAR_BAR = {"title": "k_t", "color": "black", "vertical": True, "position_x": 0.88, "position_y": 0.15,

@@ -69,6 +69,7 @@ class Stability:
         Whether the counts come from every eigenvalue (an assembled stiffness) rather than from
         converged Ritz values.
     resolved : bool
+        Whether there is a verdict (``stable`` is not ``None``).
     mode : ndarray, shape (N, 3), optional
         The unstable mode pushed along (strains), when there is one.
     modes : ndarray, shape (k, N, 3), optional
@@ -85,8 +86,11 @@ class Stability:
     kind: str = "energy"
     tolerance: float = 0.0
     det_sign: int | None = None
-    resolved: bool = True
     modes: np.ndarray | None = field(default=None, repr=False)
+
+    @property
+    def resolved(self) -> bool:
+        return self.stable is not None
 
     def words(self) -> str:
         """The verdict in words, as the summary prints it."""

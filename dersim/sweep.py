@@ -653,46 +653,58 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
                 ns = pick_resolutions(cases, axes, accuracy, method=method, executor=executor or pool, device=device)
             key_of = {(c, p): _key(ident, ns[c], method, accuracy)
                       for c, idents in enumerate(per_case) for p, ident in zip(points, idents)}
-            # Chunks: a few whole lines of one case, cut from the whole grid, not from what is left, so
-            # a resumed chunk repeats the same warm-start chain and gives the same numbers.
-            lines: dict[tuple, list[SweepPoint]] = {}
-            for p in points:
-                lines.setdefault(p.line, []).append(p)
-            ordered = list(lines.values())
-            chunks = []
-            for c in range(len(cases)):
-                for k in range(0, len(ordered), chunk_lines):
-                    pts = [p for line in ordered[k:k + chunk_lines] for p in line]
-                    if any(key_of[(c, p)] not in done for p in pts):
-                        chunks.append((c, pts))
-            new_file = not os.path.exists(out) or os.path.getsize(out) == 0
+            chunks = _chunks(points, len(cases), chunk_lines, key_of, done)
             _write_settings(out, settings)
-            written = 0
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
                                     accuracy=accuracy, states=bool(states))
-            try:
-                with open(out, "a", newline="") as fh:
-                    if new_file:
-                        fh.write(",".join(COLUMNS) + "\n")
-                        fh.flush()
-                        os.fsync(fh.fileno())
-                    for rows in _results(chunks, run, executor, workers, scheduler, pool=pool):
-                        rows = [r for r in rows if row_key(r) not in done]
-                        done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
-                        _append(fh, rows)
-                        written += len(rows)
-                        if progress is not None:
-                            progress(len(rows))
-            except OSError as exc:
-                raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows "
-                                         "written before it are kept: free the space and run the same command again "
-                                         "to resume") from exc
+            written = _write_rows(out, _results(chunks, run, executor, workers, scheduler, pool=pool), done, progress)
         finally:
             if pool is not None:
                 pool.shutdown(wait=False, cancel_futures=True)
         n_out = ns[0] if not many else {label: v for label, v in zip(labels, ns)}
         return {"points": len(points) * len(cases), "skipped": len(points) * len(cases) - len(todo),
                 "written": written, "n": n_out}
+
+
+def _chunks(points, n_cases, chunk_lines, key_of, done) -> list[tuple[int, list[SweepPoint]]]:
+    """``(case, points)`` chunks of a few whole lines of one case each, those with a row still to do.
+    They are cut from the whole grid, not from what is left, so that a resumed chunk repeats the
+    same warm-start chain and gives the same numbers as an uninterrupted run."""
+    lines: dict[tuple, list[SweepPoint]] = {}
+    for p in points:
+        lines.setdefault(p.line, []).append(p)
+    ordered = list(lines.values())
+    chunks = []
+    for c in range(n_cases):
+        for k in range(0, len(ordered), chunk_lines):
+            pts = [p for line in ordered[k:k + chunk_lines] for p in line]
+            if any(key_of[(c, p)] not in done for p in pts):
+                chunks.append((c, pts))
+    return chunks
+
+
+def _write_rows(out, results, done, progress) -> int:
+    """Append each chunk's new rows to ``out`` as it arrives (the header first on a new file), each
+    chunk flushed to disk; returns the rows written."""
+    new_file = not os.path.exists(out) or os.path.getsize(out) == 0
+    written = 0
+    try:
+        with open(out, "a", newline="") as fh:
+            if new_file:
+                fh.write(",".join(COLUMNS) + "\n")
+                fh.flush()
+                os.fsync(fh.fileno())
+            for rows in results:
+                rows = [r for r in rows if row_key(r) not in done]
+                done.update(row_key(r) for r in rows)  # a chunk computed twice is written once
+                _append(fh, rows)
+                written += len(rows)
+                if progress is not None:
+                    progress(len(rows))
+    except OSError as exc:
+        raise OSError(exc.errno, f"cannot write --out {out!r}: {exc.strerror or exc}; the {written} rows written "
+                                 "before it are kept: free the space and run the same command again to resume") from exc
+    return written
 
 
 def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy, states=False):

@@ -568,7 +568,7 @@ def _no_verdict():
     from dersim.results import Stability
 
     return Stability(stable=None, unstable_modes=0, lowest_eigenvalue=math.nan, method="not assessed", exact=False,
-                     kind="energy", resolved=False)
+                     kind="energy")
 
 
 def _event(it: Continuer, kind, label, x, t, value, null, before, after, bracket, branch_id, index, number):

@@ -5,6 +5,7 @@ The CSV has one row per point (``BranchPoint.row``): the branch's id, the point'
 parameter, ``Mbar``, ``D``, the tip, the stability and the step. Every row is flushed as soon as
 its point is found, so a run that is killed keeps every point it finished. The events go to
 ``FILE.events.json``, rewritten whole (to a temporary file renamed over it) after each event.
+A two-parameter locus goes to ``FILE.locus.csv`` (``LocusWriter``), a row per point, flushed too.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 
 from dersim.results import jsonable
 
-__all__ = ["BranchWriter", "point_columns", "write_series"]
+__all__ = ["BranchWriter", "LocusWriter", "point_columns", "write_series"]
 
 
 def point_columns(param: str) -> list[str]:
@@ -53,6 +54,26 @@ class BranchWriter:
         with open(tmp, "w") as f:
             json.dump(jsonable({**self.header, "param": self.param, "events": self.events}), f)
         os.replace(tmp, self.events_path)
+
+    def close(self) -> None:
+        self._file.close()
+
+
+class LocusWriter:
+    """An ``on_point`` callback for ``locus`` that writes its points to ``path`` (CSV), flushed per point."""
+
+    def __init__(self, path, params):
+        self.path = Path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.params = tuple(params)
+        self._file = open(self.path, "w", newline="")
+        self._csv = csv.DictWriter(self._file, fieldnames=["index", *self.params, "Mbar", "tip_x", "tip_y", "tip_z",
+                                                           "mu", "newton"])
+        self._csv.writeheader()
+
+    def on_point(self, point) -> None:
+        self._csv.writerow(point.row(self.params))
+        self._file.flush()
 
     def close(self) -> None:
         self._file.close()

@@ -48,8 +48,9 @@ def switch(branch: Branch, event: BranchEvent, *, to: float | None = None, ds: f
 
 
 def diagram(scene, param: str, to: float, *, depth: int = 1, on_point=None, on_event=None, **options) -> list[Branch]:
-    """The branch from ``scene`` and, to ``depth`` levels, the branches switched onto at each of
-    its branch points (both directions): AUTO's and BifurcationKit's automatic diagram."""
+    """The branch from ``scene`` to ``to`` and, to ``depth`` levels, the branches switched onto at
+    each of its branch points (both directions, each followed to ``to`` too): AUTO's and
+    BifurcationKit's automatic diagram. ``depth = 0`` is the branch alone."""
     root = continuation(scene, param, to, on_point=on_point, on_event=on_event, **options)
     out = [root]
     frontier = [root]
@@ -59,7 +60,7 @@ def diagram(scene, param: str, to: float, *, depth: int = 1, on_point=None, on_e
         for b in frontier:
             for ev in b.events:
                 if ev.type == "branch_point":
-                    nxt += switch(b, ev, ds=options.get("ds", 0.05), max_points=options.get("max_points", 200),
+                    nxt += switch(b, ev, to=to, ds=options.get("ds", 0.05), max_points=options.get("max_points", 200),
                                   on_point=on_point, on_event=on_event,
                                   **{k: v for k, v in keep.items() if k != "n"})
         out += nxt

@@ -78,15 +78,15 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     core). A Warp launch runs on one CPU thread and releases the GIL, so two threads launching their
     own parts use two cores (measured in docs/solvers.md, "Both cores").
     """
+    scenes = list(scenes)  # once: an iterator given here is read once
     threads = check_int("threads", threads, 0)
     if threads == 0:
         threads = os.cpu_count() or 1
-    if threads > 1 and len(list(scenes)) >= 2 * THREAD_MIN_RODS and model is None:
-        return _threaded(list(scenes), n, threads, method=method, tol=tol, max_iter=max_iter,
+    if threads > 1 and len(scenes) >= 2 * THREAD_MIN_RODS and model is None:
+        return _threaded(scenes, n, threads, method=method, tol=tol, max_iter=max_iter,
                          continuation=continuation, initial=initial, device=device, check_stability=check_stability,
                          relax_options=relax_options)
     t_call = time.perf_counter()
-    scenes = list(scenes)
     check_choice("method", method, METHODS)
     tol = check_tol("tol", tol)
     n = check_int("n", n, 2)

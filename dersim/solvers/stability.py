@@ -160,12 +160,15 @@ def _inertia(A, shift: float) -> int:
     return count
 
 
-def _dense_verdict(A, symmetric: bool, tau: float):
+def _dense_verdict(A, symmetric: bool, tau: float, vectors: bool = False):
     """The counts of the assembled, scaled ``A``, exact: ``(unstable, neutral, vals, vecs, det_sign)``
     with ``vals, vecs`` its lowest eigenpairs (at least those counted, and the next one).
 
     Symmetric: the inertia of ``A + tau I`` and ``A - tau I`` (two ``LDL^T``) and the lowest pairs by
-    a subset ``eigh``. Otherwise every eigenvalue, the vectors only where one is unstable."""
+    a subset ``eigh``. Otherwise every eigenvalue, the vectors only where one is unstable: at once
+    where ``vectors`` (the Krylov estimate says so already), else by a second decomposition when the
+    eigenvalues show one; the sign of ``det A`` is that of the product of the eigenvalues (a pair of
+    complex ones adds a positive factor)."""
     if symmetric:
         import scipy.linalg
 
@@ -176,14 +179,14 @@ def _dense_verdict(A, symmetric: bool, tau: float):
         vals, vecs = scipy.linalg.eigh(S, subset_by_index=[0, k], check_finite=False)
         det_sign = -1 if unstable % 2 else 1
         return unstable, below - unstable, vals.astype(complex), vecs, det_sign
-    vals = np.linalg.eigvals(A)
+    vals, vecs = np.linalg.eig(A) if vectors else (np.linalg.eigvals(A), None)
     real = np.abs(vals.imag) <= tau
     unstable = int(np.sum(real & (vals.real < -tau)))
     neutral = int(np.sum(real & (np.abs(vals.real) <= tau)))
-    det_sign = int(np.sign(np.linalg.slogdet(A)[0]))
-    if unstable:
+    det_sign = -1 if np.sum((vals.imag == 0.0) & (vals.real < 0.0)) % 2 else 1
+    if unstable and vecs is None:
         vals, vecs = np.linalg.eig(A)
-    else:
+    elif not unstable:
         vecs = np.zeros((A.shape[0], vals.size))
     order = np.argsort(vals.real, kind="stable")
     return unstable, neutral, vals[order], vecs[:, order], det_sign
@@ -193,7 +196,7 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
     stable = (unstable == 0) if resolved else None
     return Stability(stable=stable, unstable_modes=unstable, lowest_eigenvalue=float(lowest), method=method,
                      exact=exact, mode=mode, neutral_modes=neutral, kind=kind, tolerance=float(tau),
-                     det_sign=det_sign, resolved=resolved)
+                     det_sign=det_sign)
 
 
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
@@ -254,7 +257,8 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         if dense is True or (dense is None and small and close):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
             with one_thread():
-                unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t)
+                unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t,
+                                                                         vectors=theta.real[0] + res[0] < -t)
             mode = None
             if unstable:
                 sel = np.nonzero((np.abs(vals.imag) <= t) & (vals.real < -t))[0]
