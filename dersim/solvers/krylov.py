@@ -119,9 +119,20 @@ class Spectrum:
     products: int
 
 
-def _ritz(H, basis, k, b, sym, count):
+def _ritz(H, basis, k, b, sym, count, parts=None):
     """Ritz values, vectors and residuals of the first ``k`` blocks, every system at once
-    (``basis=None``: values and residuals only)."""
+    (``basis=None``: values and residuals only). ``parts``: the ``(theta, Y, res)`` of ``_ritz_parts``
+    for these ``k`` blocks, already computed (the convergence check's)."""
+    theta, Y, res = parts if parts is not None else _ritz_parts(H, k, b, sym, count)
+    if basis is None:
+        return theta, None, res
+    vecs = np.swapaxes(basis[:, :, :k * b] @ Y.real, 1, 2)  # the basis is real
+    return theta, vecs, res
+
+
+def _ritz_parts(H, k, b, sym, count):
+    """The lowest ``count`` eigenvalues ``theta`` of the projected matrices of the first ``k`` blocks,
+    their eigenvectors ``Y`` (in the Krylov basis) and residuals."""
     C = H.shape[0]
     d = k * b
     Hk = H[:, :d, :d]
@@ -140,7 +151,4 @@ def _ritz(H, basis, k, b, sym, count):
     Y = np.take_along_axis(Y, order[:, None, :], axis=2)
     tail = H[:, d:d + b, d - b:d] @ Y[:, d - b:d]  # the residual lives in the next block
     res = np.linalg.norm(tail, axis=1)
-    if basis is None:
-        return theta, None, res
-    vecs = np.swapaxes(np.real(basis[:, :, :d] @ Y), 1, 2)
-    return theta, vecs, res
+    return theta, Y, res

@@ -14,17 +14,18 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-from dersim.rod.buffers import HostArray
+from dersim.rod.buffers import HostArray, record
 from dersim.rod.forces import RodWork
 from dersim.rod.model import RodArrays
 from dersim.rod.tangent import RodLinear, rod_jvp
-from dersim.solvers.krylov import Spectrum, _ritz
+from dersim.solvers.krylov import Spectrum, _ritz, _ritz_parts
 
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["BlockKrylov", "BLOCK"]
 
 BLOCK = 2  # vectors per block: resolves eigenvalues of multiplicity up to 2
+J0 = 11  # the index of the kernel's argument j0 (j1 follows)
 
 
 @wp.func
@@ -119,6 +120,13 @@ class BlockKrylov:
         self._theta = wp.zeros(C, dtype=wp.vec3d, device=dev)
         self.done = 0
         self.products = 0
+        self.converged_at = None  # the step at which the last iteration stopped converged (a warm hint)
+        self._parts = None  # the last check's (done, symmetric, count, (theta, Y, res))
+        # One launch recorded and replayed (its structs are not packed again): steps j0 .. j1 - 1.
+        self._launch = record(_block_steps_kernel, self.C, [op.model.arrays, op._rod_of.array, op._work, op._lin,
+                                                            self._scale.array, self._basis.array, self._H.array,
+                                                            self._vin, self._vout, self._turn, self._theta, 0, 0,
+                                                            self.kb, self.block], dev)
 
     def set_scale(self, scale) -> None:
         self._scale.write(np.asarray(scale, dtype=float).reshape(self.C, self.n, 3))
@@ -133,37 +141,39 @@ class BlockKrylov:
         self._basis.write(basis)
         self._H.zero()
         self.done = 0
+        self._parts = None
 
     def advance(self, to: int) -> None:
         """Run block steps ``done .. to - 1``."""
         to = min(int(to), self.steps)
         if to <= self.done:
             return
-        op = self.op
-        wp.launch(_block_steps_kernel, dim=self.C, device=op.model.device,
-                  inputs=[op.model.arrays, op._rod_of.array, op._work, op._lin, self._scale.array, self._basis.array,
-                          self._H.array, self._vin, self._vout, self._turn, self._theta, self.done, to, self.kb,
-                          self.block])
+        self._launch.set_param_at_index(J0, self.done)
+        self._launch.set_param_at_index(J0 + 1, to)
+        self._launch.launch()
         self.products += self.C * self.block * (to - self.done)
         self.done = to
 
+    def _decomposed(self, symmetric, count):
+        sym = np.broadcast_to(np.asarray(symmetric, bool), (self.C,))
+        key = (self.done, sym.tobytes(), count)
+        if self._parts is None or self._parts[0] != key:
+            H = self._H.read().reshape(self.C, self.kb, self.kb - self.block)
+            self._parts = (key, H, sym, _ritz_parts(H, self.done, self.block, sym, min(count, self.done * self.block)))
+        return self._parts[1:]
+
     def ritz_values(self, symmetric, count: int):
         """Ritz values and residuals of the blocks done so far (the projected matrix alone)."""
-        C, kb = self.C, self.kb
-        H = self._H.read().reshape(C, kb, kb - self.block)
-        vals, _, res = _ritz(H, None, self.done, self.block, np.broadcast_to(np.asarray(symmetric, bool), (C,)),
-                             min(count, self.done * self.block))
+        _, _, (vals, _, res) = self._decomposed(symmetric, count)
         return vals, res
 
     def spectrum(self, symmetric, count: int) -> Spectrum:
-        """Ritz values, vectors and residuals of the blocks done so far (``krylov.Spectrum``)."""
-        C, kb, m = self.C, self.kb, 3 * self.n
-        H = self._H.read().reshape(C, kb, kb - self.block)
-        basis = np.swapaxes(self._basis.read().reshape(C, kb, m), 1, 2)
-        k = self.done
-        vals, vecs, res = _ritz(H, basis, k, self.block, np.broadcast_to(np.asarray(symmetric, bool), (C,)),
-                                min(count, k * self.block))
-        return Spectrum(vals, vecs, res, k, self.products)
+        """Ritz values, vectors and residuals of the blocks done so far (``krylov.Spectrum``); the
+        small eigenproblems of the last check are reused where no step was taken since."""
+        H, sym, parts = self._decomposed(symmetric, count)
+        basis = np.swapaxes(self._basis.read().reshape(self.C, self.kb, 3 * self.n), 1, 2)
+        vals, vecs, res = _ritz(H, basis, self.done, self.block, sym, None, parts=parts)
+        return Spectrum(vals, vecs, res, self.done, self.products)
 
 
 def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, rtol: float, watch: float,
@@ -180,12 +190,17 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     else:
         kr.set_scale(scale)
     kr.start(start)
-    step = min(first, steps)
+    # The first check: where the last iteration on these rods converged (a sweep's neighbour, a
+    # continuation's previous point, less ``every``), else at ``first``. Starting later only skips
+    # checks that would have failed on a like problem; the stopping rule is the same.
+    step = min(max(first, (kr.converged_at or 0) - every), steps)
     while True:
         kr.advance(step)
         vals, res = kr.ritz_values(symmetric, count)
         matter = vals.real - res < watch
         matter[:, 0] = True
-        if np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals)))) or step >= steps:
+        converged = np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals))))
+        if converged or step >= steps:
+            kr.converged_at = step if converged else None
             return kr.spectrum(symmetric, count)
         step = min(step + every, steps)
