@@ -33,6 +33,18 @@ def test_branch_command_finds_the_double_branch_point_and_writes_csv_json(tmp_pa
     assert [e["label"] for e in events["events"]] == ["BP1"]
 
 
+def test_a_branch_in_the_flow_speed_from_still_air_is_judged_as_flow(tmp_path, capsys):
+    """From C_Y = 0 (weight alone: conservative, an energy verdict) into the flow, where the loads are
+    not conservative: every point past the start is a divergence verdict, its own kind of check."""
+    out = tmp_path / "flow.csv"
+    rc = main(["branch", "--W", "-1", "--cauchy", "0", "--param", "cauchy", "--to", "2", "--n", "30",
+               "--max-points", "6", "--out", str(out)])
+    assert rc == 0
+    rows = list(csv.DictReader(open(out)))
+    assert rows[0]["stability_kind"] == "energy" and float(rows[0]["cauchy"]) == 0.0
+    assert len(rows) > 2 and all(r["stability_kind"] == "divergence" for r in rows[1:])
+
+
 def test_bad_branch_requests_get_one_line_and_exit_code_2(capsys):
     cases = [(["--param", "Q", "--to", "1"], "--param"),
              (["--param", "W", "--to", "-1.93"], "range is empty"),

@@ -115,3 +115,23 @@ def test_a_batch_of_states_and_vectors_is_the_same_as_one_at_a_time():
         alone = Stiffness(RodModel.build([sc], N), q[c:c + 1])
         np.testing.assert_allclose(alone.G[0], together.G[c], rtol=0, atol=1e-14 * np.abs(alone.G).max())
         np.testing.assert_allclose(alone.matvec(V[states == c], [0, 0]), KV[states == c], rtol=1e-13, atol=1e-13)
+
+
+def test_an_operator_linearised_again_after_set_scenes_is_a_fresh_one():
+    """A kept operator follows the model's rods: after ``set_scenes`` moves a rod's rigidity and turns
+    its flow on, ``update`` gives the scaling, the kind of loads and the products of an operator
+    built afresh (a continuation in a rigidity or from zero flow relies on it)."""
+    still = Scene(RodParams(lam=0.3, eta=0.7, twist_deg=200), 20.0, (LoadBody.weight(-2.0),))
+    moved = Scene(RodParams(lam=0.6, eta=0.7, twist_deg=200), 20.0,
+                  (LoadBody.weight(-2.0), LoadAero(10.0, AeroLaw.ribbon())))
+    model = RodModel.build([still], N)
+    q = _state()
+    kept = Stiffness(model, q)
+    assert kept.symmetric[0]
+    model.set_scenes([moved])
+    kept.update(q)
+    fresh = Stiffness(model, q)
+    assert not kept.symmetric[0]
+    np.testing.assert_array_equal(kept.diagonal, fresh.diagonal)
+    v = RNG.normal(size=(1, N, 3))
+    np.testing.assert_allclose(kept.matvec(v), fresh.matvec(v), rtol=0, atol=1e-13 * np.abs(fresh.matvec(v)).max())

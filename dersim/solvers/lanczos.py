@@ -182,7 +182,7 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     per DOF, ``(C, N, 3)``), by ``block``-vector block Arnoldi from ``start (C, block, m)``, at most
     ``steps`` blocks. It stops when the lowest Ritz value, and every one its residual leaves below
     ``watch``, has a residual below ``max(tol, rtol |theta|)``, checked every ``every`` steps from
-    ``first`` (the states of a batch advance together, so that each state's basis and projected
+    ``first`` (or from ``every`` before where the last iteration on the same operator converged) (the states of a batch advance together, so that each state's basis and projected
     matrix stay those of one Krylov space)."""
     kr = getattr(op, "_block_krylov", None)
     if kr is None or kr.steps != steps or kr.block != block:

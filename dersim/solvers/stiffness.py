@@ -81,8 +81,6 @@ class Stiffness:
         self.rods = np.arange(C) if rods is None else np.asarray(rods, dtype=int)
         if self.rods.shape != (C,):
             raise ValueError(f"rods must name one model rod per state ({C}), got {self.rods.shape[0]}")
-        self.symmetric = np.asarray(model.symmetric)[self.rods]
-        self.diagonal = elastic_diagonal(model, self.rods)
         self.products = 0
         dev = model.device
         self._dev = dev
@@ -107,6 +105,10 @@ class Stiffness:
         if load_factor is not None:
             self.load_factor = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,)).copy()
         self.q = q.copy()
+        # The model's rods may have moved since (set_scenes: a continuation in a rigidity or in the
+        # flow speed from zero), and with them the scaling and the kind of the loads.
+        self.symmetric = np.asarray(self.model.symmetric)[self.rods]
+        self.diagonal = elastic_diagonal(self.model, self.rods)
         self._lf.write(self.load_factor)
         self._q.write(q)
         self._linearize.launch()
