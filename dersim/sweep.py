@@ -156,7 +156,8 @@ def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method:
     With ``accuracy``, each row also gets its error: the batch is solved again at ``n / 2``,
     starting from its own equilibria, and Richardson's comparison of the two resolutions (second
     order) estimates the relative error of ``Mbar`` and ``D`` at ``n``. A row whose estimate is
-    above ``accuracy / ACCURACY_MARGIN`` is solved again by ``solve_to_accuracy`` (a finer N).
+    above ``accuracy / ACCURACY_MARGIN`` is solved again at the N its estimate asks for (the
+    chunk's such rows together, one batch per N; ``solve_to_accuracy`` where that is not enough).
 
     ``results``, a dict given in the same process, receives each point's ``Result`` (its state).
 
@@ -178,7 +179,8 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
         lines.setdefault(p.line, []).append(p)
     keys = list(lines)
     depth = max(len(v) for v in lines.values())
-    rows = {}
+    solved = {}  # point -> [scene, result, the other path's result]
+    finer = []  # points whose estimate asks for a finer rod: solved together once the chunk is done
     previous = {}
     models = {}  # one model per batch size, moved from incidence to incidence (only the clamp moves)
     for k in range(depth):
@@ -197,25 +199,34 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
             half = ("half", len(scenes))
             if method != "bvp" and half not in models:
                 models[half] = RodModel.build(scenes, n // COMPANION, device=device)
-            results = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device,
-                                  model=models.get(half))
+            results, missed = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device,
+                                          model=models.get(half))
+            finer += [batch[i][1] for i in missed]
         others = [None] * len(scenes)
         if states and method != "bvp":
             others = solve_batch(scenes, n, method=method, tol=tol, device=device, model=models.get(len(scenes)))
         for (key, p), sc, r, other in zip(batch, scenes, results, others):
-            if keep is not None:
-                keep[p] = r
-            est = r.error_estimate
-            count, other_mbar = _states(r, other) if states else ("", "")
-            rows[p] = {
-                **identity(options, sc), "n": str(r.n), "method": method,
-                "accuracy": "" if accuracy is None else f"{accuracy:g}",
-                "Mbar": repr(r.root_bending_moment), "D": repr(r.drag),
-                "error_estimate": "" if est is None else f"{est:.2e}",
-                "tip_x": repr(float(r.tip[0])), "tip_y": repr(float(r.tip[1])), "tip_z": repr(float(r.tip[2])),
-                "converged": str(bool(r.converged)), "residual": f"{r.residual:.3e}",
-                "iterations": str(r.iterations), "states": count, "Mbar_other": other_mbar, "reason": r.reason,
-            }
+            solved[p] = [sc, r, other]
+    if finer:
+        refined = _refine([solved[p][0] for p in finer], [solved[p][1] for p in finer], n, accuracy,
+                          method=method, tol=tol, device=device)
+        for p, r in zip(finer, refined):
+            solved[p][1] = r
+    rows = {}
+    for p, (sc, r, other) in solved.items():
+        if keep is not None:
+            keep[p] = r
+        est = r.error_estimate
+        count, other_mbar = _states(r, other) if states else ("", "")
+        rows[p] = {
+            **identity(options, sc), "n": str(r.n), "method": method,
+            "accuracy": "" if accuracy is None else f"{accuracy:g}",
+            "Mbar": repr(r.root_bending_moment), "D": repr(r.drag),
+            "error_estimate": "" if est is None else f"{est:.2e}",
+            "tip_x": repr(float(r.tip[0])), "tip_y": repr(float(r.tip[1])), "tip_z": repr(float(r.tip[2])),
+            "converged": str(bool(r.converged)), "residual": f"{r.residual:.3e}",
+            "iterations": str(r.iterations), "states": count, "Mbar_other": other_mbar, "reason": r.reason,
+        }
     return [rows[p] for p in points]
 
 
@@ -235,7 +246,7 @@ def _states(r, other):
 
 
 def _with_error(scenes, results, n, accuracy, *, method, tol, device, model=None):
-    """Each result with its ``error_estimate``; those that miss ``accuracy`` solved again finer."""
+    """Each result with its ``error_estimate``, and the indices of those that miss ``accuracy``."""
     ok = [k for k, r in enumerate(results) if r.converged]
     coarse = {}
     if ok:
@@ -244,36 +255,50 @@ def _with_error(scenes, results, n, accuracy, *, method, tol, device, model=None
                           initial=[results[k].state for k in ok], check_stability=False,
                           model=model if len(ok) == len(scenes) else None)
         coarse = dict(zip(ok, got))
-    out = []
+    missed = []
     for k, r in enumerate(results):
         c = coarse.get(k)
         if c is not None and c.converged:
             r.error_estimate = richardson(r, c, COMPANION)
         estimate = r.error_estimate if r.error_estimate is not None else float("inf")
         if r.converged and estimate > accuracy / ACCURACY_MARGIN:
-            r = _refine(scenes[k], r, n, accuracy, method=method, tol=tol, device=device)
-        out.append(r)
+            missed.append(k)
+    return results, missed
+
+
+def _refine(scenes, results, n, accuracy, *, method, tol, device):
+    """Rows past what N resolves: once more at the N each estimate asks for, from its own
+    equilibrium (those asking for the same N in one batch), the pair (N, N') giving the estimate;
+    a row still past it, by ``solve_to_accuracy``."""
+    out = list(results)
+    by_n: dict[int, list[int]] = {}
+    again = []
+    for i, r in enumerate(results):
+        est = r.error_estimate
+        if est is not None and np.isfinite(est):
+            by_n.setdefault(next_resolution(n, est, accuracy), []).append(i)
+        else:
+            again.append(i)
+    for m, idx in sorted(by_n.items()):
+        fine = solve_batch([scenes[i] for i in idx], m, method=method, tol=tol, device=device,
+                           initial=[results[i].state for i in idx])
+        for i, f in zip(idx, fine):
+            if f.converged:
+                f.error_estimate = richardson(f, results[i], m / n)
+                if f.error_estimate <= accuracy / ACCURACY_MARGIN:
+                    out[i] = _refined(f, results[i], n)
+                    continue
+            again.append(i)
+    for i in sorted(again):
+        out[i] = _refined(solve_to_accuracy(scenes[i], accuracy, method=method, device=device), results[i], n)
     return out
 
 
-def _refine(scene, r, n, accuracy, *, method, tol, device):
-    """A row past what N resolves: once more at the N its estimate asks for, from its own
-    equilibrium, the pair (N, N') giving the estimate; failing that, ``solve_to_accuracy``."""
+def _refined(fine, r, n):
     est = r.error_estimate
-    note = f"; refined from n = {n} (estimate there {float('nan') if est is None else est:.1e})"
-    if est is not None and np.isfinite(est):
-        m = next_resolution(n, est, accuracy)
-        fine = solve_batch([scene], m, method=method, tol=tol, device=device, initial=[r.state])[0]
-        if fine.converged:
-            fine.error_estimate = richardson(fine, r, m / n)
-            if fine.error_estimate <= accuracy / ACCURACY_MARGIN:
-                fine.reason += note
-                fine.iterations += r.iterations
-                return fine
-    again = solve_to_accuracy(scene, accuracy, method=method, device=device)
-    again.reason += note
-    again.iterations += r.iterations
-    return again
+    fine.reason += f"; refined from n = {n} (estimate there {float('nan') if est is None else est:.1e})"
+    fine.iterations += r.iterations
+    return fine
 
 
 def _probe_plan(options: SceneOptions, axes: dict):

@@ -232,6 +232,31 @@ def test_accuracy_sweep_rows_carry_estimates_that_hold_against_the_bvp(tmp_path)
     assert again["written"] == 0 and again["skipped"] == 4
 
 
+def test_rows_refined_together_meet_the_accuracy_against_the_bvp():
+    # Rows whose estimate at the chunk's N misses the accuracy are solved again at the N each
+    # estimate asks for, those asking for the same N in one batch. At N = 84 three rows of these
+    # two weightless-rod lines miss 1e-3 and ask for two finer N; each refined row must carry an
+    # estimate within the margin and meet the accuracy against the BVP.
+    from dersim.solvers.bvp import solve_bvp
+    from dersim.solvers.accuracy import relative_change
+    from dersim.options import SceneOptions
+    from dersim.sweep import SweepPoint, scene_for, solve_chunk
+
+    opts = SceneOptions(case="weightless-rod")
+    points = [SweepPoint.of(twist_deg=t, psi0_deg=p) for t in (90.0, 120.0) for p in (30.0, 45.0, 60.0)]
+    accuracy = 1e-3
+    rows = solve_chunk(opts, points, 84, "dr", 1e-6, accuracy=accuracy)
+    refined = [r for r in rows if "refined from n = 84" in r["reason"]]
+    assert len(refined) >= 2 and len({r["n"] for r in refined}) >= 2
+    for row in refined:
+        assert row["converged"] == "True" and int(row["n"]) > 84
+        assert float(row["error_estimate"]) <= accuracy / 2  # solvers.accuracy.ACCURACY_MARGIN
+        point = SweepPoint.of(twist_deg=float(row["twist_deg"]), psi0_deg=float(row["psi0_deg"]))
+        ref = solve_bvp(scene_for(opts, point), tol=1e-8)
+        assert max(relative_change(float(row["Mbar"]), ref.root_bending_moment),
+                   relative_change(float(row["D"]), ref.drag)) <= accuracy
+
+
 def test_sweep_n_and_accuracy_exclusive(tmp_path):
     from dersim.cli import main
 
