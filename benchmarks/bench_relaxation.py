@@ -85,7 +85,8 @@ def step_table(sc) -> list[str]:
     for name, scene in sc.items():
         cells, steps = [], []
         for n in NS:
-            it, sec, r = relax_once(scene, n)
+            # best of three: a single run can catch the machine busy (measured: 88 ms once for a 4 ms solve)
+            it, sec, r = min((relax_once(scene, n) for _ in range(3)), key=lambda run: run[1])
             steps.append(it)
             worst = max(worst, it)
             flag = "" if r.converged else " NOT converged"
@@ -300,7 +301,7 @@ def main():
     sections = [
         ("## Steps and solver time against N", [
             f"Pseudo-time steps / solver time (the relaxation stage alone) to `tol = {TOL:g}` from the straight rod,",
-            "`method=\"dr\"` with its defaults; every cell converged unless it says otherwise.", ""],
+            "`method=\"dr\"` with its defaults, the best of three runs; every cell converged unless it says otherwise.", ""],
          step_table(sc)),
         ("## Why the steps do not grow: the spectrum of the scaled stiffness", [
             "Eigenvalues of `S K S` at the default scene's equilibrium, `K = -dG/dq` the exact stiffness",
