@@ -450,6 +450,8 @@ def sweep_cases(text):
     names = [t.strip() for t in text.split(",") if t.strip()]
     if not names:
         raise ValueError(f"--case must name a case, a list a,b,c or all, got {text!r}")
+    if len(names) > 1 and any(n.lower() == "all" for n in names):
+        raise ValueError(f"--case all stands alone (the five Table 2 cases), not in a list, got {text!r}")
     for name in names:
         get_case(name)  # refuses an unknown name with the list of known ones
     if len(set(names)) != len(names):

@@ -458,6 +458,9 @@ def test_case_all_and_bad_case_lists(capsys):
     assert sweep_cases("all") == ["flexible-ribbon", "eelgrass", "cattail", "weightless-rod", "daffodil"]
     assert main(["sweep", "--case", "cattail,nope", "--out", "/tmp/never.csv"]) == 2
     assert "nope" in capsys.readouterr().err
+    assert main(["sweep", "--case", "all,cattail", "--out", "/tmp/never.csv"]) == 2
+    err = capsys.readouterr().err
+    assert "--case all stands alone" in err and err.count("\n") == 1
 
 
 def test_states_column_marks_the_points_with_two_stable_states(tmp_path):
