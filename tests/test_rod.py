@@ -176,3 +176,30 @@ def test_a_tolerance_below_the_float64_floor_ends_at_the_floor_and_says_so():
     assert r.residual <= r.floor
     ok = solve(sc, 200, tol=1e-10, check_stability=False)
     assert ok.status is Status.CONVERGED and ok.residual < 1e-10
+
+
+def test_a_model_moved_by_set_scenes_is_the_model_built_for_its_scenes():
+    """``set_scenes`` (a sweep's next incidence, a continuation's next parameter) must leave the
+    device arrays exactly as ``build`` makes them for the new scenes: moved the clamp alone, the
+    loads, and the rod, each against a model built afresh."""
+    n = 30
+    first = [Scene(RodParams(lam=0.05, eta=0.7, twist_deg=300), 30.0, (LoadBody.weight(-1.5),)),
+             Scene(RodParams(lam=0.2, eta=0.7, twist_deg=90), 0.0, (LoadAero(10.0, AeroLaw.ribbon()),))]
+    moves = [
+        [Scene(first[0].rod, 75.0, first[0].loads), Scene(first[1].rod, 45.0, first[1].loads)],  # the clamp
+        [Scene(first[0].rod, 75.0, (LoadBody.weight(-3.0), LoadTipMoment((0.0, 0.5, 0.0)))),
+         Scene(first[1].rod, 45.0, (LoadAero(25.0, AeroLaw.ribbon()), LoadBody.weight(-1.0)))],  # the loads
+        [Scene(RodParams(lam=0.5, eta=1.0, twist_deg=30), 75.0, (LoadBody.weight(-3.0),)),
+         Scene(first[1].rod, 45.0, (LoadAero(25.0, AeroLaw.ribbon()),))],  # one rod
+    ]
+    model = RodModel.build(first, n)
+    for scenes in moves:
+        model.set_scenes(scenes)
+        fresh = RodModel.build(scenes, n)
+        got, want = model.arrays.loads.numpy(), fresh.arrays.loads.numpy()
+        for name in want.dtype.names:
+            np.testing.assert_array_equal(got[name], want[name], err_msg=name)
+        for name in ("stiffness", "rest", "edge_factor", "load_bound"):
+            np.testing.assert_array_equal(getattr(model.arrays, name).numpy(), getattr(fresh.arrays, name).numpy(),
+                                          err_msg=name)
+        np.testing.assert_array_equal(model.symmetric, fresh.symmetric)

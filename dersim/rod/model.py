@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 import warp as wp
@@ -215,34 +215,47 @@ def edge_factors(rod, n: int) -> np.ndarray:
     return out
 
 
-def _loads_struct(scene: Scene) -> RodLoads:
-    c = RodLoads()
-    frame = scene.clamp_frame()
-    c.clamp_d1, c.clamp_d2, c.clamp_t = (wp.vec3d(*row) for row in frame)
-    flags = 0
-    body = scene.load(LoadBody)
-    c.body = wp.vec3d(*(body.force if body else (0.0, 0.0, 0.0)))
-    if body is not None:
-        flags |= HAS_BODY
-    aero = scene.load(LoadAero)
-    c.cauchy, c.cd_cos, c.cd_const, c.cl_sin2 = 0.0, 0.0, 0.0, 0.0
-    if aero is not None and aero.cauchy > 0.0:
-        flags |= HAS_AERO
-        c.cauchy = aero.cauchy
-        c.cd_cos, c.cd_const, c.cl_sin2 = aero.law.cd_cos, aero.law.cd_const, aero.law.cl_sin2
-        if aero.law.is_table:
-            flags |= AERO_TABLE
-    tip_f = scene.load(LoadTipForce)
-    c.tip_force = wp.vec3d(*(tip_f.force if tip_f else (0.0, 0.0, 0.0)))
-    if tip_f is not None:
-        flags |= HAS_TIP_FORCE
-    tip_m = scene.load(LoadTipMoment)
-    c.tip_moment = wp.vec3d(*(tip_m.moment if tip_m else (0.0, 0.0, 0.0)))
-    if tip_m is not None:
-        flags |= HAS_TIP_MOMENT
-    c.flags = flags
-    c.scale = scene.load_scale()
-    return c
+class _LoadsWriter:
+    """Writes the ``RodLoads`` of a batch's scenes into its device array through a numpy record
+    array (setting a Warp struct's fields from Python, and building an array of structs, costs
+    about 0.2 ms a rod; this costs a few microseconds). On the CPU the record array is a view
+    of the device array itself."""
+
+    def __init__(self, array):
+        self.array = array
+        self._cpu = array.device.is_cpu
+        self._host = array.numpy() if self._cpu else np.zeros(array.shape[0], dtype=RodLoads.numpy_dtype())
+
+    def write(self, scenes) -> None:
+        rec = self._host
+        rec.view(np.uint8)[:] = 0
+        for b, scene in enumerate(scenes):
+            r = rec[b]
+            r["clamp_d1"], r["clamp_d2"], r["clamp_t"] = scene.clamp_frame()
+            flags = 0
+            body = scene.load(LoadBody)
+            if body is not None:
+                r["body"] = body.force
+                flags |= HAS_BODY
+            aero = scene.load(LoadAero)
+            if aero is not None and aero.cauchy > 0.0:
+                flags |= HAS_AERO
+                r["cauchy"] = aero.cauchy
+                r["cd_cos"], r["cd_const"], r["cl_sin2"] = aero.law.cd_cos, aero.law.cd_const, aero.law.cl_sin2
+                if aero.law.is_table:
+                    flags |= AERO_TABLE
+            tip_f = scene.load(LoadTipForce)
+            if tip_f is not None:
+                r["tip_force"] = tip_f.force
+                flags |= HAS_TIP_FORCE
+            tip_m = scene.load(LoadTipMoment)
+            if tip_m is not None:
+                r["tip_moment"] = tip_m.moment
+                flags |= HAS_TIP_MOMENT
+            r["flags"] = flags
+            r["scale"] = scene.load_scale()
+        if not self._cpu:
+            self.array.assign(wp.array(rec, dtype=RodLoads, device="cpu"))
 
 
 def load_stiffness_bound(scene: Scene, n: int, edge_factor: np.ndarray) -> np.ndarray:
@@ -315,6 +328,7 @@ class RodModel:
     edge_factor: np.ndarray
     load_bound: np.ndarray
     symmetric: np.ndarray
+    _loads: _LoadsWriter | None = field(default=None, repr=False, compare=False)
 
     @classmethod
     def build(cls, scenes, n: int, *, device=None) -> "RodModel":
@@ -342,14 +356,17 @@ class RodModel:
         arrays = RodArrays()
         arrays.n = n
         arrays.h = 1.0 / n
-        arrays.loads = wp.array([_loads_struct(sc) for sc in scenes], dtype=RodLoads, device=dev)
+        arrays.loads = wp.zeros(B, dtype=RodLoads, device=dev)
         arrays.stiffness = wp.array(stiffness.reshape(-1, 3), dtype=wp.vec3d, device=dev)
         arrays.rest = wp.array(rest.reshape(-1, 3), dtype=wp.vec3d, device=dev)
         arrays.edge_factor = wp.array(edge_factor.reshape(-1, 2), dtype=wp.vec2d, device=dev)
         arrays.load_bound = wp.array(bound.reshape(-1), dtype=wp.float64, device=dev)
         arrays.table_cd, arrays.table_cl = _law_tables(scenes, dev)
         symmetric = np.array([_conservative(sc) for sc in scenes])
-        return cls(scenes, n, dev, arrays, stiffness, rest, edge_factor, bound, symmetric)
+        model = cls(scenes, n, dev, arrays, stiffness, rest, edge_factor, bound, symmetric,
+                    _LoadsWriter(arrays.loads))
+        model._loads.write(scenes)
+        return model
 
     def set_scene(self, b: int, scene: Scene) -> None:
         """Make rod ``b`` the rod of ``scene``, in place (``set_scenes``)."""
@@ -375,13 +392,15 @@ class RodModel:
             if (aero is not None and aero.law.is_table) or (old is not None and old.law.is_table):
                 if aero is None or old is None or aero.law != old.law:
                     raise ValueError("set_scenes keeps the model's tabulated drag law; build a new model for another")
-            if scene.rod != self.scenes[b].rod:
+            before = self.scenes[b]
+            if scene.rod != before.rod:
                 check_resolution(scene, n)
                 self.stiffness[b] = vertex_stiffness(scene.rod, n)
                 self.rest[b] = rest_strains(scene.rod, n)
                 self.edge_factor[b] = edge_factors(scene.rod, n)
                 rods_changed = True
-            self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
+            if scene.rod != before.rod or scene.loads != before.loads:  # not the clamp's incidence alone
+                self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
             self.scenes[b] = scene
             self.symmetric[b] = _conservative(scene)
         if rods_changed:
@@ -389,7 +408,7 @@ class RodModel:
             a.rest.assign(self.rest.reshape(-1, 3))
             a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
         a.load_bound.assign(self.load_bound.reshape(-1))
-        a.loads.assign(wp.array([_loads_struct(sc) for sc in self.scenes], dtype=RodLoads, device=self.device))
+        self._loads.write(self.scenes)
 
     @classmethod
     def cached(cls, scenes, n: int, *, device=None) -> "RodModel":
