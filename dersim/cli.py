@@ -186,9 +186,8 @@ BRANCH_PARAMETERS = ("W", "cauchy", "twist_deg", "psi0_deg", "lam", "eta", "tip_
 
 def add_branch_arguments(p: argparse.ArgumentParser) -> None:
     """The options of ``dersim branch`` (besides the scene's)."""
-    PARAMETERS = BRANCH_PARAMETERS
-    p.add_argument("--param", required=True, choices=PARAMETERS, metavar="PARAM",
-                   help="the parameter continued: " + ", ".join(PARAMETERS))
+    p.add_argument("--param", required=True, choices=BRANCH_PARAMETERS, metavar="PARAM",
+                   help="the parameter continued: " + ", ".join(BRANCH_PARAMETERS))
     p.add_argument("--to", type=_finite("--to"), required=True, help="where the branch should end")
     p.add_argument("--from", dest="start", type=_finite("--from"), default=None,
                    help="where it starts (default: the scene's own value)")
@@ -201,7 +200,7 @@ def add_branch_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--switch", action="store_true", help="follow the branches through each branch point, both ways")
     p.add_argument("--depth", type=_int_at_least("--depth", 1), default=None,
                    help="levels of branch switching (an automatic diagram; implies --switch)")
-    p.add_argument("--locus", default=None, choices=PARAMETERS, metavar="PARAM2",
+    p.add_argument("--locus", default=None, choices=BRANCH_PARAMETERS, metavar="PARAM2",
                    help="continue a fold or branch point of the branch in PARAM and PARAM2 (two parameters)")
     p.add_argument("--locus-to", type=_finite("--locus-to"), default=None, help="where PARAM2 should end")
     p.add_argument("--locus-event", default=None, metavar="LABEL",

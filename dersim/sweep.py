@@ -199,8 +199,8 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
             half = ("half", len(scenes))
             if method != "bvp" and half not in models:
                 models[half] = RodModel.build(scenes, n // COMPANION, device=device)
-            results, missed = _with_error(scenes, results, n, accuracy, method=method, tol=tol, device=device,
-                                          model=models.get(half))
+            missed = _estimate_errors(scenes, results, n, accuracy, method=method, tol=tol, device=device,
+                                      model=models.get(half))
             finer += [batch[i][1] for i in missed]
         others = [None] * len(scenes)
         if states and method != "bvp":
@@ -245,8 +245,8 @@ def _states(r, other):
     return "2", repr(other.root_bending_moment)
 
 
-def _with_error(scenes, results, n, accuracy, *, method, tol, device, model=None):
-    """Each result with its ``error_estimate``, and the indices of those that miss ``accuracy``."""
+def _estimate_errors(scenes, results, n, accuracy, *, method, tol, device, model=None) -> list[int]:
+    """Set each converged result's ``error_estimate``; the indices of those that miss ``accuracy``."""
     ok = [k for k, r in enumerate(results) if r.converged]
     coarse = {}
     if ok:
@@ -263,7 +263,7 @@ def _with_error(scenes, results, n, accuracy, *, method, tol, device, model=None
         estimate = r.error_estimate if r.error_estimate is not None else float("inf")
         if r.converged and estimate > accuracy / ACCURACY_MARGIN:
             missed.append(k)
-    return results, missed
+    return missed
 
 
 def _refine(scenes, results, n, accuracy, *, method, tol, device):

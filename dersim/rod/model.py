@@ -33,8 +33,8 @@ from dersim.scene import Scene
 
 wp.set_module_options({"enable_backward": False})
 
-__all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel", "vertex_arclength", "vertex_lengths", "edge_arclength",
-           "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
+__all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel",
+           "vertex_arclength", "vertex_lengths", "edge_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
 
@@ -217,9 +217,9 @@ def edge_factors(rod, n: int) -> np.ndarray:
 
 class _LoadsWriter:
     """Writes the ``RodLoads`` of a batch's scenes into its device array through a numpy record
-    array (setting a Warp struct's fields from Python, and building an array of structs, costs
-    about 0.2 ms a rod; this costs a few microseconds). On the CPU the record array is a view
-    of the device array itself."""
+    array: on the CPU a view of the device array itself, elsewhere copied over. (Setting a Warp
+    struct's fields one by one from Python and building an array of the structs made
+    ``set_scenes`` of five rods take twice as long, measured: 1.6 ms against 0.8 ms.)"""
 
     def __init__(self, array):
         self.array = array
@@ -384,7 +384,7 @@ class RodModel:
             raise ValueError(f"set_scenes needs {self.count} scenes, got {len(scenes)}")
         n = self.n
         a = self.arrays
-        rods_changed = False
+        rods_changed = bounds_changed = False
         for b, scene in enumerate(scenes):
             if not isinstance(scene, Scene):
                 raise ValueError(f"scenes must be Scene objects, got {type(scene).__name__}")
@@ -401,13 +401,15 @@ class RodModel:
                 rods_changed = True
             if scene.rod != before.rod or scene.loads != before.loads:  # not the clamp's incidence alone
                 self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
+                bounds_changed = True
             self.scenes[b] = scene
             self.symmetric[b] = _conservative(scene)
         if rods_changed:
             a.stiffness.assign(self.stiffness.reshape(-1, 3))
             a.rest.assign(self.rest.reshape(-1, 3))
             a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
-        a.load_bound.assign(self.load_bound.reshape(-1))
+        if bounds_changed:
+            a.load_bound.assign(self.load_bound.reshape(-1))
         self._loads.write(self.scenes)
 
     @classmethod

@@ -7,7 +7,7 @@ routines advance every system together and multiply only those still running.
 * ``gmres``: right-preconditioned GMRES without restarts for ``A x = b`` (Saad and Schultz 1986),
   the small least-squares problem kept in QR form by Givens rotations accumulated into one
   orthogonal matrix per system (one batched product per step instead of a loop over rotations).
-* ``Spectrum`` and ``_ritz``: the Ritz values, vectors and residuals of a block Arnoldi iteration
+* ``Spectrum`` and ``_ritz``: the Ritz values and residuals of a block Arnoldi iteration
   (block Lanczos with full reorthogonalisation where the operator is symmetric), which
   ``solvers.lanczos`` runs inside one launch. A block of ``b`` start vectors resolves eigenvalues
   of multiplicity up to ``b`` (an isotropic column buckles in any plane: its eigenvalues are double).
@@ -119,20 +119,10 @@ class Spectrum:
     products: int
 
 
-def _ritz(H, basis, k, b, sym, count, parts=None):
-    """Ritz values, vectors and residuals of the first ``k`` blocks, every system at once
-    (``basis=None``: values and residuals only). ``parts``: the ``(theta, Y, res)`` of ``_ritz_parts``
-    for these ``k`` blocks, already computed (the convergence check's)."""
-    theta, Y, res = parts if parts is not None else _ritz_parts(H, k, b, sym, count)
-    if basis is None:
-        return theta, None, res
-    vecs = np.swapaxes(basis[:, :, :k * b] @ Y.real, 1, 2)  # the basis is real
-    return theta, vecs, res
-
-
-def _ritz_parts(H, k, b, sym, count):
-    """The lowest ``count`` eigenvalues ``theta`` of the projected matrices of the first ``k`` blocks,
-    their eigenvectors ``Y`` (in the Krylov basis) and residuals."""
+def _ritz(H, k, b, sym, count):
+    """The lowest ``count`` Ritz values ``theta`` of the first ``k`` blocks, every system at once: the
+    eigenvalues of the projected matrices, their eigenvectors ``Y`` (coordinates in the Krylov basis;
+    the Ritz vectors are ``basis @ Y``) and their residuals."""
     C = H.shape[0]
     d = k * b
     Hk = H[:, :d, :d]

@@ -18,7 +18,7 @@ from dersim.rod.buffers import HostArray, record
 from dersim.rod.forces import RodWork
 from dersim.rod.model import RodArrays
 from dersim.rod.tangent import RodLinear, rod_jvp
-from dersim.solvers.krylov import Spectrum, _ritz, _ritz_parts
+from dersim.solvers.krylov import Spectrum, _ritz
 
 wp.set_module_options({"enable_backward": False})
 
@@ -121,7 +121,7 @@ class BlockKrylov:
         self.done = 0
         self.products = 0
         self.converged_at = None  # the step at which the last iteration stopped converged (a warm hint)
-        self._parts = None  # the last check's (done, symmetric, count, (theta, Y, res))
+        self._parts = None  # the last check's ((done, symmetric, count), (theta, Y, res))
         # One launch recorded and replayed (its structs are not packed again): steps j0 .. j1 - 1.
         self._launch = record(_block_steps_kernel, self.C, [op.model.arrays, op._rod_of.array, op._work, op._lin,
                                                             self._scale.array, self._basis.array, self._H.array,
@@ -155,24 +155,26 @@ class BlockKrylov:
         self.done = to
 
     def _decomposed(self, symmetric, count):
+        """``(theta, Y, res)`` of the blocks done so far (``krylov._ritz``), kept until the next step."""
         sym = np.broadcast_to(np.asarray(symmetric, bool), (self.C,))
         key = (self.done, sym.tobytes(), count)
         if self._parts is None or self._parts[0] != key:
             H = self._H.read().reshape(self.C, self.kb, self.kb - self.block)
-            self._parts = (key, H, sym, _ritz_parts(H, self.done, self.block, sym, min(count, self.done * self.block)))
-        return self._parts[1:]
+            self._parts = (key, _ritz(H, self.done, self.block, sym, min(count, self.done * self.block)))
+        return self._parts[1]
 
     def ritz_values(self, symmetric, count: int):
         """Ritz values and residuals of the blocks done so far (the projected matrix alone)."""
-        _, _, (vals, _, res) = self._decomposed(symmetric, count)
+        vals, _, res = self._decomposed(symmetric, count)
         return vals, res
 
     def spectrum(self, symmetric, count: int) -> Spectrum:
         """Ritz values, vectors and residuals of the blocks done so far (``krylov.Spectrum``); the
         small eigenproblems of the last check are reused where no step was taken since."""
-        H, sym, parts = self._decomposed(symmetric, count)
+        vals, Y, res = self._decomposed(symmetric, count)
+        d = self.done * self.block
         basis = np.swapaxes(self._basis.read().reshape(self.C, self.kb, 3 * self.n), 1, 2)
-        vals, vecs, res = _ritz(H, basis, self.done, self.block, sym, None, parts=parts)
+        vecs = np.swapaxes(basis[:, :, :d] @ Y.real, 1, 2)  # the basis is real
         return Spectrum(vals, vecs, res, self.done, self.products)
 
 
@@ -182,8 +184,9 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     per DOF, ``(C, N, 3)``), by ``block``-vector block Arnoldi from ``start (C, block, m)``, at most
     ``steps`` blocks. It stops when the lowest Ritz value, and every one its residual leaves below
     ``watch``, has a residual below ``max(tol, rtol |theta|)``, checked every ``every`` steps from
-    ``first`` (or from ``every`` before where the last iteration on the same operator converged) (the states of a batch advance together, so that each state's basis and projected
-    matrix stay those of one Krylov space)."""
+    ``first``, or from ``every`` before where the last iteration on the same operator converged (the
+    states of a batch advance together, so that each state's basis and projected matrix stay those
+    of one Krylov space)."""
     kr = getattr(op, "_block_krylov", None)
     if kr is None or kr.steps != steps or kr.block != block:
         kr = op._block_krylov = BlockKrylov(op, scale, steps, block)
