@@ -137,8 +137,26 @@ def test_root_reactions_balance_the_loads():
     assert np.allclose(Mroot[0], M + np.cross(x[0, -1], P) + np.cross(mid, f).sum(axis=0), atol=1e-13)
 
 
+def test_lagrange4_is_exact_for_cubics_and_fourth_order():
+    # The cubic through four neighbours reproduces a cubic to round-off, and the error on a smooth
+    # function falls by 2^4 per halving of h (measured order within 0.3 of 4).
+    from dersim.rod.state import lagrange4
+
+    x = np.sort(np.r_[0.0, np.random.default_rng(3).uniform(0, 1, 11), 1.0])
+    at = np.linspace(0.0, 1.0, 57)
+    cubic = lambda s: np.stack([2 * s**3 - s + 0.5, -s**2 + 3 * s], axis=1)
+    assert np.max(np.abs(lagrange4(x, cubic(x), at) - cubic(at))) < 1e-13
+    f = lambda s: np.stack([np.sin(3 * s), np.exp(s), np.cos(5 * s)], axis=1)
+    errs = []
+    for m in (40, 80, 160):
+        xs = np.linspace(0.0, 1.0, m + 1)
+        errs.append(np.max(np.abs(lagrange4(xs, f(xs), at) - f(at))))
+    orders = np.log2(np.array(errs[:-1]) / np.array(errs[1:]))
+    assert np.all(np.abs(orders - 4.0) < 0.3), orders
+
+
 def test_resampled_state_is_a_close_start():
-    # Strains resampled by a cubic spline: to 2N and back moves them by the interpolation error
+    # Strains resampled piecewise cubic: to 2N and back moves them by the interpolation error
     # (fourth order in h for smooth strains), and the equilibrium at N is a warm start that the
     # relaxation at 2N finishes in fewer steps than from straight.
     sc = CASES["flexible-ribbon"].scene(twist_deg=360.0, psi0_deg=45.0)

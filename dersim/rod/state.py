@@ -9,7 +9,7 @@ import numpy as np
 from dersim.rod.model import rest_strains, vertex_arclength
 from dersim.scene import Scene
 
-__all__ = ["RodState"]
+__all__ = ["RodState", "lagrange4"]
 
 
 @dataclass
@@ -40,7 +40,7 @@ class RodState:
         return cls(rest_strains(scene.rod, n))
 
     def resampled(self, n: int) -> "RodState":
-        """The same strains on a rod of ``n`` edges: a cubic spline in arclength through the vertices.
+        """The same strains on a rod of ``n`` edges: piecewise cubic in arclength (``lagrange4``).
 
         Interpolating the strains, not the centreline, keeps a thin ribbon's stiff curvature smooth:
         a centreline's interpolation error would go into every direction of curvature, and the stiff
@@ -50,9 +50,29 @@ class RodState:
             return self.copy()
         if self.n % n == 0:  # a coarser rod of the same family: its vertices are every (N/n)-th of these
             return RodState(self.q[:: self.n // n].copy())
-        from scipy.interpolate import CubicSpline  # scipy.interpolate: a tenth of a second of start-up
-        s_old = vertex_arclength(self.n)
-        s_new = vertex_arclength(n)
-        if self.n >= 4:
-            return RodState(CubicSpline(s_old, self.q, axis=0)(s_new))
-        return RodState(np.stack([np.interp(s_new, s_old, self.q[:, k]) for k in range(3)], axis=1))
+        return RodState(lagrange4(vertex_arclength(self.n), self.q, vertex_arclength(n)))
+
+
+def lagrange4(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
+    """``y (M, ...)`` sampled at increasing ``x (M,)``, interpolated at ``at``: the cubic through the
+    four samples around each point (two on each side; the end intervals use the four end samples).
+
+    Exact for cubics, with an error of order ``h^4`` for smooth ``y`` (a test measures it); linear
+    where there are fewer than four samples. A warm start needs no smoother curve, and this costs
+    tens of microseconds where a spline's module alone takes half a second to import.
+    """
+    x, y, at = np.asarray(x, dtype=float), np.asarray(y, dtype=float), np.asarray(at, dtype=float)
+    m = x.shape[0]
+    if m < 4:
+        flat = y.reshape(m, -1)
+        return np.stack([np.interp(at, x, flat[:, k]) for k in range(flat.shape[1])], axis=1).reshape(
+            (at.shape[0],) + y.shape[1:])
+    first = np.clip(np.searchsorted(x, at, side="right") - 2, 0, m - 4)
+    idx = first[:, None] + np.arange(4)
+    xs = x[idx]  # (K, 4)
+    w = np.ones_like(xs)
+    for j in range(4):
+        for k in range(4):
+            if k != j:
+                w[:, j] *= (at - xs[:, k]) / (xs[:, j] - xs[:, k])
+    return np.einsum("kj,kj...->k...", w, y[idx])
