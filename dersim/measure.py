@@ -3,15 +3,15 @@
 The root reactions come from the rod's own balance of the loads (``rod.forces``): the force and
 moment carried across the clamp vertex, ``n(0) = S_0`` and ``m(0) = M_0``, which are the sums
 ``n(0) = n(L) + sum F`` and ``m(0) = m(L) + sum x x F`` of docs/physics.md, "Equilibrium", exact
-for the discrete rod's own loads.
+for the discrete rod's own loads. The drag ``D`` is the sum of the edges' flow loads along ``e_X``
+as that sweep applied them (``Evaluator.last_drag``).
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from dersim.loads import LoadAero
-from dersim.results import Result, Status, bending_moment, curvature_nodes
+from dersim.results import Result, Status, bending_moment
 from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel, edge_arclength, turn_note, vertex_arclength, vertex_lengths
 from dersim.rod.state import RodState
@@ -40,7 +40,7 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     out = []
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
     scenes = [model.scenes[r] for r in rods]
-    drags = _drags(model, rods, scenes, frames, load_factor)
+    drags = ev.last_drag()
     # What every rod needs, for the whole batch at once.
     kappa = np.hypot(q[:, :, 0], q[:, :, 1])
     halves = 0.5 * l[None, :] * kappa
@@ -51,7 +51,7 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     for b, (rod, scene) in enumerate(zip(rods, scenes)):
         kx, ky, tw = q[b, :, 0], q[b, :, 1], q[b, :, 2]
         kappa_t = kappa[b]
-        drag = drags[b]
+        drag = float(drags[b])
         turn = float(turns[b])
         st = per(status, b)
         note = turn_note(turn, float(curv[b]))
@@ -63,26 +63,7 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
             s=s_v, kx=kx.copy(), ky=ky.copy(), twist=tw.copy(), kappa_t=kappa_t,
             psi=psis[b], root_force=root_force[b], root_moment=root_moment[b],
             root_bending_moment=bending_moment(root_moment[b], scene.clamp_frame()), drag=drag, tip=x[b, -1].copy(),
-            curvature_nodes=curvature_nodes(s_v, kappa_t), max_strain=float(strains[b]),
+            max_strain=float(strains[b]),
             max_turn_deg=turn, scene=scene, state=RodState(q[b].copy()), notes=[note] if note else [],
         ))
-    return out
-
-
-def _drags(model, rods, scenes, frames, load_factor) -> list[float]:
-    """``D`` of each rod: its edges' flow load along ``e_X``, one numpy evaluation per drag law."""
-    n = model.n
-    lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (len(rods),))
-    out = [0.0] * len(rods)
-    groups: dict = {}
-    for b, scene in enumerate(scenes):
-        aero = scene.load(LoadAero)
-        if aero is not None and aero.cauchy > 0.0:
-            groups.setdefault(aero, []).append(b)
-    for aero, idx in groups.items():
-        f = frames[idx]
-        fx = aero.per_length(f[:, :, 2], f[:, :, 0], f[:, :, 1])[:, :, 0]
-        width = model.edge_factor[np.asarray(rods)[idx], :, 0]
-        for k, b in enumerate(idx):
-            out[b] = float(np.sum(width[k] * fx[k]) / n) * float(lf[b])
     return out

@@ -193,6 +193,27 @@ def jsonable(v):
     return v
 
 
+class _CurvatureNodes:
+    """``Result.curvature_nodes``: as given, or found from ``s`` and ``kappa_t`` when first read (a
+    sweep writes a thousand rows that never read them; finding them costs a tenth of a millisecond
+    a rod)."""
+
+    def __set_name__(self, owner, name):
+        self.slot = "_" + name
+
+    def __get__(self, obj, objtype=None):
+        if obj is None:
+            return None  # the dataclass default: not given
+        value = obj.__dict__.get(self.slot)
+        if value is None:
+            value = curvature_nodes(obj.s, obj.kappa_t)
+            obj.__dict__[self.slot] = value
+        return value
+
+    def __set__(self, obj, value):
+        obj.__dict__[self.slot] = None if value is None else np.asarray(value, dtype=float)
+
+
 @dataclass
 class Result:
     """A static equilibrium (or the last state a solver reached) and its reported quantities.
@@ -238,7 +259,8 @@ class Result:
     tip : (3,)
         ``r(L)``.
     curvature_nodes : (J,)
-        Arclengths of the local maxima of ``k_t``.
+        Arclengths of the local maxima of ``k_t`` (``curvature_nodes``; found from ``s`` and
+        ``kappa_t`` when first read, unless given).
     max_strain : float
         Largest axial strain of an edge (round-off: the discrete rod is inextensible; 0 for the BVP).
     max_turn_deg : float
@@ -286,8 +308,8 @@ class Result:
     root_bending_moment: float
     drag: float
     tip: np.ndarray
-    curvature_nodes: np.ndarray
     max_strain: float
+    curvature_nodes: np.ndarray = _CurvatureNodes()
     max_turn_deg: float = 0.0
     scene: object = None
     state: object = None

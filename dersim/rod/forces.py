@@ -161,6 +161,28 @@ def _forces_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.a
     root_moment[c] = M
 
 
+@wp.kernel
+def _drag_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.array(dtype=wp.float64), w: RodWork,
+                 drag: wp.array(dtype=wp.float64)):
+    """``D`` of each state of the last force sweep: its edges' flow load along ``e_X`` (the same
+    ``aero_force`` the sweep applied, on the frames it left in ``w``)."""
+    c = wp.tid()
+    rod = rod_of[c]
+    L = ar.loads[rod]
+    total = wp.float64(0.0)
+    if (L.flags & _HAS_AERO) != 0:
+        n = ar.n
+        use_table = int(0)
+        if (L.flags & _AERO_TABLE) != 0:
+            use_table = 1
+        for i in range(n):
+            f = aero_force(w.t[c * n + i], w.d1[c * n + i], w.d2[c * n + i], L.cauchy * ar.edge_factor[rod * n + i][0],
+                           L.cd_cos, L.cd_const, L.cl_sin2, use_table, ar.table_cd, ar.table_cl)
+            total = total + f[0]
+        total = total * ar.h
+    drag[c] = total * load_factor[c]
+
+
 class Evaluator:
     """Generalized forces of many states of a model's rods in one launch each call.
 
@@ -194,6 +216,9 @@ class Evaluator:
                      work=work_arrays(count, n, dev), res=HostArray(count, wp.float64, dev),
                      floor=HostArray(count, wp.float64, dev), force=HostArray(count, wp.vec3d, dev),
                      moment=HostArray(count, wp.vec3d, dev))
+            b["drag"] = HostArray(count, wp.float64, dev)
+            b["drag_launch"] = record(_drag_kernel, count, [self.model.arrays, b["rods"].array, b["lf"].array, b["work"],
+                                                            b["drag"].array], dev)
             b["launch"] = record(_forces_kernel, count, [
                 self.model.arrays, b["rods"].array, b["lf"].array, b["q"].array, b["work"], b["g"].array,
                 b["res"].array, b["floor"].array, b["force"].array, b["moment"].array], dev)
@@ -214,6 +239,12 @@ class Evaluator:
         self._last = (buf, C)
         return (buf["g"].read(), buf["res"].read(), buf["floor"].read(), buf["force"].read().reshape(C, 3),
                 buf["moment"].read().reshape(C, 3))
+
+    def last_drag(self) -> np.ndarray:
+        """``D (C,)`` of the states of the last call, at its load factors (``_drag_kernel``)."""
+        buf, C = self._last
+        buf["drag_launch"].launch()
+        return buf["drag"].read(C)
 
     def last_geometry(self):
         """The centrelines ``(C, N + 1, 3)`` and frames ``(C, N, 3, 3)`` (rows ``e_x, e_y, e_z``) of the
