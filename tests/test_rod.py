@@ -221,3 +221,27 @@ def test_a_model_moved_by_set_scenes_is_the_model_built_for_its_scenes():
             np.testing.assert_array_equal(getattr(model.arrays, name).numpy(), getattr(fresh.arrays, name).numpy(),
                                           err_msg=name)
         np.testing.assert_array_equal(model.symmetric, fresh.symmetric)
+
+
+def test_drag_from_the_kernel_is_the_numpy_sum_of_the_edges_flow_loads():
+    # D from the force sweep's own frames (Evaluator.last_drag) against the numpy law on the same
+    # frames, width factors and load factor: an independent evaluation of sum_i f_x(e_i) h.
+    from dersim.results import curvature_nodes
+
+    scenes = [CASES[c].scene(twist_deg=t, psi0_deg=p) for c in ("flexible-ribbon", "eelgrass", "daffodil")
+              for t, p in ((0.0, 0.0), (360.0, 75.0))]
+    n = 40
+    model = RodModel.build(scenes, n)
+    q = np.stack([_random_state(n, 0.5) for _ in scenes])
+    ev = Evaluator(model)
+    ev(q, np.arange(len(scenes)), 0.7)
+    _, frames = ev.last_geometry()
+    got = ev.last_drag()
+    for b, sc in enumerate(scenes):
+        aero = sc.load(LoadAero)
+        fx = aero.per_length(frames[b, :, 2], frames[b, :, 0], frames[b, :, 1])[:, 0]
+        want = 0.7 * np.sum(model.edge_factor[b, :, 0] * fx) / n
+        assert got[b] == pytest.approx(want, rel=1e-13, abs=1e-15)
+    # A result's curvature nodes, found when first read, are those of its own curvature.
+    r = solve(scenes[1], 48, check_stability=False)
+    np.testing.assert_array_equal(r.curvature_nodes, curvature_nodes(r.s, r.kappa_t))
