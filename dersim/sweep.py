@@ -37,7 +37,7 @@ from dersim.loads import LoadAero, LoadBody
 from dersim.options import AXES, SceneOptions
 from dersim.rod.model import RodModel, check_resolution, min_edges
 from dersim.scene import Scene
-from threadpoolctl import threadpool_limits
+from dersim.solvers.dense import one_thread
 
 from dersim.solvers.accuracy import ACCURACY_MARGIN, next_resolution, richardson, solve_to_accuracy
 from dersim.solvers.ladder import nested
@@ -169,7 +169,7 @@ def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method:
     # One BLAS thread: the chunks are the parallelism. Several worker processes each running
     # OpenBLAS's default pool fight over the cores (measured: the cattail sweep at N = 128 on 2
     # workers took 22 s with it, 9.5 s without; one process alone is not slower).
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         return _solve_chunk(options, points, n, method, tol, device, accuracy, results, states)
 
 
@@ -352,7 +352,7 @@ def pick_resolutions(cases, axes: dict, accuracy: float, *, method: str = "dr", 
 
 
 def _probe(options, point, accuracy, method, device):
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_thread():
         r = solve_to_accuracy(scene_for(options, point), accuracy, method=method, device=device)
     return r.n
 

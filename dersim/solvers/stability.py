@@ -46,6 +46,8 @@ relaxation from there settles on a stable state the way damped motion would (doc
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from dersim.results import Stability
@@ -132,8 +134,21 @@ def _block_size(op) -> int:
     """Two start vectors where a double eigenvalue can occur (a conservative isotropic rod buckles
     in any plane), one otherwise: a flow or a fixed tip moment picks a direction, and an anisotropic
     rod's two bending planes differ."""
-    iso = np.isclose(op.diagonal[:, :, 0], op.diagonal[:, :, 1], rtol=1e-12).all(axis=1)
+    if not np.any(op.symmetric):
+        return 1
+    d = op.diagonal
+    iso = np.all(np.abs(d[:, :, 0] - d[:, :, 1]) <= 1e-8 + 1e-12 * np.abs(d[:, :, 1]), axis=1)  # np.isclose's test
     return KRYLOV_BLOCK if np.any(op.symmetric & iso) else 1
+
+
+@functools.lru_cache(maxsize=8)
+def _random_start(shape) -> np.ndarray:
+    return np.random.default_rng(12345).standard_normal(shape)
+
+
+def _random_block(shape) -> np.ndarray:
+    """The random part of the Krylov start: the same for every check of this size (a copy)."""
+    return _random_start(tuple(shape)).copy()
 
 
 def _state_bound(spec, g) -> np.ndarray:
@@ -223,7 +238,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     # continuation's previous point, the relaxation's last velocity), then random vectors.
     g = op.G.reshape(B, m) * w
     bs = _block_size(op)
-    block = np.random.default_rng(12345).standard_normal((B, bs, m))
+    block = _random_block((B, bs, m))
     if start is not None:
         # The warm vector mixed with a random one: a warm start from a symmetric state (an edge-on
         # straight leaf relaxed from the straight rod moves only within its mirror symmetry) spans
@@ -245,15 +260,24 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     size = np.maximum(1.0, np.max(np.abs(spec.values), axis=1))
     tau = STATE_FACTOR * e_state + ROUND_FACTOR * EPS * (n + 1) * size
     small = m <= DENSE_DOF
+    # The Krylov counts of every rod at once (the loop below reads them).
+    values, resid, t_col = spec.values, spec.residuals, tau[:, None]
+    open_sign = np.abs(np.abs(values.real) - t_col) <= resid  # a Ritz value whose side of -+tau is open
+    is_real = np.abs(values.imag) <= np.maximum(resid, t_col)
+    below = is_real & (values.real + resid < -t_col)
+    counts_unstable = np.sum(below, axis=1)
+    counts_neutral = np.sum(is_real & (np.abs(values.real) + resid <= t_col), axis=1)
+    counts_undecided = np.sum(is_real & open_sign & (values.real - resid <= t_col), axis=1)
+    settled_all = resid[:, 0] <= np.maximum(1e-10, RITZ_RTOL * np.abs(values[:, 0]))
+    near = values.real[:, 0] - resid[:, 0] <= tau
     out = []
     for b in range(B):
         sym = bool(op.symmetric[b])
         kind = ENERGY if sym else DIVERGENCE
-        theta, res, t = spec.values[b], spec.residuals[b], tau[b]
-        close = theta.real[0] - res[0] <= t
-        undecided_any = bool(np.any(np.abs(np.abs(theta.real) - t) <= res))
+        theta, res, t = values[b], resid[b], tau[b]
+        close = bool(near[b])
         if not exact_counts and sym:
-            close = undecided_any
+            close = bool(np.any(open_sign[b]))
         if dense is True or (dense is None and small and close):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
             with one_thread():
@@ -272,18 +296,15 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             else:
                 out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
             continue
-        real = np.abs(theta.imag) <= np.maximum(res, t)
-        unstable = int(np.sum(real & (theta.real + res < -t)))
-        neutral = int(np.sum(real & (np.abs(theta.real) + res <= t)))
+        unstable, neutral = int(counts_unstable[b]), int(counts_neutral[b])
         # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open, or an iteration
         # that ended before the lowest Ritz value converged (a lower eigenvalue may not be found yet).
-        undecided = np.sum(real & (np.abs(np.abs(theta.real) - t) <= res) & (theta.real - res <= t))
-        settled = res[0] <= max(1e-10, RITZ_RTOL * abs(theta[0]))
-        resolved = bool(undecided == 0 and settled)
+        settled = bool(settled_all[b])
+        resolved = bool(counts_undecided[b] == 0 and settled)
         det_sign = int((-1) ** unstable) if resolved else None
         mode = None
         if unstable:
-            sel = np.nonzero(real & (theta.real + res < -t))[0]
+            sel = np.nonzero(below[b])[0]
             mode = (_fixed_combination(theta.real[sel], spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
         word = "Lanczos" if sym else "Arnoldi"
         method = (f"{'block ' if bs > 1 else ''}{word}, {spec.steps} steps of {bs} on the scaled stiffness "
