@@ -325,7 +325,8 @@ def main():
          mass_table(sc)),
         ("## The residual's float64 floor", [
             "Asked for `tol = 1e-17`, below any floor, the relaxation stops when its residual falls below its own",
-            "estimate of the floor (`rod.forces`: `4 eps ((N + 1) |M_i| + |elastic moment|)` over the load scale),",
+            "estimate of the floor (`rod.forces`: `4 eps ((N + 1) max |M_i| + max |elastic moment|)` over the load",
+            "scale, the two maxima over the vertices taken apart),",
             "with status `floor`. The last column is where the residual really stalls: the lowest it reaches in",
             "3,000 steps with that stop switched off (restarting FIRE every 100 steps).", ""],
          floor_table()),

@@ -24,8 +24,11 @@ The residual is the largest moment imbalance per unit Voronoi length over the lo
 scene, ``max_i |G_i| / (l_i C)``. Its float64 floor is estimated along the way: the frames carry
 round-off that grows with the number of vertices crossed and the moments with the number of
 loads summed, so ``G_i / l_i`` is known to about ``eps (N + 1) |M_i|`` plus ``eps`` times the
-elastic moment; ``FLOOR_FACTOR`` times that, over ``C``, is the floor reported (measured in
-docs/solvers.md).
+elastic moment; ``FLOOR_FACTOR`` times ``eps (N + 1) max_i |M_i| + eps max_i |elastic_i|`` (the two
+maxima taken apart: at most twice the largest sum, and no square root per vertex), over ``C``, is
+the floor reported (measured in docs/solvers.md). The residual's maximum is taken over squares for
+the same reason: the sweep is the relaxation's whole cost, and a square root and a division per
+vertex were a quarter of it (measured here on the cattail at N = 152).
 """
 
 from __future__ import annotations
@@ -78,9 +81,11 @@ def work_arrays(count: int, n: int, device) -> RodWork:
 
 @wp.func
 def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: RodWork,
-               g: wp.array(dtype=wp.vec3d), load_factor: wp.float64):
+               g: wp.array(dtype=wp.vec3d), load_factor: wp.float64, frames: int):
     """Generalized forces ``g`` of state ``c`` (of rod ``rod``) at strains ``q``, loads times ``load_factor``.
 
+    The sweeps leave each edge's tangent, ``J``'s columns, loads and carried force and moment in
+    ``w``; with ``frames`` nonzero also the directors and the nodes (the relaxation needs neither).
     Returns ``(residual, floor, root_force, root_moment)``.
     """
     n = ar.n
@@ -109,8 +114,9 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
         w.j2[cb + i] = j2
         w.j3[cb + i] = j3
         w.t[cb + i] = et
-        w.d1[cb + i] = e1
-        w.d2[cb + i] = e2
+        if frames != 0:
+            w.d1[cb + i] = e1
+            w.d2[cb + i] = e2
         f = zero
         factor = ar.edge_factor[vb + i]
         if (L.flags & _HAS_BODY) != 0:
@@ -119,16 +125,18 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
             f = f + aero_force(et, e1, e2, L.cauchy * factor[0], L.cd_cos, L.cd_const, L.cl_sin2, use_table,
                                ar.table_cd, ar.table_cl) * h
         w.fe[cb + i] = f * load_factor
-        pos = pos + et * h
-        w.x[nb + i + 1] = pos
+        if frames != 0:
+            pos = pos + et * h
+            w.x[nb + i + 1] = pos
     S = zero
     M = zero
     if (L.flags & _HAS_TIP_FORCE) != 0:
         S = L.tip_force * load_factor
     if (L.flags & _HAS_TIP_MOMENT) != 0:
         M = L.tip_moment * load_factor
-    res = wp.float64(0.0)
-    floor = wp.float64(0.0)
+    res2 = wp.float64(0.0)  # the largest |G_i / l_i|^2
+    moment2 = wp.float64(0.0)  # the largest |M_i|^2
+    elastic2 = wp.float64(0.0)
     rounding = _EPS * wp.float64(n + 1)
     for k in range(n):
         i = n - 1 - k
@@ -143,9 +151,11 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
         elastic = wp.vec3d(ei[0] * dq[0], ei[1] * dq[1], ei[2] * dq[2])
         gi = wp.vec3d(wp.dot(w.j1[cb + i], M), wp.dot(w.j2[cb + i], M), wp.dot(w.j3[cb + i], M)) - elastic * l
         g[cb + i] = gi
-        res = wp.max(res, wp.length(gi) / l)
-        floor = wp.max(floor, rounding * wp.length(M) + _EPS * wp.length(elastic))
-    return res / L.scale, _FLOOR_FACTOR * floor / L.scale, S, M
+        res2 = wp.max(res2, wp.dot(gi, gi) / (l * l))
+        moment2 = wp.max(moment2, wp.dot(M, M))
+        elastic2 = wp.max(elastic2, wp.dot(elastic, elastic))
+    floor = rounding * wp.sqrt(moment2) + _EPS * wp.sqrt(elastic2)
+    return wp.sqrt(res2) / L.scale, _FLOOR_FACTOR * floor / L.scale, S, M
 
 
 @wp.kernel
@@ -154,7 +164,7 @@ def _forces_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.a
                    residual: wp.array(dtype=wp.float64), floor: wp.array(dtype=wp.float64),
                    root_force: wp.array(dtype=wp.vec3d), root_moment: wp.array(dtype=wp.vec3d)):
     c = wp.tid()
-    r, fl, S, M = rod_forces(ar, rod_of[c], c, q, w, g, load_factor[c])
+    r, fl, S, M = rod_forces(ar, rod_of[c], c, q, w, g, load_factor[c], 1)
     residual[c] = r
     floor[c] = fl
     root_force[c] = S

@@ -73,7 +73,7 @@ def vertex_turn(d1: wp.vec3d, d2: wp.vec3d, t: wp.vec3d, q: wp.vec3d, l: wp.floa
     two_den = wp.float64(2.0) * den
     tn = cayley(g, two_den, t)
     B1 = cayley(g, two_den, A1)
-    B2 = cayley(g, two_den, A2)
+    B2 = wp.cross(tn, B1)  # the turned frame is right-handed, as (A1, A2, t) is
     n1 = B1 * cb + B2 * sb
     n2 = B2 * cb - B1 * sb
     j1 = (A1 + wp.cross(g, A1)) * (l * den)

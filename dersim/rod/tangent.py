@@ -223,7 +223,7 @@ def rod_linearize(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), 
                   g: wp.array(dtype=wp.vec3d), load_factor: wp.float64):
     """``G`` at ``q`` (``rod_forces``, whose sweeps fill ``w``) and what ``rod_jvp``/``rod_vjp`` need
     besides: each vertex's ``L_k`` and each edge's ``A``. Returns ``rod_forces``' values."""
-    r, fl, S, M = rod_forces(ar, rod, c, q, w, g, load_factor)
+    r, fl, S, M = rod_forces(ar, rod, c, q, w, g, load_factor, 1)
     n = ar.n
     h = ar.h
     L = ar.loads[rod]

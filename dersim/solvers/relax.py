@@ -182,7 +182,7 @@ class RelaxState:
 
 @wp.func
 def _evaluate(ar: RodArrays, b: int, st: RelaxState, lf: wp.float64):
-    r, fl, S, M = rod_forces(ar, st.rod_of[b], b, st.q, st.work, st.g, lf)
+    r, fl, S, M = rod_forces(ar, st.rod_of[b], b, st.q, st.work, st.g, lf, 0)
     st.residual[b] = r
     st.floor[b] = fl
     st.root_force[b] = S
