@@ -36,6 +36,7 @@ import numpy as np
 import warp as wp
 
 from dersim.results import Status
+from dersim.rod.buffers import HostArray, record
 from dersim.rod.forces import RodWork, rod_forces, work_arrays
 from dersim.rod.model import RodArrays, RodModel, vertex_length
 from dersim.validate import check_in, check_int, check_positive, check_tol
@@ -433,38 +434,78 @@ def _fire_params(opts: RelaxOptions) -> FireParams:
     return fp
 
 
+class _Batch:
+    """A relaxation's device state for ``B`` rods of a model, kept with the model and reused by every
+    relaxation of that many rods (a sweep relaxes its chunk's batch a few dozen times): the arrays
+    are allocated and the launches recorded once. The prepare kernel sets every value a relaxation
+    reads, so nothing needs zeroing between uses (docs/solvers.md, "Where the time goes")."""
+
+    def __init__(self, model: RodModel, B: int):
+        dev, n = model.device, model.n
+        self.model = model
+        st = RelaxState()
+        self.rod_of = HostArray(B, int, dev)
+        self.q = HostArray(B * n, wp.vec3d, dev, shape=(B, n, 3))
+        st.rod_of, st.q = self.rod_of.array, self.q.array
+        self.v = HostArray(B * n, wp.vec3d, dev, shape=(B, n, 3))
+        st.v = self.v.array
+        for name in ("g", "mass"):
+            setattr(st, name, wp.zeros(B * n, dtype=wp.vec3d, device=dev))
+        st.work = work_arrays(B, n, dev)
+        self.out = {}
+        for name, dtype in (("dt", wp.float64), ("alpha", wp.float64), ("kinetic", wp.float64),
+                            ("residual", wp.float64), ("floor", wp.float64), ("n_pos", int), ("status", int),
+                            ("iters", int), ("stage", int)):
+            self.out[name] = HostArray(B, dtype, dev)
+            setattr(st, name, self.out[name].array)
+        st.root_force = wp.zeros(B, dtype=wp.vec3d, device=dev)
+        st.root_moment = wp.zeros(B, dtype=wp.vec3d, device=dev)
+        self.st = st
+        self._launches = {}
+
+    def launches(self, options: RelaxOptions):
+        """The prepare and step launches for ``options``, recorded on first use."""
+        if options not in self._launches:
+            if len(self._launches) > 4:
+                self._launches.clear()
+            fp, dev, ar = _fire_params(options), self.model.device, self.model.arrays
+            self._launches[options] = (
+                record(_prepare_kernel, self.rod_of.array.shape[0], [ar, self.st, fp, options.continuation], dev),
+                record(_relax_kernel, self.rod_of.array.shape[0], [ar, self.st, fp, options.chunk, options.tol,
+                                                                   options.stage_tol, options.continuation,
+                                                                   options.max_iter], dev))
+        return self._launches[options]
+
+    @classmethod
+    def of(cls, model: RodModel, B: int) -> "_Batch":
+        kept = model.__dict__.setdefault("_relax_batches", {})
+        if B not in kept:
+            if len(kept) > 4:
+                kept.clear()
+            kept[B] = cls(model, B)
+        return kept[B]
+
+
 def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, rods=None, progress=None) -> list[Outcome]:
     """Relax rods of ``model`` (all, or those listed in ``rods``) from the strains ``q0 (B, N, 3)``,
     one row of ``q0`` per rod relaxed."""
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     B, n = len(rods), model.n
-    dev = model.device
-    q0 = np.ascontiguousarray(q0, dtype=float).reshape(B * n, 3)
-    st = RelaxState()
-    st.rod_of = wp.array(rods.astype(np.int32), dtype=int, device=dev)
-    st.q = wp.array(q0, dtype=wp.vec3d, device=dev)
-    for name in ("v", "g", "mass"):
-        setattr(st, name, wp.zeros(B * n, dtype=wp.vec3d, device=dev))
-    st.work = work_arrays(B, n, dev)
-    for name in ("dt", "alpha", "kinetic", "residual", "floor"):
-        setattr(st, name, wp.zeros(B, dtype=wp.float64, device=dev))
-    for name in ("n_pos", "status", "iters", "stage"):
-        setattr(st, name, wp.zeros(B, dtype=int, device=dev))
-    st.root_force = wp.zeros(B, dtype=wp.vec3d, device=dev)
-    st.root_moment = wp.zeros(B, dtype=wp.vec3d, device=dev)
-    fp = _fire_params(options)
-    wp.launch(_prepare_kernel, dim=B, device=dev, inputs=[model.arrays, st, fp, options.continuation])
+    batch = _Batch.of(model, B)
+    batch.rod_of.write(rods.astype(np.int32))
+    batch.q.write(np.ascontiguousarray(q0, dtype=float).reshape(B * n, 3))
+    prepare, steps = batch.launches(options)
+    prepare.launch()
+    out = batch.out
     while True:
-        wp.launch(_relax_kernel, dim=B, device=dev,
-                  inputs=[model.arrays, st, fp, options.chunk, options.tol, options.stage_tol, options.continuation,
-                          options.max_iter])
-        status = st.status.numpy()
+        steps.launch()
+        status = out["status"].read()
         if progress is not None:
             progress(int(np.count_nonzero(status)), B)
         if np.all(status != RUNNING):
             break
-    q, iters, res, floor = st.q.numpy().reshape(B, n, 3), st.iters.numpy(), st.residual.numpy(), st.floor.numpy()
-    v = st.v.numpy().reshape(B, n, 3)
+    q, v = batch.q.read(), batch.v.read()
+    iters, res, floor = out["iters"].read(), out["residual"].read(), out["floor"].read()
     return [Outcome(q[b].copy(), STATUS[int(status[b])], int(iters[b]), float(res[b]), float(floor[b]),
                     _reason(int(status[b]), float(res[b]), float(floor[b]), options), relax_steps=int(iters[b]),
                     velocity=v[b].copy())
