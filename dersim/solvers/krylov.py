@@ -126,16 +126,21 @@ def _ritz(H, k, b, sym, count):
     C = H.shape[0]
     d = k * b
     Hk = H[:, :d, :d]
-    theta = np.zeros((C, d), dtype=complex)
-    Y = np.zeros((C, d, d), dtype=complex)
-    for group in (np.nonzero(sym)[0], np.nonzero(~sym)[0]):  # one stacked LAPACK call per kind
-        if not group.size:
-            continue
-        if sym[group[0]]:
-            w, v = np.linalg.eigh(0.5 * (Hk[group] + np.swapaxes(Hk[group], 1, 2)))
-        else:
-            w, v = np.linalg.eig(Hk[group])
-        theta[group], Y[group] = w, v
+    if sym.all():  # one stacked LAPACK call per kind
+        theta, Y = np.linalg.eigh(0.5 * (Hk + np.swapaxes(Hk, 1, 2)))
+        theta, Y = theta.astype(complex), Y.astype(complex)
+    elif not sym.any():
+        theta, Y = np.linalg.eig(Hk)
+        theta, Y = theta.astype(complex, copy=False), Y.astype(complex, copy=False)
+    else:
+        theta = np.zeros((C, d), dtype=complex)
+        Y = np.zeros((C, d, d), dtype=complex)
+        for group in (np.nonzero(sym)[0], np.nonzero(~sym)[0]):
+            if sym[group[0]]:
+                w, v = np.linalg.eigh(0.5 * (Hk[group] + np.swapaxes(Hk[group], 1, 2)))
+            else:
+                w, v = np.linalg.eig(Hk[group])
+            theta[group], Y[group] = w, v
     order = np.argsort(theta.real, axis=1, kind="stable")[:, :count]
     theta = np.take_along_axis(theta, order, axis=1)
     Y = np.take_along_axis(Y, order[:, None, :], axis=2)

@@ -135,9 +135,13 @@ class BlockKrylov:
     def start(self, block: np.ndarray) -> None:
         """The first block ``(C, block, m)`` (orthonormalised here; extra vectors are dropped)."""
         C, m, b = self.C, 3 * self.n, self.block
-        Q, _ = np.linalg.qr(np.swapaxes(np.asarray(block, dtype=float).reshape(C, -1, m)[:, :b], 1, 2))
+        first = np.asarray(block, dtype=float).reshape(C, -1, m)[:, :b]
         basis = np.zeros((C, self.kb, m))
-        basis[:, :b] = np.swapaxes(Q, 1, 2)
+        if b == 1:  # one vector: orthonormal once normalised (a QR would cost a tenth of a millisecond)
+            basis[:, :1] = first / np.linalg.norm(first, axis=2, keepdims=True)
+        else:
+            Q, _ = np.linalg.qr(np.swapaxes(first, 1, 2))
+            basis[:, :b] = np.swapaxes(Q, 1, 2)
         self._basis.write(basis)
         self._H.zero()
         self.done = 0
@@ -156,7 +160,9 @@ class BlockKrylov:
 
     def _decomposed(self, symmetric, count):
         """``(theta, Y, res)`` of the blocks done so far (``krylov._ritz``), kept until the next step."""
-        sym = np.broadcast_to(np.asarray(symmetric, bool), (self.C,))
+        sym = np.asarray(symmetric, bool)
+        if sym.shape != (self.C,):
+            sym = np.full(self.C, bool(sym))
         key = (self.done, sym.tobytes(), count)
         if self._parts is None or self._parts[0] != key:
             H = self._H.read().reshape(self.C, self.kb, self.kb - self.block)
