@@ -78,15 +78,9 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     core). A Warp launch runs on one CPU thread and releases the GIL, so two threads launching their
     own parts use two cores (measured in docs/solvers.md, "Both cores").
     """
+    t_call = time.perf_counter()
     scenes = list(scenes)  # once: an iterator given here is read once
     threads = check_int("threads", threads, 0)
-    if threads == 0:
-        threads = os.cpu_count() or 1
-    if threads > 1 and len(scenes) >= 2 * THREAD_MIN_RODS and model is None:
-        return _threaded(scenes, n, threads, method=method, tol=tol, max_iter=max_iter,
-                         continuation=continuation, initial=initial, device=device, check_stability=check_stability,
-                         relax_options=relax_options)
-    t_call = time.perf_counter()
     check_choice("method", method, METHODS)
     tol = check_tol("tol", tol)
     n = check_int("n", n, 2)
@@ -99,6 +93,12 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     initial = [None] * len(scenes) if initial is None else list(initial)
     if len(initial) != len(scenes):
         raise ValueError(f"initial must hold one start per scene ({len(scenes)}), got {len(initial)}")
+    if threads == 0:
+        threads = os.cpu_count() or 1
+    if threads > 1 and len(scenes) >= 2 * THREAD_MIN_RODS and model is None:
+        return _threaded(scenes, n, threads, method=method, tol=tol, max_iter=max_iter,
+                         continuation=continuation, initial=initial, device=device, check_stability=check_stability,
+                         relax_options=relax_options)
     if not scenes:
         return []
     if method == "bvp":
@@ -131,9 +131,13 @@ def _threaded(scenes, n, threads, *, initial, **options):
     kernels.prepare(options.get("device"))  # loaded once, before the threads share them
     initial = [None] * len(scenes) if initial is None else list(initial)
     parts = [p for p in np.array_split(np.arange(len(scenes)), min(threads, len(scenes) // THREAD_MIN_RODS)) if p.size]
+    # A model of its own per part: a model keeps its solvers' buffers, which two threads must not share
+    # (two parts of equal scenes would get one cached model).
+    own = [RodModel.build([scenes[k] for k in p], n, device=options.get("device")) if options.get("method") != "bvp"
+           else None for p in parts]
     with ThreadPoolExecutor(len(parts)) as pool:
         futures = [pool.submit(solve_batch, [scenes[k] for k in p], n, initial=[initial[k] for k in p], threads=1,
-                               **options) for p in parts]
+                               model=m, **options) for p, m in zip(parts, own)]
         out = []
         for f in futures:
             out += f.result()
