@@ -190,7 +190,8 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     per DOF, ``(C, N, 3)``), by ``block``-vector block Arnoldi from ``start (C, block, m)``, at most
     ``steps`` blocks. It stops when the lowest Ritz value, and every one its residual leaves below
     ``watch``, has a residual below ``max(tol, rtol |theta|)``, checked every ``every`` steps from
-    ``first``, or from ``every`` before where the last iteration on the same operator converged (the
+    ``first``, or from where the last iteration on the same operator converged (one step earlier
+    where that was its first check; the
     states of a batch advance together, so that each state's basis and projected matrix stay those
     of one Krylov space)."""
     kr = getattr(op, "_block_krylov", None)
@@ -199,10 +200,12 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     else:
         kr.set_scale(scale)
     kr.start(start)
-    # The first check: where the last iteration on these rods converged (a sweep's neighbour, a
-    # continuation's previous point, less ``every``), else at ``first``. Starting later only skips
-    # checks that would have failed on a like problem; the stopping rule is the same.
-    step = min(max(first, (kr.converged_at or 0) - every), steps)
+    # The first check: where the last iteration on these rods (a sweep's neighbour, a continuation's
+    # previous point) says to, else at ``first``. Starting later only skips checks that would have
+    # failed on a like problem; the stopping rule is the same. A check costs several block steps
+    # (small dense eigenproblems through numpy), so the hint is the step that converged, one earlier
+    # when the first check already did (so that it follows a problem that needs fewer steps).
+    first_check = step = min(max(first, kr.converged_at or first), steps)
     while True:
         kr.advance(step)
         vals, res = kr.ritz_values(symmetric, count)
@@ -210,6 +213,6 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
         matter[:, 0] = True
         converged = np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals))))
         if converged or step >= steps:
-            kr.converged_at = step if converged else None
+            kr.converged_at = (step - 1 if step == first_check else step) if converged else None
             return kr.spectrum(symmetric, count)
         step = min(step + every, steps)
