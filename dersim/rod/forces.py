@@ -39,7 +39,8 @@ import warp as wp
 from dersim.loads.aero import aero_force
 from dersim.rod.buffers import HostArray, record
 from dersim.rod.kinematics import vertex_turn
-from dersim.rod.model import AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays, vertex_length
+from dersim.rod.model import (AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays, RodLoads,
+                              vertex_length)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -80,6 +81,22 @@ def work_arrays(count: int, n: int, device) -> RodWork:
 
 
 @wp.func
+def _uses_table(L: RodLoads):
+    """1 where the rod's drag law is tabulated (``AeroLaw.custom``), else 0."""
+    if (L.flags & _AERO_TABLE) != 0:
+        return 1
+    return 0
+
+
+@wp.func
+def _edge_flow(ar: RodArrays, L: RodLoads, use_table: int, width: wp.float64, t: wp.vec3d, d1: wp.vec3d,
+               d2: wp.vec3d):
+    """The flow's load per unit length on an edge of width factor ``width`` and frame ``d1, d2, t``."""
+    return aero_force(t, d1, d2, L.cauchy * width, L.cd_cos, L.cd_const, L.cl_sin2, use_table, ar.table_cd,
+                      ar.table_cl)
+
+
+@wp.func
 def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: RodWork,
                g: wp.array(dtype=wp.vec3d), load_factor: wp.float64, frames: int):
     """Generalized forces ``g`` of state ``c`` (of rod ``rod``) at strains ``q``, loads times ``load_factor``.
@@ -96,9 +113,7 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
     nb = c * (n + 1)
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     half = wp.float64(0.5)
-    use_table = int(0)
-    if (L.flags & _AERO_TABLE) != 0:
-        use_table = 1
+    use_table = _uses_table(L)
     e1 = L.clamp_d1
     e2 = L.clamp_d2
     et = L.clamp_t
@@ -122,8 +137,7 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
         if (L.flags & _HAS_BODY) != 0:
             f = f + L.body * (h * factor[1])
         if (L.flags & _HAS_AERO) != 0:
-            f = f + aero_force(et, e1, e2, L.cauchy * factor[0], L.cd_cos, L.cd_const, L.cl_sin2, use_table,
-                               ar.table_cd, ar.table_cl) * h
+            f = f + _edge_flow(ar, L, use_table, factor[0], et, e1, e2) * h
         w.fe[cb + i] = f * load_factor
         if frames != 0:
             pos = pos + et * h
@@ -182,13 +196,10 @@ def _drag_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.arr
     total = wp.float64(0.0)
     if (L.flags & _HAS_AERO) != 0:
         n = ar.n
-        use_table = int(0)
-        if (L.flags & _AERO_TABLE) != 0:
-            use_table = 1
+        use_table = _uses_table(L)
         for i in range(n):
-            f = aero_force(w.t[c * n + i], w.d1[c * n + i], w.d2[c * n + i], L.cauchy * ar.edge_factor[rod * n + i][0],
-                           L.cd_cos, L.cd_const, L.cl_sin2, use_table, ar.table_cd, ar.table_cl)
-            total = total + f[0]
+            k = c * n + i
+            total = total + _edge_flow(ar, L, use_table, ar.edge_factor[rod * n + i][0], w.t[k], w.d1[k], w.d2[k])[0]
         total = total * ar.h
     drag[c] = total * load_factor[c]
 

@@ -30,14 +30,8 @@ def one_thread():
     """A context in which BLAS and LAPACK run on one thread; inside another such block it costs
     nothing (a sweep's chunk holds one around every stability check it makes)."""
     global _depth
-    if _depth:
-        _depth += 1
-        try:
-            yield
-        finally:
-            _depth -= 1
-        return
-    with _controller().limit(limits=1, user_api="blas"):
+    outer = _controller().limit(limits=1, user_api="blas") if _depth == 0 else contextlib.nullcontext()
+    with outer:
         _depth += 1
         try:
             yield

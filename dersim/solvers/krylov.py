@@ -119,6 +119,16 @@ class Spectrum:
     products: int
 
 
+def _eig(Hk, symmetric: bool):
+    """Eigenvalues and eigenvectors of a stack of small matrices (complex), by ``eigh`` of the
+    symmetric part where ``symmetric``."""
+    if symmetric:
+        w, v = np.linalg.eigh(0.5 * (Hk + np.swapaxes(Hk, 1, 2)))
+    else:
+        w, v = np.linalg.eig(Hk)
+    return w.astype(complex, copy=False), v.astype(complex, copy=False)
+
+
 def _ritz(H, k, b, sym, count):
     """The lowest ``count`` Ritz values ``theta`` of the first ``k`` blocks, every system at once: the
     eigenvalues of the projected matrices, their eigenvectors ``Y`` (coordinates in the Krylov basis;
@@ -126,21 +136,13 @@ def _ritz(H, k, b, sym, count):
     C = H.shape[0]
     d = k * b
     Hk = H[:, :d, :d]
-    if sym.all():  # one stacked LAPACK call per kind
-        theta, Y = np.linalg.eigh(0.5 * (Hk + np.swapaxes(Hk, 1, 2)))
-        theta, Y = theta.astype(complex), Y.astype(complex)
-    elif not sym.any():
-        theta, Y = np.linalg.eig(Hk)
-        theta, Y = theta.astype(complex, copy=False), Y.astype(complex, copy=False)
+    if sym.all() or not sym.any():  # one stacked LAPACK call per kind
+        theta, Y = _eig(Hk, bool(sym[0]))
     else:
         theta = np.zeros((C, d), dtype=complex)
         Y = np.zeros((C, d, d), dtype=complex)
         for group in (np.nonzero(sym)[0], np.nonzero(~sym)[0]):
-            if sym[group[0]]:
-                w, v = np.linalg.eigh(0.5 * (Hk[group] + np.swapaxes(Hk[group], 1, 2)))
-            else:
-                w, v = np.linalg.eig(Hk[group])
-            theta[group], Y[group] = w, v
+            theta[group], Y[group] = _eig(Hk[group], bool(sym[group[0]]))
     order = np.argsort(theta.real, axis=1, kind="stable")[:, :count]
     theta = np.take_along_axis(theta, order, axis=1)
     Y = np.take_along_axis(Y, order[:, None, :], axis=2)

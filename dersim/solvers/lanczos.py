@@ -191,9 +191,8 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     ``steps`` blocks. It stops when the lowest Ritz value, and every one its residual leaves below
     ``watch``, has a residual below ``max(tol, rtol |theta|)``, checked every ``every`` steps from
     ``first``, or from where the last iteration on the same operator converged (one step earlier
-    where that was its first check; the
-    states of a batch advance together, so that each state's basis and projected matrix stay those
-    of one Krylov space)."""
+    where that was its first check). The states of a batch advance together, so that each state's
+    basis and projected matrix stay those of one Krylov space."""
     kr = getattr(op, "_block_krylov", None)
     if kr is None or kr.steps != steps or kr.block != block:
         kr = op._block_krylov = BlockKrylov(op, scale, steps, block)
