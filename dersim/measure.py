@@ -11,9 +11,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from dersim.results import Result, Status, bending_moment
+from dersim.results import Result, Status
 from dersim.rod.forces import Evaluator
-from dersim.rod.model import RodModel, edge_arclength, turn_note, vertex_arclength, vertex_lengths
+from dersim.rod.model import RodModel, edge_arclength, node_arclength, turn_note, vertex_arclength, vertex_lengths
 from dersim.rod.state import RodState
 
 __all__ = ["measure"]
@@ -35,35 +35,40 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     x, frames = ev.last_geometry()
     residual = res if residual is None else np.asarray(residual)
     floor = fl if floor is None else np.asarray(floor)
-    s_v = vertex_arclength(n)
-    l = vertex_lengths(n)
-    out = []
+    s_v, l, s_edges, s_nodes = vertex_arclength(n), vertex_lengths(n), edge_arclength(n), node_arclength(n)
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
     scenes = [model.scenes[r] for r in rods]
-    drags = ev.last_drag()
-    # What every rod needs, for the whole batch at once.
+    drags = ev.last_drag().tolist()
+    # What every rod needs, for the whole batch at once (as Python floats where one number a rod).
     kappa = np.hypot(q[:, :, 0], q[:, :, 1])
-    halves = 0.5 * l[None, :] * kappa
-    turns = np.degrees(np.max(2.0 * np.arctan(halves), axis=1))
-    strains = np.max(np.abs(np.linalg.norm(np.diff(x, axis=1), axis=2) * n - 1.0), axis=1)
-    curv = np.max(kappa * (1.0 + halves**2), axis=1)
+    halves = 0.5 * l * kappa
+    turns = np.degrees(2.0 * np.arctan(np.max(halves, axis=1))).tolist()  # arctan increases: its max at the max
+    seg = np.diff(x, axis=1)
+    strains = np.max(np.abs(np.sqrt(np.einsum("bej,bej->be", seg, seg)) * n - 1.0), axis=1).tolist()
+    curv = np.max(kappa * (1.0 + halves**2), axis=1).tolist()
     psis = np.arctan2(-frames[:, :, 1, 0], frames[:, :, 0, 0])
-    for b, (rod, scene) in enumerate(zip(rods, scenes)):
-        kx, ky, tw = q[b, :, 0], q[b, :, 1], q[b, :, 2]
-        kappa_t = kappa[b]
-        drag = float(drags[b])
-        turn = float(turns[b])
+    # The root's bending moment, about the clamp's e_x(0) and e_y(0) (``results.bending_moment``).
+    psi0 = np.array([sc.psi0 for sc in scenes])
+    cos, sin = np.cos(psi0), np.sin(psi0)
+    mx, my = root_moment[:, 0], root_moment[:, 1]
+    bending = np.hypot(mx * cos + my * sin, my * cos - mx * sin).tolist()
+    strains_t = np.ascontiguousarray(np.moveaxis(q, 2, 1))  # (B, 3, N): kx, ky, twist of each rod, contiguous
+    tips = x[:, -1].copy()
+    residual, floor = np.asarray(residual, dtype=float).tolist(), np.asarray(floor, dtype=float).tolist()
+    out = []
+    for b, scene in enumerate(scenes):
         st = per(status, b)
-        note = turn_note(turn, float(curv[b]))
+        turn = turns[b]
+        note = turn_note(turn, curv[b])
         out.append(Result(
             method=method, status=st if isinstance(st, Status) else Status(st), reason=per(reason, b),
-            iterations=int(per(iterations, b)), residual=float(residual[b]), floor=float(floor[b]), tol=float(tol),
+            iterations=int(per(iterations, b)), residual=residual[b], floor=floor[b], tol=float(tol),
             wall_time_s=float(per(wall_time_s, b)), n=n,
-            s_nodes=np.arange(n + 1) / n, positions=x[b], s_frames=edge_arclength(n), frames=frames[b],
-            s=s_v, kx=kx.copy(), ky=ky.copy(), twist=tw.copy(), kappa_t=kappa_t,
+            s_nodes=s_nodes, positions=x[b], s_frames=s_edges, frames=frames[b],
+            s=s_v, kx=strains_t[b, 0], ky=strains_t[b, 1], twist=strains_t[b, 2], kappa_t=kappa[b],
             psi=psis[b], root_force=root_force[b], root_moment=root_moment[b],
-            root_bending_moment=bending_moment(root_moment[b], scene.clamp_frame()), drag=drag, tip=x[b, -1].copy(),
-            max_strain=float(strains[b]),
+            root_bending_moment=bending[b], drag=drags[b], tip=tips[b],
+            max_strain=strains[b],
             max_turn_deg=turn, scene=scene, state=RodState(q[b].copy()), notes=[note] if note else [],
         ))
     return out

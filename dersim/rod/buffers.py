@@ -16,7 +16,7 @@ __all__ = ["HostArray", "record"]
 
 
 class HostArray:
-    """A device array with a host window: ``write(values)`` and ``read()`` (a copy)."""
+    """A device array with a host window: ``write(values)``, ``read()`` (a copy) and ``view()``."""
 
     def __init__(self, count: int, dtype, device, shape=None):
         self.array = wp.zeros(count, dtype=dtype, device=device)
@@ -38,6 +38,11 @@ class HostArray:
         host = self._view if self._cpu else self.array.numpy()
         out = np.array(host[:count] if count is not None else host)
         return out.reshape(self.shape) if self.shape is not None and count is None else out
+
+    def view(self) -> np.ndarray:
+        """The host window itself on the CPU (no copy: valid until the next launch writes it), a
+        copy elsewhere."""
+        return self._view if self._cpu else self.array.numpy()
 
     def zero(self) -> None:
         self.array.zero_()

@@ -254,7 +254,8 @@ class Evaluator:
         rods = np.arange(C) if rods is None else np.asarray(rods)
         buf = self._buffers(C)
         buf["rods"].write(rods.astype(np.int32))
-        buf["lf"].write(np.broadcast_to(np.asarray(load_factor, dtype=float), (C,)))
+        lf = np.asarray(load_factor, dtype=float)
+        buf["lf"].write(np.full(C, float(lf)) if lf.ndim == 0 else lf)
         buf["q"].write(q)
         buf["launch"].launch()
         self._last = (buf, C)
@@ -272,10 +273,22 @@ class Evaluator:
         states of the last call: the root-to-tip sweep of ``rod_forces`` leaves them in its work arrays."""
         buf, C = self._last
         n = self.model.n
+        x, d1, d2, t = self._work_views(buf)
+        frames = np.empty((C, n, 3, 3))
+        for k, d in enumerate((d1, d2, t)):
+            frames[:, :, k] = d[: C * n].reshape(C, n, 3)
+        return x[: C * (n + 1)].reshape(C, n + 1, 3).copy(), frames
+
+    def _work_views(self, buf):
+        """Host views of the work arrays' centreline and directors: kept on the CPU (Warp's
+        ``numpy()`` costs tens of microseconds a call), copied afresh elsewhere."""
         w = buf["work"]
-        x = w.x.numpy().reshape(C, n + 1, 3).copy()
-        frames = np.stack([getattr(w, k).numpy().reshape(C, n, 3) for k in ("d1", "d2", "t")], axis=2)
-        return x, frames
+        views = buf.get("views")
+        if views is None:
+            views = tuple(getattr(w, k).numpy() for k in ("x", "d1", "d2", "t"))
+            if self.model.device.is_cpu:
+                buf["views"] = views
+        return views
 
 
 def geometry(model, q, rods=None):

@@ -34,7 +34,7 @@ from dersim.scene import Scene
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel",
-           "vertex_arclength", "vertex_lengths", "edge_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
+           "vertex_arclength", "vertex_lengths", "edge_arclength", "node_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
 
@@ -154,6 +154,18 @@ def turn_note(max_turn_deg: float, curvature: float) -> str | None:
 
 
 
+def _frozen(f):
+    """``f(n)`` remembered per ``n``, its arrays read-only (they are shared by every caller)."""
+    @functools.lru_cache(maxsize=16)
+    def kept(n: int) -> np.ndarray:
+        out = f(n)
+        out.setflags(write=False)
+        return out
+
+    return functools.update_wrapper(kept, f)
+
+
+@_frozen
 def vertex_arclength(n: int) -> np.ndarray:
     """Where vertex ``i``'s strains live: ``s_i = i h``, the clamp vertex at ``s = 0``.
 
@@ -163,6 +175,7 @@ def vertex_arclength(n: int) -> np.ndarray:
     return np.arange(n) / n
 
 
+@_frozen
 def vertex_lengths(n: int) -> np.ndarray:
     """The Voronoi length of each vertex: ``h``, and ``h/2`` at the clamp vertex."""
     l = np.full(n, 1.0 / n)
@@ -170,6 +183,13 @@ def vertex_lengths(n: int) -> np.ndarray:
     return l
 
 
+@_frozen
+def node_arclength(n: int) -> np.ndarray:
+    """The nodes' arclengths ``s = j h``, ``j = 0 .. N``."""
+    return np.arange(n + 1) / n
+
+
+@_frozen
 def edge_arclength(n: int) -> np.ndarray:
     return (np.arange(n) + 0.5) / n
 
@@ -317,6 +337,9 @@ class RodModel:
     symmetric : ndarray of bool, shape (B,)
         Whether the rod's loads are conservative (weight and dead tip force only): its stiffness is
         then the Hessian of a potential, symmetric.
+    isotropic : ndarray of bool, shape (B,)
+        Whether the rod bends as stiffly about ``e_x`` as about ``e_y`` at every vertex (a circular
+        section): its bending eigenvalues can then be double.
     """
 
     scenes: list
@@ -329,6 +352,11 @@ class RodModel:
     load_bound: np.ndarray
     symmetric: np.ndarray
     _loads: _LoadsWriter | None = field(default=None, repr=False, compare=False)
+    isotropic: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self):
+        if self.isotropic is None:
+            self.isotropic = _isotropic(self.stiffness)
 
     @classmethod
     def build(cls, scenes, n: int, *, device=None) -> "RodModel":
@@ -405,6 +433,7 @@ class RodModel:
             self.scenes[b] = scene
             self.symmetric[b] = _conservative(scene)
         if rods_changed:
+            self.isotropic = _isotropic(self.stiffness)
             a.stiffness.assign(self.stiffness.reshape(-1, 3))
             a.rest.assign(self.rest.reshape(-1, 3))
             a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
@@ -434,6 +463,12 @@ class RodModel:
         lf = np.broadcast_to(np.asarray(load_factor, dtype=float), (self.count,))
         l = vertex_lengths(self.n)[None, :, None]
         return l * (self.stiffness + (load_weight * lf[:, None] * self.load_bound)[:, :, None])
+
+
+def _isotropic(stiffness: np.ndarray) -> np.ndarray:
+    """Per rod: ``(EI)_x`` equal to ``(EI)_y`` at every vertex, to ``np.isclose``'s tolerance."""
+    ex, ey = stiffness[:, :, 0], stiffness[:, :, 1]
+    return np.all(np.abs(ex - ey) <= 1e-8 + 1e-12 * np.abs(ey), axis=1)
 
 
 def _conservative(scene: Scene) -> bool:

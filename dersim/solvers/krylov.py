@@ -119,13 +119,20 @@ class Spectrum:
     products: int
 
 
-def _eig(Hk, symmetric: bool):
-    """Eigenvalues and eigenvectors of a stack of small matrices (complex), by ``eigh`` of the
-    symmetric part where ``symmetric``."""
+def _lowest(Hk, symmetric: bool, count: int):
+    """The ``count`` eigenvalues of smallest real part of a stack of small matrices and their
+    eigenvectors (complex), by ``eigh`` of the symmetric part where ``symmetric`` (ascending
+    already), else ``eig`` and a sort."""
     if symmetric:
         w, v = np.linalg.eigh(0.5 * (Hk + np.swapaxes(Hk, 1, 2)))
+        w, v = w[:, :count], v[:, :, :count]
     else:
         w, v = np.linalg.eig(Hk)
+        order = np.argsort(w.real, axis=1, kind="stable")[:, :count]
+        if len(w) == 1:
+            w, v = w[:, order[0]], v[:, :, order[0]]
+        else:
+            w, v = np.take_along_axis(w, order, axis=1), np.take_along_axis(v, order[:, None, :], axis=2)
     return w.astype(complex, copy=False), v.astype(complex, copy=False)
 
 
@@ -137,15 +144,12 @@ def _ritz(H, k, b, sym, count):
     d = k * b
     Hk = H[:, :d, :d]
     if sym.all() or not sym.any():  # one stacked LAPACK call per kind
-        theta, Y = _eig(Hk, bool(sym[0]))
+        theta, Y = _lowest(Hk, bool(sym[0]), count)
     else:
-        theta = np.zeros((C, d), dtype=complex)
-        Y = np.zeros((C, d, d), dtype=complex)
+        theta = np.zeros((C, count), dtype=complex)
+        Y = np.zeros((C, d, count), dtype=complex)
         for group in (np.nonzero(sym)[0], np.nonzero(~sym)[0]):
-            theta[group], Y[group] = _eig(Hk[group], bool(sym[group[0]]))
-    order = np.argsort(theta.real, axis=1, kind="stable")[:, :count]
-    theta = np.take_along_axis(theta, order, axis=1)
-    Y = np.take_along_axis(Y, order[:, None, :], axis=2)
+            theta[group], Y[group] = _lowest(Hk[group], bool(sym[group[0]]), count)
     tail = H[:, d:d + b, d - b:d] @ Y[:, d - b:d]  # the residual lives in the next block
-    res = np.linalg.norm(tail, axis=1)
+    res = np.abs(tail[:, 0]) if b == 1 else np.sqrt(np.sum(np.abs(tail) ** 2, axis=1))
     return theta, Y, res

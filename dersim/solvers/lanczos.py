@@ -25,7 +25,7 @@ wp.set_module_options({"enable_backward": False})
 __all__ = ["BlockKrylov", "BLOCK"]
 
 BLOCK = 2  # vectors per block: resolves eigenvalues of multiplicity up to 2
-J0 = 11  # the index of the kernel's argument j0 (j1 follows)
+J0 = 12  # the index of the kernel's argument j0 (j1 follows)
 
 
 @wp.func
@@ -36,18 +36,55 @@ def _dot(a: wp.array(dtype=wp.vec3d), ia: int, b: wp.array(dtype=wp.vec3d), ib: 
     return s
 
 
+@wp.func
+def _orthonormalise(src: wp.array(dtype=wp.vec3d), a: int, basis: wp.array(dtype=wp.vec3d), dst: int, n: int,
+                    bs: int):
+    """The ``bs`` vectors at ``src[a ...]`` (overwritten) orthonormalised into ``basis[dst ...]`` by
+    Gram-Schmidt (twice for the second vector); returns their ``R`` as ``(r11, r12, r22)``."""
+    r11 = wp.sqrt(_dot(src, a, src, a, n))
+    inv1 = wp.float64(0.0)
+    if r11 > wp.float64(0.0):
+        inv1 = wp.float64(1.0) / r11
+    for v in range(n):
+        basis[dst + v] = src[a + v] * inv1
+    r12 = wp.float64(0.0)
+    r22 = wp.float64(0.0)
+    if bs == 2:
+        b = a + n
+        for sweep in range(2):
+            p = _dot(basis, dst, src, b, n)
+            r12 = r12 + p
+            for v in range(n):
+                src[b + v] = src[b + v] - basis[dst + v] * p
+        r22 = wp.sqrt(_dot(src, b, src, b, n))
+        inv2 = wp.float64(0.0)
+        if r22 > wp.float64(0.0):
+            inv2 = wp.float64(1.0) / r22
+        for v in range(n):
+            basis[dst + n + v] = src[b + v] * inv2
+    return wp.vec3d(r11, r12, r22)
+
+
 @wp.kernel
 def _block_steps_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), w: RodWork, lin: RodLinear,
                         scale: wp.array(dtype=wp.vec3d), basis: wp.array(dtype=wp.vec3d),
                         H: wp.array(dtype=wp.float64), vin: wp.array(dtype=wp.vec3d),
                         vout: wp.array(dtype=wp.vec3d), turn: wp.array(dtype=wp.vec3d),
-                        theta0: wp.array(dtype=wp.vec3d), j0: int, j1: int, kb: int, bs: int):
+                        theta0: wp.array(dtype=wp.vec3d), start: wp.array(dtype=wp.vec3d), j0: int, j1: int,
+                        kb: int, bs: int):
     """Block steps ``j0 .. j1 - 1`` (blocks of ``bs`` = 1 or 2 vectors) for state ``c``: basis vector
-    ``l`` at ``(c kb + l) N``, ``H`` row-major ``(kb, kb - bs)`` per state."""
+    ``l`` at ``(c kb + l) N``, ``H`` row-major ``(kb, kb - bs)`` per state. From ``j0 = 0`` the first
+    block is the start block ``start[c bs N ...]`` orthonormalised, and ``H`` starts from zero."""
     c = wp.tid()
     n = ar.n
     rod = rod_of[c]
     cols = kb - bs
+    if j0 == 0:
+        for e in range(kb * cols):
+            H[c * kb * cols + e] = wp.float64(0.0)
+        for v in range(bs * n):
+            vout[c * bs * n + v] = start[c * bs * n + v]
+        _orthonormalise(vout, c * bs * n, basis, c * kb * n, n, bs)
     for j in range(j0, j1):
         for i in range(bs):
             src = (c * kb + j * bs + i) * n
@@ -69,34 +106,14 @@ def _block_steps_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), w: RodWork, 
                     H[(c * kb + l) * cols + col] = H[(c * kb + l) * cols + col] + coef
                     for v in range(n):
                         vout[k * n + v] = vout[k * n + v] - basis[(c * kb + l) * n + v] * coef
-        # QR of the new block (Gram-Schmidt twice for the second vector)
-        a = c * bs * n
-        r11 = wp.sqrt(_dot(vout, a, vout, a, n))
-        inv1 = wp.float64(0.0)
-        if r11 > wp.float64(0.0):
-            inv1 = wp.float64(1.0) / r11
-        dst = (c * kb + (j + 1) * bs) * n
+        # QR of the new block: its R is the next block row of H
+        R = _orthonormalise(vout, c * bs * n, basis, (c * kb + (j + 1) * bs) * n, n, bs)
         row = (c * kb + (j + 1) * bs) * cols
-        for v in range(n):
-            basis[dst + v] = vout[a + v] * inv1
-        H[row + j * bs] = r11
+        H[row + j * bs] = R[0]
         if bs == 2:
-            b = a + n
-            r12 = wp.float64(0.0)
-            for sweep in range(2):
-                p = _dot(basis, dst, vout, b, n)
-                r12 = r12 + p
-                for v in range(n):
-                    vout[b + v] = vout[b + v] - basis[dst + v] * p
-            r22 = wp.sqrt(_dot(vout, b, vout, b, n))
-            inv2 = wp.float64(0.0)
-            if r22 > wp.float64(0.0):
-                inv2 = wp.float64(1.0) / r22
-            for v in range(n):
-                basis[dst + n + v] = vout[b + v] * inv2
-            H[row + j * 2 + 1] = r12
+            H[row + j * 2 + 1] = R[1]
             H[row + cols + j * 2] = wp.float64(0.0)
-            H[row + cols + j * 2 + 1] = r22
+            H[row + cols + j * 2 + 1] = R[2]
 
 
 class BlockKrylov:
@@ -118,6 +135,7 @@ class BlockKrylov:
         self._vout = wp.zeros(C * self.block * n, dtype=wp.vec3d, device=dev)
         self._turn = wp.zeros(C * self.block * n, dtype=wp.vec3d, device=dev)
         self._theta = wp.zeros(C, dtype=wp.vec3d, device=dev)
+        self._start = HostArray(C * self.block * n, wp.vec3d, dev)
         self.done = 0
         self.products = 0
         self.converged_at = None  # the step at which the last iteration stopped converged (a warm hint)
@@ -125,25 +143,18 @@ class BlockKrylov:
         # One launch recorded and replayed (its structs are not packed again): steps j0 .. j1 - 1.
         self._launch = record(_block_steps_kernel, self.C, [op.model.arrays, op._rod_of.array, op._work, op._lin,
                                                             self._scale.array, self._basis.array, self._H.array,
-                                                            self._vin, self._vout, self._turn, self._theta, 0, 0,
-                                                            self.kb, self.block], dev)
+                                                            self._vin, self._vout, self._turn, self._theta,
+                                                            self._start.array, 0, 0, self.kb, self.block], dev)
 
     def set_scale(self, scale) -> None:
         self._scale.write(np.asarray(scale, dtype=float).reshape(self.C, self.n, 3))
         self.products = 0
 
     def start(self, block: np.ndarray) -> None:
-        """The first block ``(C, block, m)`` (orthonormalised here; extra vectors are dropped)."""
+        """The first block ``(C, block, m)`` (extra vectors are dropped): the first launch
+        orthonormalises it and clears ``H``."""
         C, m, b = self.C, 3 * self.n, self.block
-        first = np.asarray(block, dtype=float).reshape(C, -1, m)[:, :b]
-        basis = np.zeros((C, self.kb, m))
-        if b == 1:  # one vector: orthonormal once normalised (a QR would cost a tenth of a millisecond)
-            basis[:, :1] = first / np.linalg.norm(first, axis=2, keepdims=True)
-        else:
-            Q, _ = np.linalg.qr(np.swapaxes(first, 1, 2))
-            basis[:, :b] = np.swapaxes(Q, 1, 2)
-        self._basis.write(basis)
-        self._H.zero()
+        self._start.write(np.asarray(block, dtype=float).reshape(C, -1, m)[:, :b])
         self.done = 0
         self._parts = None
 
@@ -179,8 +190,8 @@ class BlockKrylov:
         small eigenproblems of the last check are reused where no step was taken since."""
         vals, Y, res = self._decomposed(symmetric, count)
         d = self.done * self.block
-        basis = np.swapaxes(self._basis.read().reshape(self.C, self.kb, 3 * self.n), 1, 2)
-        vecs = np.swapaxes(basis[:, :, :d] @ Y.real, 1, 2)  # the basis is real
+        basis = self._basis.view().reshape(self.C, self.kb, 3 * self.n)[:, :d]
+        vecs = np.swapaxes(Y.real, 1, 2) @ basis  # the basis is real
         return Spectrum(vals, vecs, res, self.done, self.products)
 
 

@@ -47,6 +47,7 @@ relaxation from there settles on a stable state the way damped motion would (doc
 from __future__ import annotations
 
 import functools
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -130,32 +131,62 @@ def _kept(model, rods, q, slot) -> Stiffness:
     return spares[key].update(q)
 
 
-def _block_size(op) -> int:
+def _block_size(model, op) -> int:
     """Two start vectors where a double eigenvalue can occur (a conservative isotropic rod buckles
     in any plane), one otherwise: a flow or a fixed tip moment picks a direction, and an anisotropic
     rod's two bending planes differ."""
-    if not np.any(op.symmetric):
-        return 1
-    d = op.diagonal
-    iso = np.all(np.abs(d[:, :, 0] - d[:, :, 1]) <= 1e-8 + 1e-12 * np.abs(d[:, :, 1]), axis=1)  # np.isclose's test
-    return KRYLOV_BLOCK if np.any(op.symmetric & iso) else 1
+    return KRYLOV_BLOCK if np.any(op.symmetric & model.isotropic[op.rods]) else 1
 
 
 @functools.lru_cache(maxsize=8)
-def _random_start(shape) -> np.ndarray:
-    return np.random.default_rng(12345).standard_normal(shape)
+def _random_start(shape) -> tuple[np.ndarray, np.ndarray]:
+    """A fixed random block of this shape and its first vectors normalised (read-only)."""
+    block = np.random.default_rng(12345).standard_normal(shape)
+    unit = block[:, 0] / np.linalg.norm(block[:, 0], axis=1, keepdims=True)
+    block.setflags(write=False)
+    unit.setflags(write=False)
+    return block, unit
 
 
-def _random_block(shape) -> np.ndarray:
-    """The random part of the Krylov start: the same for every check of this size (a copy)."""
-    return _random_start(tuple(shape)).copy()
-
-
-def _state_bound(spec, g) -> np.ndarray:
+def _state_bound(values, resid, g_norm: float) -> float:
     """``STATE_BOUND |dy|`` with ``|dy| <= |g| / |lambda_min|`` the Newton correction's size (``g`` the
-    scaled residual): a bound of the state's error's effect on the eigenvalues (module docstring)."""
-    gap = np.maximum(np.abs(spec.values[:, 0].real) - spec.residuals[:, 0], 1e-300)
-    return STATE_BOUND * np.linalg.norm(g, axis=1) / gap
+    scaled residual, ``values`` and ``resid`` a rod's Ritz values and residuals): a bound of the
+    state's error's effect on the eigenvalues (module docstring)."""
+    gap = max(abs(values[0].real) - resid[0], 1e-300)
+    return STATE_BOUND * g_norm / gap
+
+
+@dataclass
+class _Counts:
+    """A rod's Krylov counts at tolerance ``tau``: ``unstable`` (the indices ``below``), ``neutral``,
+    ``undecided`` (a real Ritz value whose residual leaves its side of ``-tau`` or ``+tau`` open), and
+    ``open_sign`` (any Ritz value so, real or not)."""
+
+    unstable: int
+    neutral: int
+    undecided: int
+    open_sign: bool
+    below: tuple
+
+
+def _krylov_counts(values, resid, tau: float) -> _Counts:
+    unstable = neutral = undecided = 0
+    below = []
+    open_any = False
+    for i, (v, r) in enumerate(zip(values, resid)):
+        lo, hi = v.real - r, v.real + r
+        open_sign = abs(abs(v.real) - tau) <= r
+        open_any = open_any or open_sign
+        if abs(v.imag) > max(r, tau):  # a complex pair: neither counted nor undecided
+            continue
+        if hi < -tau:
+            unstable += 1
+            below.append(i)
+        if abs(v.real) + r <= tau:
+            neutral += 1
+        if open_sign and lo <= tau:
+            undecided += 1
+    return _Counts(unstable, neutral, undecided, open_any, tuple(below))
 
 
 def _inertia(A, shift: float) -> int:
@@ -234,55 +265,47 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     m = 3 * n
     op = operator if operator is not None else _kept(model, rods, q, "_stability_operators")
     w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
+    g = op.G.reshape(B, m) * w
+    bs = _block_size(model, op)
     # The start block: a neighbour's lowest mode where one is given (a sweep's previous incidence, a
     # continuation's previous point, the relaxation's last velocity), then random vectors.
-    g = op.G.reshape(B, m) * w
-    bs = _block_size(op)
-    block = _random_block((B, bs, m))
+    block, rand = _random_start((B, bs, m))
     if start is not None:
         # The warm vector mixed with a random one: a warm start from a symmetric state (an edge-on
         # straight leaf relaxed from the straight rod moves only within its mirror symmetry) spans
         # only symmetric modes, and a Krylov space grown from it never sees an antisymmetric one.
-        warm = (np.asarray(start, dtype=float).reshape(B, -1, m) / w[:, None, :])[:, 0]
-        size = np.linalg.norm(warm, axis=1)
-        ok = size > 0
-        rand = block[:, 0] / np.linalg.norm(block[:, 0], axis=1, keepdims=True)
-        block[ok, 0] = warm[ok] / size[ok, None] + WARM_MIX * rand[ok]
+        warm = np.asarray(start, dtype=float).reshape(B, -1, m)[:, 0] / w
+        size = np.sqrt(np.einsum("bm,bm->b", warm, warm))
+        first = np.where((size > 0)[:, None], warm / np.where(size > 0, size, 1.0)[:, None] + WARM_MIX * rand, rand)
+        block = np.concatenate([first[:, None], block[:, 1:]], axis=1) if bs > 1 else first[:, None]
     with one_thread():
         spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
                                    rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
                                    first=FIRST_CHECK, block=bs)
-    e_state = _state_bound(spec, g)
-    clear = np.all(np.abs(spec.values.real) - spec.residuals > CLEAR * e_state[:, None], axis=1)
-    if not np.all(clear):
-        far = ~clear
-        e_state[far] = _state_error(model, op, rods, w, spec.vectors)[far]
-    size = np.maximum(1.0, np.max(np.abs(spec.values), axis=1))
-    tau = STATE_FACTOR * e_state + ROUND_FACTOR * EPS * (n + 1) * size
+    # The verdicts in Python floats: a handful of Ritz values per rod, where numpy's call overhead
+    # on arrays this small would cost more than the arithmetic.
+    values, resid = spec.values.tolist(), spec.residuals.tolist()
+    e_state = [_state_bound(v, r, gn) for v, r, gn in zip(values, resid, np.sqrt(np.einsum("bm,bm->b", g, g)).tolist())]
+    far = [b for b in range(B) if not all(abs(v.real) - r > CLEAR * e_state[b] for v, r in zip(values[b], resid[b]))]
+    if far:
+        measured = _state_error(model, op, rods, w, spec.vectors)
+        for b in far:
+            e_state[b] = float(measured[b])
     small = m <= DENSE_DOF
-    # The Krylov counts of every rod at once (the loop below reads them).
-    values, resid, t_col = spec.values, spec.residuals, tau[:, None]
-    open_sign = np.abs(np.abs(values.real) - t_col) <= resid  # a Ritz value whose side of -+tau is open
-    is_real = np.abs(values.imag) <= np.maximum(resid, t_col)
-    below = is_real & (values.real + resid < -t_col)
-    counts_unstable = np.sum(below, axis=1)
-    counts_neutral = np.sum(is_real & (np.abs(values.real) + resid <= t_col), axis=1)
-    counts_undecided = np.sum(is_real & open_sign & (values.real - resid <= t_col), axis=1)
-    settled_all = resid[:, 0] <= np.maximum(1e-10, RITZ_RTOL * np.abs(values[:, 0]))
-    near = values.real[:, 0] - resid[:, 0] <= tau
     out = []
     for b in range(B):
         sym = bool(op.symmetric[b])
         kind = ENERGY if sym else DIVERGENCE
-        theta, res, t = values[b], resid[b], tau[b]
-        close = bool(near[b])
+        theta, res = values[b], resid[b]
+        t = STATE_FACTOR * e_state[b] + ROUND_FACTOR * EPS * (n + 1) * max(1.0, max(abs(v) for v in theta))
+        counts = _krylov_counts(theta, res, t)
+        close = theta[0].real - res[0] <= t
         if not exact_counts and sym:
-            close = bool(np.any(open_sign[b]))
+            close = counts.open_sign
         if dense is True or (dense is None and small and close):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
             with one_thread():
-                unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t,
-                                                                         vectors=theta.real[0] + res[0] < -t)
+                unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t, vectors=theta[0].real + res[0] < -t)
             mode = None
             if unstable:
                 sel = np.nonzero((np.abs(vals.imag) <= t) & (vals.real < -t))[0]
@@ -296,23 +319,23 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             else:
                 out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
             continue
-        unstable, neutral = int(counts_unstable[b]), int(counts_neutral[b])
         # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open, or an iteration
         # that ended before the lowest Ritz value converged (a lower eigenvalue may not be found yet).
-        settled = bool(settled_all[b])
-        resolved = bool(counts_undecided[b] == 0 and settled)
-        det_sign = int((-1) ** unstable) if resolved else None
+        settled = res[0] <= max(1e-10, RITZ_RTOL * abs(theta[0]))
+        resolved = counts.undecided == 0 and settled
+        unstable = counts.unstable
+        det_sign = (-1) ** unstable if resolved else None
         mode = None
         if unstable:
-            sel = np.nonzero(below[b])[0]
-            mode = (_fixed_combination(theta.real[sel], spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
+            sel = list(counts.below)
+            mode = (_fixed_combination(np.real(spec.values[b, sel]), spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
         word = "Lanczos" if sym else "Arnoldi"
         method = (f"{'block ' if bs > 1 else ''}{word}, {spec.steps} steps of {bs} on the scaled stiffness "
                   f"(Ritz residual {res[0]:.1e})")
         if not resolved:
             method += ("; not resolved: a Ritz value is within its residual of the neutral tolerance" if settled else
                        "; not resolved: the lowest Ritz value had not converged")
-        out.append(_verdict(kind, unstable, neutral, theta.real[0], method, False, mode, t, det_sign, resolved))
+        out.append(_verdict(kind, unstable, counts.neutral, theta[0].real, method, False, mode, t, det_sign, resolved))
         out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
     return out
 
