@@ -167,3 +167,30 @@ def test_a_symmetric_warm_start_does_not_hide_an_antisymmetric_unstable_mode(n):
     r = solve(scene, n, tol=1e-5)
     assert r.unstable_equilibrium["unstable_modes"] == 1 and r.stable
     assert r.root_bending_moment > 3.0
+
+
+def test_a_batch_state_that_converges_first_stops_and_keeps_its_own_ritz_pair():
+    # Five cattail leaves of different twist in one Krylov launch: each stops at the check where its
+    # own Ritz values have settled, so their step counts differ. A stopped state's lowest Ritz pair
+    # is still its own: its residual |A y - theta y|, recomputed here through the operator, is the
+    # one reported, and its eigenvalue agrees with the dense spectrum of that leaf.
+    scenes = [CASES["cattail"].scene(twist_deg=t, psi0_deg=60.0) for t in (0.0, 150.0, 300.0, 450.0, 600.0)]
+    first = [solve(sc, 40, tol=1e-9, check_stability=False) for sc in scenes]
+    model = RodModel.build(scenes, 40)
+    q = np.stack([r.state.q for r in first])
+    from dersim.solvers import lanczos
+    from dersim.solvers.stiffness import Stiffness
+
+    op = Stiffness(model, q)
+    w = 1.0 / np.sqrt(op.diagonal)
+    start = np.random.default_rng(3).standard_normal((5, 1, 120))
+    spec = lanczos.low_spectrum_kernel(op, w, op.symmetric, steps=15, count=6, start=start, rtol=RITZ_RTOL,
+                                       watch=0.1, block=1)
+    assert len(set(spec.state_steps.tolist())) > 1 and spec.state_steps.max() == spec.steps
+    for b in range(5):
+        y = spec.vectors[b, 0] / np.linalg.norm(spec.vectors[b, 0])
+        theta = spec.values[b, 0].real
+        Ay = op.matvec((y * w[b].reshape(-1))[None], [b])[0].reshape(-1) * w[b].reshape(-1)
+        assert np.linalg.norm(Ay - theta * y) == pytest.approx(spec.residuals[b, 0], rel=1e-3, abs=1e-9)
+        dense = assess(model, q[b:b + 1], rods=[b], dense=True)[0]
+        assert theta == pytest.approx(dense.lowest_eigenvalue, rel=3 * RITZ_RTOL)

@@ -110,13 +110,15 @@ def _gmres(apply, b, *, precond=None, tol=1e-8, maxiter=100) -> GmresResult:
 class Spectrum:
     """The low end of ``C`` operators: ``values (C, k)`` (complex, by increasing real part), Ritz
     vectors ``vectors (C, k, m)`` (real parts), ``residuals (C, k)`` (``|A y - theta y|``), the
-    Krylov ``steps`` taken and the products used (``solvers.lanczos``)."""
+    Krylov ``steps`` taken (the most of any state; ``state_steps (C,)`` each one's) and the products
+    used (``solvers.lanczos``)."""
 
     values: np.ndarray
     vectors: np.ndarray
     residuals: np.ndarray
     steps: int
     products: int
+    state_steps: np.ndarray | None = None
 
 
 def _lowest(Hk, symmetric: bool, count: int):

@@ -25,7 +25,7 @@ wp.set_module_options({"enable_backward": False})
 __all__ = ["BlockKrylov", "BLOCK"]
 
 BLOCK = 2  # vectors per block: resolves eigenvalues of multiplicity up to 2
-J0 = 12  # the index of the kernel's argument j0 (j1 follows)
+J0 = 13  # the index of the kernel's argument j0 (j1 follows)
 
 
 @wp.func
@@ -70,12 +70,15 @@ def _block_steps_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), w: RodWork, 
                         scale: wp.array(dtype=wp.vec3d), basis: wp.array(dtype=wp.vec3d),
                         H: wp.array(dtype=wp.float64), vin: wp.array(dtype=wp.vec3d),
                         vout: wp.array(dtype=wp.vec3d), turn: wp.array(dtype=wp.vec3d),
-                        theta0: wp.array(dtype=wp.vec3d), start: wp.array(dtype=wp.vec3d), j0: int, j1: int,
-                        kb: int, bs: int):
+                        theta0: wp.array(dtype=wp.vec3d), start: wp.array(dtype=wp.vec3d),
+                        active: wp.array(dtype=int), j0: int, j1: int, kb: int, bs: int):
     """Block steps ``j0 .. j1 - 1`` (blocks of ``bs`` = 1 or 2 vectors) for state ``c``: basis vector
     ``l`` at ``(c kb + l) N``, ``H`` row-major ``(kb, kb - bs)`` per state. From ``j0 = 0`` the first
-    block is the start block ``start[c bs N ...]`` orthonormalised, and ``H`` starts from zero."""
+    block is the start block ``start[c bs N ...]`` orthonormalised, and ``H`` starts from zero. A
+    state whose ``active`` flag is 0 has converged and is left as it is."""
     c = wp.tid()
+    if active[c] == 0:
+        return
     n = ar.n
     rod = rod_of[c]
     cols = kb - bs
@@ -136,15 +139,21 @@ class BlockKrylov:
         self._turn = wp.zeros(C * self.block * n, dtype=wp.vec3d, device=dev)
         self._theta = wp.zeros(C, dtype=wp.vec3d, device=dev)
         self._start = HostArray(C * self.block * n, wp.vec3d, dev)
-        self.done = 0
+        self._active = HostArray(C, int, dev)
+        self._active.write(np.ones(C, dtype=np.int32))
+        self.running = np.ones(C, bool)  # the states still iterating (a converged one stops: ``stop``)
+        self.state_steps = np.zeros(C, int)  # the block steps each state has taken
+        self.done = 0  # the steps of the states still running
         self.products = 0
         self.converged_at = None  # the step at which the last iteration stopped converged (a warm hint)
-        self._parts = None  # the last check's ((done, symmetric, count), (theta, Y, res))
+        self._parts = None  # the running states' last decomposition: (key, (theta, Y, res))
+        self._stopped = {}  # a stopped state's (theta, Y, res) from its last check
         # One launch recorded and replayed (its structs are not packed again): steps j0 .. j1 - 1.
         self._launch = record(_block_steps_kernel, self.C, [op.model.arrays, op._rod_of.array, op._work, op._lin,
                                                             self._scale.array, self._basis.array, self._H.array,
                                                             self._vin, self._vout, self._turn, self._theta,
-                                                            self._start.array, 0, 0, self.kb, self.block], dev)
+                                                            self._start.array, self._active.array, 0, 0, self.kb,
+                                                            self.block], dev)
 
     def set_scale(self, scale) -> None:
         self._scale.write(np.asarray(scale, dtype=float).reshape(self.C, self.n, 3))
@@ -152,33 +161,69 @@ class BlockKrylov:
 
     def start(self, block: np.ndarray) -> None:
         """The first block ``(C, block, m)`` (extra vectors are dropped): the first launch
-        orthonormalises it and clears ``H``."""
+        orthonormalises it and clears ``H``. Every state runs."""
         C, m, b = self.C, 3 * self.n, self.block
         self._start.write(np.asarray(block, dtype=float).reshape(C, -1, m)[:, :b])
+        if not self.running.all():
+            self.running[:] = True
+            self._active.write(np.ones(C, dtype=np.int32))
+        self.state_steps[:] = 0
         self.done = 0
         self._parts = None
+        self._stopped = {}
+
+    def stop(self, states) -> None:
+        """Leave these states (of those running) where they are, their Ritz pairs those of the last
+        check: later steps skip them."""
+        _, (theta, Y, res) = self._parts
+        run = np.nonzero(self.running)[0]
+        if not np.all(self.running[np.asarray(states)]):
+            raise ValueError("stop takes states that are running")
+        for c in np.asarray(states):
+            i = int(np.searchsorted(run, c))
+            self._stopped[int(c)] = (theta[i], Y[i], res[i])
+        self.running[np.asarray(states)] = False
+        self._active.write(self.running.astype(np.int32))
 
     def advance(self, to: int) -> None:
-        """Run block steps ``done .. to - 1``."""
+        """Run block steps ``done .. to - 1`` of the states still running."""
         to = min(int(to), self.steps)
         if to <= self.done:
             return
         self._launch.set_param_at_index(J0, self.done)
         self._launch.set_param_at_index(J0 + 1, to)
         self._launch.launch()
-        self.products += self.C * self.block * (to - self.done)
+        self.products += int(np.count_nonzero(self.running)) * self.block * (to - self.done)
+        self.state_steps[self.running] = to
         self.done = to
 
     def _decomposed(self, symmetric, count):
-        """``(theta, Y, res)`` of the blocks done so far (``krylov._ritz``), kept until the next step."""
+        """``(theta (C, k), Y, res (C, k))`` of each state's blocks so far (``krylov._ritz``): the
+        running states' kept until the next step, a stopped state's from its last check. ``Y`` is
+        ``(C, d, k)`` while every state runs, else a list of each state's."""
         sym = np.asarray(symmetric, bool)
         if sym.shape != (self.C,):
             sym = np.full(self.C, bool(sym))
-        key = (self.done, sym.tobytes(), count)
+        every = not self._stopped
+        key = (self.done, sym.tobytes(), count, every or self.running.tobytes())
         if self._parts is None or self._parts[0] != key:
             H = self._H.read().reshape(self.C, self.kb, self.kb - self.block)
+            if not every:
+                H, sym = H[self.running], sym[self.running]
             self._parts = (key, _ritz(H, self.done, self.block, sym, min(count, self.done * self.block)))
-        return self._parts[1]
+        theta, Y, res = self._parts[1]
+        if every:
+            return theta, Y, res
+        run = np.nonzero(self.running)[0]
+        all_theta = np.empty((self.C, theta.shape[1]), dtype=complex)
+        all_res = np.empty((self.C, theta.shape[1]))
+        all_Y = [None] * self.C
+        all_theta[run], all_res[run] = theta, res
+        for i, c in enumerate(run):
+            all_Y[c] = Y[i]
+        for c, (t, y, r) in self._stopped.items():
+            all_theta[c], all_Y[c], all_res[c] = t, y, r
+        return all_theta, all_Y, all_res
 
     def ritz_values(self, symmetric, count: int):
         """Ritz values and residuals of the blocks done so far (the projected matrix alone)."""
@@ -189,10 +234,16 @@ class BlockKrylov:
         """Ritz values, vectors and residuals of the blocks done so far (``krylov.Spectrum``); the
         small eigenproblems of the last check are reused where no step was taken since."""
         vals, Y, res = self._decomposed(symmetric, count)
-        d = self.done * self.block
-        basis = self._basis.view().reshape(self.C, self.kb, 3 * self.n)[:, :d]
-        vecs = np.swapaxes(Y.real, 1, 2) @ basis  # the basis is real
-        return Spectrum(vals, vecs, res, self.done, self.products)
+        basis = self._basis.view().reshape(self.C, self.kb, 3 * self.n)
+        if not self._stopped:
+            vecs = np.swapaxes(Y.real, 1, 2) @ basis[:, :self.done * self.block]  # the basis is real
+        else:
+            vecs = np.empty((self.C, vals.shape[1], 3 * self.n))
+            for k in np.unique(self.state_steps):
+                group = np.nonzero(self.state_steps == k)[0]
+                Yg = np.stack([Y[c].real for c in group])
+                vecs[group] = np.swapaxes(Yg, 1, 2) @ basis[group, :k * self.block]
+        return Spectrum(vals, vecs, res, self.done, self.products, self.state_steps.copy())
 
 
 def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, rtol: float, watch: float,
@@ -221,8 +272,13 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
         vals, res = kr.ritz_values(symmetric, count)
         matter = vals.real - res < watch
         matter[:, 0] = True
-        converged = np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals))))
+        settled = np.all(~matter | (res <= np.maximum(tol, rtol * np.abs(vals))), axis=1)
+        converged = bool(np.all(settled))
         if converged or step >= steps:
             kr.converged_at = (step - 1 if step == first_check else step) if converged else None
             return kr.spectrum(symmetric, count)
+        # A state that has settled, with all ``count`` Ritz values it reports, stops here: the rest of
+        # the batch goes on without it (the states of a sweep's batch need 6 to 14 steps).
+        if step * block >= count and np.any(settled & kr.running):
+            kr.stop(np.nonzero(settled & kr.running)[0])
         step = min(step + every, steps)

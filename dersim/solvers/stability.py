@@ -330,7 +330,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             sel = list(counts.below)
             mode = (_fixed_combination(np.real(spec.values[b, sel]), spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
         word = "Lanczos" if sym else "Arnoldi"
-        method = (f"{'block ' if bs > 1 else ''}{word}, {spec.steps} steps of {bs} on the scaled stiffness "
+        method = (f"{'block ' if bs > 1 else ''}{word}, {spec.state_steps[b]} steps of {bs} on the scaled stiffness "
                   f"(Ritz residual {res[0]:.1e})")
         if not resolved:
             method += ("; not resolved: a Ritz value is within its residual of the neutral tolerance" if settled else
