@@ -302,7 +302,7 @@ def main():
         "every rod of a batch at once. Two start vectors where a double eigenvalue can occur (a conservative",
         "isotropic rod: it buckles in any plane), one otherwise; the start is a neighbour's lowest mode (a",
         "sweep's previous incidence, a continuation's previous point, or the relaxation's last velocity)",
-        "mixed with a random vector (a start with a symmetry would never see a mode without it). The",
+        "mixed with a fixed pseudo-random one (a start with a symmetry would never see a mode without it). The",
         "iteration stops when the lowest Ritz value, and any that its residual leaves below 0.1, is known to",
         "1e-3 of itself; in a batch, each rod stops at the first check where its own values are (once it has",
         "its six Ritz values), and the launch skips it while the others go on. Where the lowest Ritz value",

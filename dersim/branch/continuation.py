@@ -42,7 +42,7 @@ from dersim.results import Status, jsonable
 from dersim.rod.state import RodState
 from dersim.scene import Scene
 from dersim.solvers.dense import one_thread
-from dersim.solvers.krylov import gmres
+from dersim.solvers.krylov import gmres, start_noise
 from dersim.solvers.lanczos import low_spectrum_kernel
 from dersim.solvers.stability import assess
 from dersim.validate import check_finite, check_int, check_positive
@@ -334,7 +334,7 @@ class Continuer:
     def _spectrum(self, x, count):
         op = self.problem.operator(x)
         m = x.size - 1
-        start = np.random.default_rng(12345).standard_normal((1, 2, m))
+        start = start_noise((1, 2, m), 12345)
         with one_thread():
             sp = low_spectrum_kernel(op, (1.0 / self.problem.sqrt_d).reshape(1, -1, 3), op.symmetric,
                                      steps=SPECTRUM_STEPS, count=max(count + 2, 4), start=start, rtol=0.0,

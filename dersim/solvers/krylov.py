@@ -21,7 +21,23 @@ import numpy as np
 
 from dersim.solvers.dense import one_thread
 
-__all__ = ["gmres", "GmresResult", "Spectrum"]
+__all__ = ["gmres", "GmresResult", "Spectrum", "start_noise"]
+
+_GOLDEN = 0x9E3779B97F4A7C15
+
+
+def start_noise(shape, seed: int) -> np.ndarray:
+    """Numbers uniform in ``[-1, 1)``, the same for every call with this shape and seed: the
+    splitmix64 hash of each element's index (Steele, Lea and Flood 2014). A Krylov start needs a
+    component along every mode, not a random generator: importing ``numpy.random`` would cost a
+    solve's process about 20 ms."""
+    size = int(np.prod(shape))
+    z = np.arange(size, dtype=np.uint64) + np.uint64((seed * _GOLDEN) % 2**64)
+    z = z * np.uint64(_GOLDEN)  # arithmetic modulo 2^64
+    z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
+    z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
+    z = z ^ (z >> np.uint64(31))
+    return ((z >> np.uint64(11)).astype(float) * 2.0**-52 - 1.0).reshape(shape)
 
 
 @dataclass

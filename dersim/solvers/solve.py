@@ -37,6 +37,7 @@ from dersim.rod.state import RodState
 from dersim.scene import Scene
 from dersim.solvers import ladder, stability
 from dersim.solvers.relax import RelaxOptions
+from dersim.solvers.krylov import start_noise
 from dersim.solvers.newton import KRYLOV_MAX
 from dersim.solvers.stability import DENSE_DOF, KRYLOV_BLOCK, KRYLOV_STEPS
 from dersim.validate import check_choice, check_int, check_tol
@@ -252,7 +253,7 @@ def _mode_hints(results, n):
     hints = []
     for r in results:
         h = r.mode_hint
-        hints.append(np.random.default_rng(1).standard_normal((n, 3)) if h is None or not np.any(h) else h)
+        hints.append(start_noise((n, 3), 1) if h is None or not np.any(h) else h)
     return np.stack(hints)[:, None]
 
 

@@ -54,7 +54,7 @@ import numpy as np
 from dersim.results import Stability
 from dersim.rod.model import RodModel
 from dersim.solvers.dense import one_thread
-from dersim.solvers.krylov import gmres
+from dersim.solvers.krylov import gmres, start_noise
 from dersim.solvers.lanczos import low_spectrum_kernel
 from dersim.solvers.stiffness import Stiffness
 
@@ -141,7 +141,7 @@ def _block_size(model, op) -> int:
 @functools.lru_cache(maxsize=8)
 def _random_start(shape) -> tuple[np.ndarray, np.ndarray]:
     """A fixed random block of this shape and its first vectors normalised (read-only)."""
-    block = np.random.default_rng(12345).standard_normal(shape)
+    block = start_noise(shape, 12345)
     unit = block[:, 0] / np.linalg.norm(block[:, 0], axis=1, keepdims=True)
     block.setflags(write=False)
     unit.setflags(write=False)
@@ -219,10 +219,11 @@ def _dense_verdict(A, symmetric: bool, tau: float, vectors: bool = False):
         import scipy.linalg
 
         S = 0.5 * (A + A.T)
-        unstable = _inertia(S, tau)
-        below = _inertia(S, -tau)  # eigenvalues below +tau
-        k = min(below + 1, S.shape[0] - 1)
-        vals, vecs = scipy.linalg.eigh(S, subset_by_index=[0, k], check_finite=False)
+        with one_thread():  # again: scipy's own BLAS may have been loaded by that import
+            unstable = _inertia(S, tau)
+            below = _inertia(S, -tau)  # eigenvalues below +tau
+            k = min(below + 1, S.shape[0] - 1)
+            vals, vecs = scipy.linalg.eigh(S, subset_by_index=[0, k], check_finite=False)
         det_sign = -1 if unstable % 2 else 1
         return unstable, below - unstable, vals.astype(complex), vecs, det_sign
     vals, vecs = np.linalg.eig(A) if vectors else (np.linalg.eigvals(A), None)
@@ -278,10 +279,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         size = np.sqrt(np.einsum("bm,bm->b", warm, warm))
         first = np.where((size > 0)[:, None], warm / np.where(size > 0, size, 1.0)[:, None] + WARM_MIX * rand, rand)
         block = np.concatenate([first[:, None], block[:, 1:]], axis=1) if bs > 1 else first[:, None]
-    with one_thread():
-        spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
-                                   rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
-                                   first=FIRST_CHECK, block=bs)
+    spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
+                               rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
+                               first=FIRST_CHECK, block=bs)
     # The verdicts in Python floats: a handful of Ritz values per rod, where numpy's call overhead
     # on arrays this small would cost more than the arithmetic.
     values, resid = spec.values.tolist(), spec.residuals.tolist()

@@ -113,9 +113,13 @@ class Stiffness:
         self._q.write(q)
         self._linearize.launch()
         self.G = self._g.read()
-        self.residual, self.floor = self._res.read(), self._floor.read()
-        self.root_force, self.root_moment = self._force.read().reshape(-1, 3), self._moment.read().reshape(-1, 3)
         return self
+
+    # Read from the linearisation's own outputs when asked (only it writes them).
+    residual = property(lambda self: self._res.read(), doc="``rod.forces``' residual at the states, (C,)")
+    floor = property(lambda self: self._floor.read(), doc="the residual's float64 floor, (C,)")
+    root_force = property(lambda self: self._force.read().reshape(-1, 3), doc="(C, 3)")
+    root_moment = property(lambda self: self._moment.read().reshape(-1, 3), doc="(C, 3)")
 
     @property
     def size(self) -> int:
