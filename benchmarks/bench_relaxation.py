@@ -13,7 +13,8 @@ and writes them to ``docs/solvers.md``, with the machine they ran on:
 6. FIRE's largest step against the explicit limit;
 7. batching: 1,000 rods in one launch against one launch per rod, and one batch on two threads;
 8. the stability check's cost, per method;
-9. where a solve's time goes: its stages in the process, and a sweep row's.
+9. where a solve's time goes: its stages in the process, and a sweep row's;
+10. the first solve in a fresh process, from the command line.
 
 Newton-Krylov against the relaxation is measured by ``benchmarks/bench_newton.py``
 (docs/benchmarks-newton.md).
@@ -247,6 +248,36 @@ def stability_table() -> list[str]:
     return lines
 
 
+CLI_SCENES = {
+    "cantilever, W = 3": ["--section", "circular", "--lam", "0.5", "--eta", "1.25", "--twist-deg", "0",
+                          "--body-force", "-3", "0", "0"],
+    "default scene": [],
+}
+
+
+def cli_table(runs: int = 3) -> list[str]:
+    """``dersim solve`` in a fresh process (``--json``), N = 100: its stages, the median run of
+    ``runs`` by its stability check."""
+    import json
+    import subprocess
+
+    lines = ["| scene | N | kernels [ms] | model [ms] | relaxation [ms] | measure [ms] | stability [ms] | "
+             "stability / relaxation |", "|---|---|---|---|---|---|---|---|"]
+    for name, args in CLI_SCENES.items():
+        got = []
+        for _ in range(runs):
+            out = subprocess.run([sys.executable, "-m", "dersim.cli", "solve", *args, "--n", "100", "--json"],
+                                 capture_output=True, text=True, check=True)
+            stages = {st["stage"]: st["wall_time_s"] for st in json.loads(out.stdout)["stages"]}
+            got.append(stages)
+        st = sorted(got, key=lambda x: x["stability"])[len(got) // 2]
+        ms = lambda k: f"{1e3 * st.get(k, 0.0):.2f}"  # noqa: E731
+        lines.append(f"| {name} | 100 | {ms('kernels')} | {ms('model')} | {ms('relaxation')} | {ms('measure')} | "
+                     f"{ms('stability')} | {st['stability'] / st['relaxation']:.2f} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def time_table() -> list[str]:
     """A solve's stages in the process (medians of 9), and a sweep row's parts."""
     sc = scenes()
@@ -355,6 +386,12 @@ def main():
             "thirteen incidences, each warm-started from its neighbour), its elapsed time per row and the stages",
             "summed over its rows (best of three).", ""],
          time_table()),
+        ("## From the command line", [
+            "`dersim solve ... --n 100 --json` in a fresh process, as a user runs it (the median of three by",
+            "its stability check): every stage of the first solve in a process, the loading of the cached",
+            "kernels apart. The cantilever is the one above with no twist; the default scene is `dersim solve`",
+            "with no options.", ""],
+         cli_table()),
     ]
     body = []
     for title, intro, lines in sections:
