@@ -4,7 +4,8 @@ The root reactions come from the rod's own balance of the loads (``rod.forces``)
 moment carried across the clamp vertex, ``n(0) = S_0`` and ``m(0) = M_0``, which are the sums
 ``n(0) = n(L) + sum F`` and ``m(0) = m(L) + sum x x F`` of docs/physics.md, "Equilibrium", exact
 for the discrete rod's own loads. The drag ``D`` is the sum of the edges' flow loads along ``e_X``
-as that sweep applied them (``Evaluator.last_drag``).
+as that sweep applied them, and the largest turn, curvature and strain are taken over the rod, in
+one more launch on the sweep's own frames (``Evaluator.last_summary``).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 
 from dersim.results import Result, Status
 from dersim.rod.forces import Evaluator
-from dersim.rod.model import RodModel, edge_arclength, node_arclength, turn_note, vertex_arclength, vertex_lengths
+from dersim.rod.model import RodModel, edge_arclength, node_arclength, turn_note, vertex_arclength
 from dersim.rod.state import RodState
 
 __all__ = ["measure"]
@@ -35,18 +36,11 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     x, frames = ev.last_geometry()
     residual = res if residual is None else np.asarray(residual)
     floor = fl if floor is None else np.asarray(floor)
-    s_v, l, s_edges, s_nodes = vertex_arclength(n), vertex_lengths(n), edge_arclength(n), node_arclength(n)
+    s_v, s_edges, s_nodes = vertex_arclength(n), edge_arclength(n), node_arclength(n)
     per = lambda v, b: v[b] if isinstance(v, (list, tuple, np.ndarray)) else v  # noqa: E731
     scenes = [model.scenes[r] for r in rods]
-    drags = ev.last_drag().tolist()
-    # What every rod needs, for the whole batch at once (as Python floats where one number a rod).
-    kappa = np.hypot(q[:, :, 0], q[:, :, 1])
-    halves = 0.5 * l * kappa
-    turns = np.degrees(2.0 * np.arctan(np.max(halves, axis=1))).tolist()  # arctan increases: its max at the max
-    seg = np.diff(x, axis=1)
-    strains = np.max(np.abs(np.sqrt(np.einsum("bej,bej->be", seg, seg)) * n - 1.0), axis=1).tolist()
-    curv = np.max(kappa * (1.0 + halves**2), axis=1).tolist()
-    psis = np.arctan2(-frames[:, :, 1, 0], frames[:, :, 0, 0])
+    summary, kappa, psis = ev.last_summary()  # drag, largest turn, curvature, strain; k_t; psi
+    drags, turns, curv, strains = (summary[:, k].tolist() for k in range(4))
     # The root's bending moment, about the clamp's e_x(0) and e_y(0) (``results.bending_moment``).
     psi0 = np.array([sc.psi0 for sc in scenes])
     cos, sin = np.cos(psi0), np.sin(psi0)

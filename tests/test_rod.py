@@ -245,3 +245,29 @@ def test_drag_from_the_kernel_is_the_numpy_sum_of_the_edges_flow_loads():
     # A result's curvature nodes, found when first read, are those of its own curvature.
     r = solve(scenes[1], 48, check_stability=False)
     np.testing.assert_array_equal(r.curvature_nodes, curvature_nodes(r.s, r.kappa_t))
+
+
+def test_the_summary_kernel_matches_numpy_on_the_sweeps_own_geometry():
+    # measure's per-rod numbers from one launch (Evaluator.last_summary) against numpy on the same
+    # strains, nodes and frames: k_t, the local incidence, the largest turn 2 atan(l k_t / 2), the
+    # curvature turn_note reads and the largest axial strain (round-off: the rod is inextensible).
+    from dersim.rod.model import vertex_lengths
+
+    scenes = [CASES[c].scene(twist_deg=t, psi0_deg=p) for c in ("cattail", "daffodil") for t, p in ((0.0, 30.0),
+                                                                                                   (540.0, 120.0))]
+    n = 36
+    model = RodModel.build(scenes, n)
+    q = np.stack([_random_state(n, 2.0) for _ in scenes])
+    ev = Evaluator(model)
+    ev(q, np.arange(len(scenes)))
+    x, frames = ev.last_geometry()
+    summary, kappa, psi = ev.last_summary()
+    kt = np.hypot(q[:, :, 0], q[:, :, 1])
+    half = 0.5 * vertex_lengths(n) * kt
+    np.testing.assert_allclose(kappa, kt, rtol=1e-15)
+    np.testing.assert_allclose(psi, np.arctan2(-frames[:, :, 1, 0], frames[:, :, 0, 0]), rtol=1e-14, atol=1e-15)
+    np.testing.assert_allclose(summary[:, 1], np.degrees(np.max(2.0 * np.arctan(half), axis=1)), rtol=1e-14)
+    np.testing.assert_allclose(summary[:, 2], np.max(kt * (1.0 + half**2), axis=1), rtol=1e-14)
+    strain = np.max(np.abs(np.linalg.norm(np.diff(x, axis=1), axis=2) * n - 1.0), axis=1)
+    np.testing.assert_allclose(summary[:, 3], strain, rtol=0, atol=1e-14)
+    assert np.all(summary[:, 1] > 1.0)  # the random strains turn the rod: the maxima are not trivial

@@ -186,22 +186,40 @@ def _forces_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.a
 
 
 @wp.kernel
-def _drag_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.array(dtype=wp.float64), w: RodWork,
-                 drag: wp.array(dtype=wp.float64)):
-    """``D`` of each state of the last force sweep: its edges' flow load along ``e_X`` (the same
-    ``aero_force`` the sweep applied, on the frames it left in ``w``)."""
+def _summary_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.array(dtype=wp.float64),
+                    q: wp.array(dtype=wp.vec3d), w: RodWork, summary: wp.array(dtype=wp.vec4d),
+                    kappa: wp.array(dtype=wp.float64), psi: wp.array(dtype=wp.float64)):
+    """What ``measure`` reports of each state of the last force sweep, from the strains ``q`` and
+    the frames and nodes the sweep left in ``w``: ``summary[c] = (D, largest turn [deg], largest
+    k_t (1 + (l k_t / 2)^2), largest axial strain)``, ``kappa = k_t`` per vertex and the local
+    incidence ``psi = atan2(-e_y . e_X, e_x . e_X)`` per edge. ``D`` is the edges' flow load along
+    ``e_X`` (the same ``aero_force`` the sweep applied)."""
     c = wp.tid()
     rod = rod_of[c]
+    n = ar.n
+    h = ar.h
     L = ar.loads[rod]
-    total = wp.float64(0.0)
-    if (L.flags & _HAS_AERO) != 0:
-        n = ar.n
-        use_table = _uses_table(L)
-        for i in range(n):
-            k = c * n + i
-            total = total + _edge_flow(ar, L, use_table, ar.edge_factor[rod * n + i][0], w.t[k], w.d1[k], w.d2[k])[0]
-        total = total * ar.h
-    drag[c] = total * load_factor[c]
+    use_aero = (L.flags & _HAS_AERO) != 0
+    use_table = _uses_table(L)
+    drag = wp.float64(0.0)
+    half_max = wp.float64(0.0)
+    curv = wp.float64(0.0)
+    strain = wp.float64(0.0)
+    for i in range(n):
+        k = c * n + i
+        e = q[k]
+        kt = wp.sqrt(e[0] * e[0] + e[1] * e[1])
+        kappa[k] = kt
+        half = wp.float64(0.5) * vertex_length(i, h) * kt
+        half_max = wp.max(half_max, half)
+        curv = wp.max(curv, kt * (wp.float64(1.0) + half * half))
+        psi[k] = wp.atan2(-w.d2[k][0], w.d1[k][0])
+        seg = w.x[c * (n + 1) + i + 1] - w.x[c * (n + 1) + i]
+        strain = wp.max(strain, wp.abs(wp.length(seg) / h - wp.float64(1.0)))
+        if use_aero:
+            drag = drag + _edge_flow(ar, L, use_table, ar.edge_factor[rod * n + i][0], w.t[k], w.d1[k], w.d2[k])[0]
+    turn = wp.float64(2.0) * wp.atan(half_max) * wp.float64(57.29577951308232)
+    summary[c] = wp.vec4d(drag * h * load_factor[c], turn, curv, strain)
 
 
 class Evaluator:
@@ -237,9 +255,12 @@ class Evaluator:
                      work=work_arrays(count, n, dev), res=HostArray(count, wp.float64, dev),
                      floor=HostArray(count, wp.float64, dev), force=HostArray(count, wp.vec3d, dev),
                      moment=HostArray(count, wp.vec3d, dev))
-            b["drag"] = HostArray(count, wp.float64, dev)
-            b["drag_launch"] = record(_drag_kernel, count, [self.model.arrays, b["rods"].array, b["lf"].array, b["work"],
-                                                            b["drag"].array], dev)
+            b["summary"] = HostArray(count, wp.vec4d, dev)
+            b["kappa"] = HostArray(count * n, wp.float64, dev)
+            b["psi"] = HostArray(count * n, wp.float64, dev)
+            b["summary_launch"] = record(_summary_kernel, count, [
+                self.model.arrays, b["rods"].array, b["lf"].array, b["q"].array, b["work"], b["summary"].array,
+                b["kappa"].array, b["psi"].array], dev)
             b["launch"] = record(_forces_kernel, count, [
                 self.model.arrays, b["rods"].array, b["lf"].array, b["q"].array, b["work"], b["g"].array,
                 b["res"].array, b["floor"].array, b["force"].array, b["moment"].array], dev)
@@ -262,11 +283,19 @@ class Evaluator:
         return (buf["g"].read(), buf["res"].read(), buf["floor"].read(), buf["force"].read().reshape(C, 3),
                 buf["moment"].read().reshape(C, 3))
 
-    def last_drag(self) -> np.ndarray:
-        """``D (C,)`` of the states of the last call, at its load factors (``_drag_kernel``)."""
+    def last_summary(self):
+        """What ``measure`` reports of the states of the last call (``_summary_kernel``): ``summary
+        (C, 4)`` (drag at its load factors, largest turn in degrees, the curvature that ``turn_note``
+        reads, largest axial strain), ``kappa (C, N)`` (``k_t``) and ``psi (C, N)``. One launch."""
         buf, C = self._last
-        buf["drag_launch"].launch()
-        return buf["drag"].read(C)
+        n = self.model.n
+        buf["summary_launch"].launch()
+        return (buf["summary"].read(C).reshape(C, 4), buf["kappa"].read(C * n).reshape(C, n),
+                buf["psi"].read(C * n).reshape(C, n))
+
+    def last_drag(self) -> np.ndarray:
+        """``D (C,)`` of the states of the last call, at its load factors (``last_summary``)."""
+        return self.last_summary()[0][:, 0].copy()
 
     def last_geometry(self):
         """The centrelines ``(C, N + 1, 3)`` and frames ``(C, N, 3, 3)`` (rows ``e_x, e_y, e_z``) of the
