@@ -2,11 +2,12 @@
 
 Run from Python, the iteration would cost a launch and a dozen numpy calls per step; on a batch
 of short rods that overhead would be most of the cost of a stability check (docs/solvers.md,
-"Where the time goes"). Here each thread advances one state's whole block
-iteration: the products ``S K S v`` (``S = D^-1/2``) by the exact tangent sweep (``rod.tangent``),
-classical Gram-Schmidt twice against the basis, and a Gram-Schmidt QR of the new block, writing
-the projected matrix ``H``. Python then solves the small eigenproblems of all states in one
-stacked call (``krylov._ritz``), and launches more steps only where they are still needed.
+"Where the time goes"). Here each thread advances one state's whole block iteration: the
+products ``S K S v`` (``S = D^-1/2``) by the exact tangent sweep (``rod.tangent``), modified
+Gram-Schmidt twice against the basis (each pass finding the next one's coefficient in its own
+loop), and a Gram-Schmidt QR of the new block, writing the projected matrix ``H``. Python then
+solves the small eigenproblems of all states in one stacked call (``krylov._ritz``), and launches
+more steps only for the states still needing them.
 """
 
 from __future__ import annotations
@@ -97,18 +98,34 @@ def _block_steps_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), w: RodWork, 
                 x = basis[src + v]
                 vin[k * n + v] = wp.vec3d(x[0] * s[0], x[1] * s[1], x[2] * s[2])
             rod_jvp(ar, rod, c, w, lin, vin, k, theta0[c], turn, vout)
+            # Scaled, and its coefficient along the first basis vector found in the same loop.
+            coef = wp.float64(0.0)
             for v in range(n):
                 s = scale[c * n + v]
                 y = vout[k * n + v]
-                vout[k * n + v] = wp.vec3d(y[0] * s[0], y[1] * s[1], y[2] * s[2])
+                y = wp.vec3d(y[0] * s[0], y[1] * s[1], y[2] * s[2])
+                vout[k * n + v] = y
+                coef = coef + wp.dot(basis[c * kb * n + v], y)
             col = j * bs + i
             used = (j + 1) * bs
-            for sweep in range(2):  # classical Gram-Schmidt, twice
-                for l in range(used):
-                    coef = _dot(basis, (c * kb + l) * n, vout, k * n, n)
-                    H[(c * kb + l) * cols + col] = H[(c * kb + l) * cols + col] + coef
+            # Modified Gram-Schmidt, twice over the basis: pass p takes out basis vector l = p mod used
+            # and, in the same loop over the vertices, finds the next pass's coefficient (the dot of
+            # the next basis vector with the vector as it is left), so each pass reads it once.
+            for p in range(2 * used):
+                l = p % used
+                H[(c * kb + l) * cols + col] = H[(c * kb + l) * cols + col] + coef
+                a = (c * kb + l) * n
+                if p + 1 < 2 * used:
+                    b = (c * kb + (p + 1) % used) * n
+                    nxt = wp.float64(0.0)
                     for v in range(n):
-                        vout[k * n + v] = vout[k * n + v] - basis[(c * kb + l) * n + v] * coef
+                        x = vout[k * n + v] - basis[a + v] * coef
+                        vout[k * n + v] = x
+                        nxt = nxt + wp.dot(basis[b + v], x)
+                    coef = nxt
+                else:
+                    for v in range(n):
+                        vout[k * n + v] = vout[k * n + v] - basis[a + v] * coef
         # QR of the new block: its R is the next block row of H
         R = _orthonormalise(vout, c * bs * n, basis, (c * kb + (j + 1) * bs) * n, n, bs)
         row = (c * kb + (j + 1) * bs) * cols
