@@ -68,15 +68,14 @@ _TWO_PI = wp.constant(wp.float64(6.283185307179586))
 class RodLinear:
     """What the linearisation keeps per vertex, for ``C`` states of ``N`` edges (``[C N]`` each)."""
 
-    l1: wp.array(dtype=wp.mat33d)  # d j_1 / d q_i (columns: d/dkx, d/dky, d/dtw)
-    l2: wp.array(dtype=wp.mat33d)
-    l3: wp.array(dtype=wp.mat33d)
+    jm: wp.array(dtype=wp.mat33d)  # rows j_k x M_i: dj_k . M_i = Theta_{i-1} . (j_k x M_i) + ...
+    lm: wp.array(dtype=wp.mat33d)  # rows L_k^T M_i: ... + dq_i . (L_k^T M_i)
     aero: wp.array(dtype=wp.mat33d)  # df_i = aero_i Theta_i (the flow's load on edge i, per turn)
 
 
 def linear_arrays(count: int, n: int, device) -> RodLinear:
     lin = RodLinear()
-    for name in ("l1", "l2", "l3", "aero"):
+    for name in ("jm", "lm", "aero"):
         setattr(lin, name, wp.zeros(count * n, dtype=wp.mat33d, device=device))
     return lin
 
@@ -222,7 +221,8 @@ def aero_rotation_jacobian(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.f
 def rod_linearize(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: RodWork, lin: RodLinear,
                   g: wp.array(dtype=wp.vec3d), load_factor: wp.float64):
     """``G`` at ``q`` (``rod_forces``, whose sweeps fill ``w``) and what ``rod_jvp``/``rod_vjp`` need
-    besides: each vertex's ``L_k`` and each edge's ``A``. Returns ``rod_forces``' values."""
+    besides: each vertex's ``j_k x M_i`` and ``L_k^T M_i`` (the only way ``dj_k`` enters ``dG``) and
+    each edge's ``A``. Returns ``rod_forces``' values."""
     r, fl, S, M = rod_forces(ar, rod, c, q, w, g, load_factor, 1)
     n = ar.n
     h = ar.h
@@ -241,9 +241,10 @@ def rod_linearize(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), 
         if i == 0:
             clamp_vertex = 1
         L1, L2, L3 = turn_derivatives(e1, e2, et, q[cb + i], l, clamp_vertex)
-        lin.l1[cb + i] = L1
-        lin.l2[cb + i] = L2
-        lin.l3[cb + i] = L3
+        Mi = w.m[cb + i]
+        lin.jm[cb + i] = wp.matrix_from_rows(wp.cross(w.j1[cb + i], Mi), wp.cross(w.j2[cb + i], Mi),
+                                             wp.cross(w.j3[cb + i], Mi))
+        lin.lm[cb + i] = wp.matrix_from_rows(wp.transpose(L1) * Mi, wp.transpose(L2) * Mi, wp.transpose(L3) * Mi)
         e1 = w.d1[cb + i]
         e2 = w.d2[cb + i]
         et = w.t[cb + i]
@@ -287,17 +288,12 @@ def rod_jvp(ar: RodArrays, rod: int, c: int, w: RodWork, lin: RodLinear, v: wp.a
         Y = w.s[cb + i] - f * half
         dM = dM + (wp.cross(wp.cross(th, t), Y) + wp.cross(t, dS + df * half)) * h
         dS = dS + df
-        M = w.m[cb + i]
         dq = v[kb + i]
-        j1 = w.j1[cb + i]
-        j2 = w.j2[cb + i]
-        j3 = w.j3[cb + i]
-        dj1 = wp.cross(prev, j1) + lin.l1[cb + i] * dq
-        dj2 = wp.cross(prev, j2) + lin.l2[cb + i] * dq
-        dj3 = wp.cross(prev, j3) + lin.l3[cb + i] * dq
         l = vertex_length(i, h)
         ei = ar.stiffness[vb + i]
-        dg = wp.vec3d(wp.dot(dj1, M) + wp.dot(j1, dM), wp.dot(dj2, M) + wp.dot(j2, dM), wp.dot(dj3, M) + wp.dot(j3, dM))
+        # dj_k . M_i = Theta_{i-1} . (j_k x M_i) + dq_i . (L_k^T M_i), both kept by the linearisation
+        dg = (lin.jm[cb + i] * prev + lin.lm[cb + i] * dq
+              + wp.vec3d(wp.dot(w.j1[cb + i], dM), wp.dot(w.j2[cb + i], dM), wp.dot(w.j3[cb + i], dM)))
         dg = dg - wp.vec3d(ei[0] * dq[0], ei[1] * dq[1], ei[2] * dq[2]) * l
         out[kb + i] = -dg
 
@@ -329,17 +325,14 @@ def rod_vjp(ar: RodArrays, rod: int, c: int, w: RodWork, lin: RodLinear, v: wp.a
         Fb = Sb + wp.cross(Mb, t) * (half * h)
         Y = w.s[cb + i] - w.fe[cb + i] * half
         tb = wp.cross(t, wp.cross(Y, Mb)) * h + wp.transpose(lin.aero[cb + i]) * Fb
-        M = w.m[cb + i]
-        # dj_k = Theta_{i-1} x j_k + L_k dq_i with seed w_ik M_i: Theta_{i-1} collects j_k x (w_ik M_i).
+        # dj_k = Theta_{i-1} x j_k + L_k dq_i with seed w_ik M_i: Theta_{i-1} collects j_k x (w_ik M_i)
+        # and dq_i collects L_k^T (w_ik M_i), the rows the linearisation kept.
         if i > 0:
-            turn[kb + i - 1] = turn[kb + i - 1] + (wp.cross(j1, M) * wi[0] + wp.cross(j2, M) * wi[1]
-                                                   + wp.cross(j3, M) * wi[2])
+            turn[kb + i - 1] = turn[kb + i - 1] + wp.transpose(lin.jm[cb + i]) * wi
         turn[kb + i] = tb
         l = vertex_length(i, h)
         ei = ar.stiffness[vb + i]
-        local = (wp.transpose(lin.l1[cb + i]) * M * wi[0] + wp.transpose(lin.l2[cb + i]) * M * wi[1]
-                 + wp.transpose(lin.l3[cb + i]) * M * wi[2])
-        out[kb + i] = local - wp.vec3d(ei[0] * wi[0], ei[1] * wi[1], ei[2] * wi[2]) * l
+        out[kb + i] = wp.transpose(lin.lm[cb + i]) * wi - wp.vec3d(ei[0] * wi[0], ei[1] * wi[1], ei[2] * wi[2]) * l
     # Tip to root: the turn of edge i moves everything beyond, so its adjoint sums the edges' beyond.
     Tb = zero
     for kk in range(n):
