@@ -22,6 +22,7 @@ elapsed time of the call (a batch's rods share it equally).
 
 from __future__ import annotations
 
+import functools
 import os
 import time
 from dataclasses import replace
@@ -356,8 +357,9 @@ def _solve_bvp(scenes, tol, initial, progress):
 # What fits in memory: checked before a solve, refused with the figure and the largest n that fits.
 # ---------------------------------------------------------------------------------------------
 
+@functools.lru_cache(maxsize=1)
 def machine_memory() -> int:
-    """Bytes of physical memory (0 when the system does not say)."""
+    """Bytes of physical memory (0 when the system does not say); asked once per process."""
     try:
         return int(os.sysconf("SC_PAGE_SIZE")) * int(os.sysconf("SC_PHYS_PAGES"))
     except (ValueError, OSError, AttributeError):
