@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dersim.results import Result, Status
+from dersim.results import Result, Status, bending_moment
 from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel, edge_arclength, node_arclength, turn_note, vertex_arclength
 from dersim.rod.state import RodState
@@ -41,11 +41,7 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     scenes = [model.scenes[r] for r in rods]
     summary, kappa, psis = ev.last_summary()  # drag, largest turn, curvature, strain; k_t; psi
     drags, turns, curv, strains = (summary[:, k].tolist() for k in range(4))
-    # The root's bending moment, about the clamp's e_x(0) and e_y(0) (``results.bending_moment``).
-    psi0 = np.array([sc.psi0 for sc in scenes])
-    cos, sin = np.cos(psi0), np.sin(psi0)
-    mx, my = root_moment[:, 0], root_moment[:, 1]
-    bending = np.hypot(mx * cos + my * sin, my * cos - mx * sin).tolist()
+    bending = bending_moment(root_moment, np.stack([sc.clamp_frame() for sc in scenes])).tolist()
     strains_t = np.ascontiguousarray(np.moveaxis(q, 2, 1))  # (B, 3, N): kx, ky, twist of each rod, contiguous
     tips = x[:, -1].copy()
     residual, floor = np.asarray(residual, dtype=float).tolist(), np.asarray(floor, dtype=float).tolist()

@@ -165,10 +165,13 @@ def _prominence(k: np.ndarray, i: int) -> float:
     return max(drops)
 
 
-def bending_moment(root_moment: np.ndarray, clamp_frame: np.ndarray) -> float:
-    """``Mbar = sqrt((m(0).e_x(0))^2 + (m(0).e_y(0))^2)``, the twisting part excluded."""
+def bending_moment(root_moment: np.ndarray, clamp_frame: np.ndarray):
+    """``Mbar = sqrt((m(0).e_x(0))^2 + (m(0).e_y(0))^2)``, the twisting part excluded: a float for one
+    moment ``(3,)`` and frame ``(3, 3)``, an array for stacks ``(..., 3)`` and ``(..., 3, 3)``."""
     m = np.asarray(root_moment, dtype=float)
-    return float(np.hypot(m @ clamp_frame[0], m @ clamp_frame[1]))
+    F = np.asarray(clamp_frame, dtype=float)
+    out = np.hypot(np.einsum("...j,...j->...", m, F[..., 0, :]), np.einsum("...j,...j->...", m, F[..., 1, :]))
+    return float(out) if out.ndim == 0 else out
 
 
 def jsonable(v):

@@ -192,14 +192,15 @@ class BlockKrylov:
     def stop(self, states) -> None:
         """Leave these states (of those running) where they are, their Ritz pairs those of the last
         check: later steps skip them."""
+        states = np.asarray(states)
+        if not np.all(self.running[states]):
+            raise ValueError("stop takes states that are running")
         _, (theta, Y, res) = self._parts
         run = np.nonzero(self.running)[0]
-        if not np.all(self.running[np.asarray(states)]):
-            raise ValueError("stop takes states that are running")
-        for c in np.asarray(states):
+        for c in states:
             i = int(np.searchsorted(run, c))
             self._stopped[int(c)] = (theta[i], Y[i], res[i])
-        self.running[np.asarray(states)] = False
+        self.running[states] = False
         self._active.write(self.running.astype(np.int32))
 
     def advance(self, to: int) -> None:
@@ -221,15 +222,15 @@ class BlockKrylov:
         sym = np.asarray(symmetric, bool)
         if sym.shape != (self.C,):
             sym = np.full(self.C, bool(sym))
-        every = not self._stopped
-        key = (self.done, sym.tobytes(), count, every or self.running.tobytes())
+        all_running = not self._stopped
+        key = (self.done, sym.tobytes(), count, self.running.tobytes())
         if self._parts is None or self._parts[0] != key:
             H = self._H.read().reshape(self.C, self.kb, self.kb - self.block)
-            if not every:
+            if not all_running:
                 H, sym = H[self.running], sym[self.running]
             self._parts = (key, _ritz(H, self.done, self.block, sym, min(count, self.done * self.block)))
         theta, Y, res = self._parts[1]
-        if every:
+        if all_running:
             return theta, Y, res
         run = np.nonzero(self.running)[0]
         all_theta = np.empty((self.C, theta.shape[1]), dtype=complex)
@@ -270,8 +271,8 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     ``steps`` blocks. It stops when the lowest Ritz value, and every one its residual leaves below
     ``watch``, has a residual below ``max(tol, rtol |theta|)``, checked every ``every`` steps from
     ``first``, or from where the last iteration on the same operator converged (one step earlier
-    where that was its first check). The states of a batch advance together, so that each state's
-    basis and projected matrix stay those of one Krylov space."""
+    where that was its first check). The states of a batch advance together in one launch; one that
+    has settled (with ``count`` Ritz values) stops there while the others go on."""
     kr = getattr(op, "_block_krylov", None)
     if kr is None or kr.steps != steps or kr.block != block:
         kr = op._block_krylov = BlockKrylov(op, scale, steps, block)

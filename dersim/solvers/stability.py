@@ -207,6 +207,15 @@ def _inertia(A, shift: float) -> int:
 
 
 def _dense_verdict(A, symmetric: bool, tau: float, vectors: bool = False):
+    """``_dense_counts`` on one BLAS thread (``one_thread``; scipy's own BLAS is loaded by the import
+    before the block, so the block limits it too)."""
+    if symmetric:
+        import scipy.linalg  # noqa: F401  (a tenth of a second of start-up, for the assembled checks only)
+    with one_thread():
+        return _dense_counts(A, symmetric, tau, vectors)
+
+
+def _dense_counts(A, symmetric: bool, tau: float, vectors: bool = False):
     """The counts of the assembled, scaled ``A``, exact: ``(unstable, neutral, vals, vecs, det_sign)``
     with ``vals, vecs`` its lowest eigenpairs (at least those counted, and the next one).
 
@@ -219,11 +228,10 @@ def _dense_verdict(A, symmetric: bool, tau: float, vectors: bool = False):
         import scipy.linalg
 
         S = 0.5 * (A + A.T)
-        with one_thread():  # again: scipy's own BLAS may have been loaded by that import
-            unstable = _inertia(S, tau)
-            below = _inertia(S, -tau)  # eigenvalues below +tau
-            k = min(below + 1, S.shape[0] - 1)
-            vals, vecs = scipy.linalg.eigh(S, subset_by_index=[0, k], check_finite=False)
+        unstable = _inertia(S, tau)
+        below = _inertia(S, -tau)  # eigenvalues below +tau
+        k = min(below + 1, S.shape[0] - 1)
+        vals, vecs = scipy.linalg.eigh(S, subset_by_index=[0, k], check_finite=False)
         det_sign = -1 if unstable % 2 else 1
         return unstable, below - unstable, vals.astype(complex), vecs, det_sign
     vals, vecs = np.linalg.eig(A) if vectors else (np.linalg.eigvals(A), None)
@@ -304,8 +312,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             close = counts.open_sign
         if dense is True or (dense is None and small and close):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
-            with one_thread():
-                unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t, vectors=theta[0].real + res[0] < -t)
+            unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t, vectors=theta[0].real + res[0] < -t)
             mode = None
             if unstable:
                 sel = np.nonzero((np.abs(vals.imag) <= t) & (vals.real < -t))[0]
