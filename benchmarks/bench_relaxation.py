@@ -10,7 +10,8 @@ and writes them to ``docs/solvers.md``, with the machine they ran on:
 3. FIRE against kinetic and viscous damping;
 4. the share of the loads' stiffness bound in the masses;
 5. the residual's float64 floor: the estimate against where the relaxation stalls;
-6. FIRE's largest step against the explicit limit;
+6. FIRE's largest step against the explicit limit; its first step and delay, from the straight rod
+   and from a neighbour; the warm start of a sweep line (nearest neighbour, line, quadratic);
 7. batching: 1,000 rods in one launch against one launch per rod, and one batch on two threads;
 8. the stability check's cost, per method;
 9. where a solve's time goes: its stages in the process, and a sweep row's;
@@ -127,6 +128,83 @@ def dt_table(sc) -> list[str]:
             cells.append(f"{it}" + ("" if r.converged else " (cap)"))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
+    return lines
+
+
+FIRE_STARTS = ((0.5, 5), (1.0, 5), (0.5, 0), (1.0, 0), (1.5, 0))  # (dt0, n_delay); (1, 0) the default
+LINE_TWISTS = (90.0, 450.0, 720.0)
+LINE_N = 100
+
+
+def _line_scenes(case):
+    return [CASES[case].scene(twist_deg=t, psi0_deg=15.0 * k) for t in LINE_TWISTS for k in range(13)]
+
+
+def fire_start_table(sc) -> list[str]:
+    """Steps of each (dt0, n_delay): from the straight rod on every scene and extreme, and from the
+    nearest neighbour's equilibrium along sweep lines of the five cases."""
+    lines = ["| dt0 | n_delay | from the straight rod: steps, all scenes (largest) | the extremes (largest) | "
+             "from the neighbour, three lines of each case | largest relative change of Mbar |",
+             "|---|---|---|---|---|---|"]
+    first = {}
+    for dt0, delay in FIRE_STARTS:
+        opts = RelaxOptions(dt0=dt0, n_delay=delay)
+        change = 0.0
+        cold = []
+        for name, scene in list(sc.items()) + list(EXTREMES.items()):
+            it, _, r = relax_once(scene, 100, opts, max_iter=20_000)
+            cold.append((name, it, r))
+        warm = 0
+        for case in CASES:
+            scs = _line_scenes(case)
+            for t in range(len(LINE_TWISTS)):
+                prev = None
+                for k in range(13):
+                    r = solve(scs[13 * t + k], LINE_N, tol=TOL, initial=prev, check_stability=False, relax_options=opts)
+                    if prev is not None:
+                        warm += r.iterations
+                        cold.append((f"{case} {t} {k}", 0, r))
+                    prev = r
+        for name, _, r in cold:
+            if name in first:
+                change = max(change, abs(r.root_bending_moment - first[name]) / max(abs(first[name]), 1e-12))
+            else:
+                first[name] = r.root_bending_moment
+        n_sc = len(sc)
+        scene_steps = [it for _, it, _ in cold[:n_sc]]
+        extreme_steps = [it for _, it, _ in cold[n_sc:n_sc + len(EXTREMES)]]
+        mark = " (default)" if (dt0, delay) == (RelaxOptions().dt0, RelaxOptions().n_delay) else ""
+        lines.append(f"| {dt0:g}{mark} | {delay} | {sum(scene_steps)} ({max(scene_steps)}) | "
+                     f"{sum(extreme_steps)} ({max(extreme_steps)}) | {warm} | {change:.1e} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
+def predictor_table() -> list[str]:
+    """Steps per row of a sweep chunk (``solve_chunk``: warm starts, stability checks) with each
+    line's start from its nearest neighbour, the line through two, and the quadratic through three."""
+    from dersim import sweep
+    from dersim.options import SceneOptions
+
+    lines = ["| case | nearest neighbour: steps per row | line through two | quadratic through three (default) | "
+             "largest relative change of Mbar | rows whose predicted start fell back |", "|---|---|---|---|---|---|"]
+    default = sweep.PREDICTOR_POINTS
+    points = [sweep.SweepPoint.of(twist_deg=t, psi0_deg=15.0 * k) for t in LINE_TWISTS for k in range(13)]
+    try:
+        for case in CASES:
+            options = SceneOptions(case=CASES[case])
+            got = {}
+            for order in (1, 2, 3):
+                sweep.PREDICTOR_POINTS = order
+                got[order] = sweep.solve_chunk(options, points, LINE_N, "dr", TOL)
+            per_row = {k: np.mean([int(r["iterations"]) for r in rows]) for k, rows in got.items()}
+            change = max(abs(float(a["Mbar"]) - float(b["Mbar"])) / abs(float(a["Mbar"]))
+                         for a, b in zip(got[1], got[3]))
+            fell = sum("predicted start had not settled" in r["reason"] for r in got[3])
+            lines.append(f"| {case} | {per_row[1]:.1f} | {per_row[2]:.1f} | {per_row[3]:.1f} | {change:.1e} | {fell} |")
+            print(lines[-1], flush=True)
+    finally:
+        sweep.PREDICTOR_POINTS = default
     return lines
 
 
@@ -367,6 +445,25 @@ def main():
             "stops and shortens a step that excites the few fast modes, so a larger `dt_max` still converges and",
             "moves the slow global modes faster. The default is 1.5.", ""],
          dt_table(sc)),
+        ("## FIRE's first step and delay", [
+            "Steps to `tol = 1e-6` at N = 100 for FIRE's first step `dt0` and its delay `n_delay` (steps",
+            "downhill before the step may grow): from the straight rod on the scenes above and the three",
+            "extremes of the masses' table, and from the nearest neighbour's equilibrium along sweep lines",
+            f"(each Table 2 case at tau0 = {', '.join(f'{t:g}' for t in LINE_TWISTS)} deg, psi0 = 0..180 by 15, N = {LINE_N}: the",
+            "steps of the 12 warm-started rows of each line, summed). The last column is the largest relative",
+            "change of the root moment from the first row's, over every one of those solves: the same",
+            "equilibria. The delay is FIRE's guard against a start far from a minimum running uphill; here",
+            "the uphill test cuts the step within one step, and the delay only held the step small.", ""],
+         fire_start_table(sc)),
+        ("## The warm start along a sweep line", [
+            "Steps per row of a sweep chunk (`sweep.solve_chunk`: the three lines above of each case in one",
+            "batch, with stability checks) when each incidence starts from its nearest converged neighbour,",
+            "from the line through the two nearest, or from the quadratic through the three nearest",
+            "(`sweep.predict`, the default). A predicted start that has not settled after",
+            "`PREDICTED_STEPS` (200) overshot a fold or a kink of its line and is relaxed from the",
+            "nearest neighbour instead (the last column counts them); the change of the root moment is",
+            "between the nearest-neighbour and the quadratic rows.", ""],
+         predictor_table()),
         ("## Batching", [
             "The default scene at 1,000 incidences psi0 relaxed in one launch (one thread per rod), against one",
             "launch per rod (every 50th of them); the relaxation alone.", ""],

@@ -4,7 +4,7 @@ A sweep is a grid: the product of axes (any of ``twist_deg``, ``psi0_deg``, ``ca
 ``lam``, ``eta``) given over one scene (``SceneOptions``: a case or none, and any options). The
 points that differ only in ``psi0`` form a line; chunks hold a few whole lines and each chunk is
 solved as one batch: the rods of different lines share the launches, and each incidence starts
-from the equilibrium of the previous one (a warm start). Chunks run in this process, on a pool of
+from the equilibria of the previous ones, extrapolated (a warm start: ``predict``). Chunks run in this process, on a pool of
 processes, on any ``concurrent.futures``-style executor, or on a Dask cluster (``--scheduler``):
 ``solve_chunk`` is a plain top-level function of picklable arguments, and a chunk gives the same
 rows wherever it runs.
@@ -41,7 +41,8 @@ from dersim.solvers.dense import one_thread
 
 from dersim.solvers.accuracy import ACCURACY_MARGIN, next_resolution, richardson, solve_to_accuracy
 from dersim.solvers.ladder import nested
-from dersim.solvers.solve import solve_batch
+from dersim.rod.state import RodState
+from dersim.solvers.solve import WarmStart, solve_batch
 from dersim.validate import check_finite, check_in, check_int
 
 COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta", "n", "method", "accuracy", "Mbar", "D",
@@ -148,7 +149,8 @@ def _key(ident: dict, n, method, accuracy) -> tuple:
 def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method: str, tol: float,
                 device: str | None = None, accuracy: float | None = None, results: dict | None = None,
                 states: bool = False) -> list[dict]:
-    """Solve a chunk: one batch per incidence, each warm-started from the previous incidence.
+    """Solve a chunk: one batch per incidence, each warm-started from the line's previous
+    incidences (``predict``: the quadratic through the last three converged ones).
 
     ``points`` holds whole lines (points that differ only in ``psi0``), each in incidence order;
     the lines are batched together. Returns one row (dict of ``COLUMNS``) per point.
@@ -181,20 +183,24 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
     depth = max(len(v) for v in lines.values())
     solved = {}  # point -> [scene, result, the other path's result]
     finer = []  # points whose estimate asks for a finer rod: solved together once the chunk is done
-    previous = {}
+    chains: dict[tuple, list] = {key: [] for key in keys}  # each line's converged (psi0, result), last first
     models = {}  # one model per batch size, moved from incidence to incidence (only the clamp moves)
     for k in range(depth):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
         scenes = [scene_for(options, p) for _, p in batch]
-        # The neighbour in incidence: its strains are the same rod turned about e_Z onto the new clamp.
-        initial = [previous[key] if key in previous else None for key, p in batch]
+        # From the line's converged neighbours in incidence: a state does not depend on the clamp's
+        # incidence, so the neighbours' strains, extrapolated to this psi0, are this rod's start.
+        if method == "bvp":
+            initial = [chains[key][0][1] if chains[key] else None for key, _ in batch]
+        else:
+            initial = [predict(chains[key], p.get("psi0_deg", 0.0)) for key, p in batch]
         if method != "bvp" and len(scenes) not in models:
             models[len(scenes)] = RodModel.build(scenes, n, device=device)
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device,
                               model=models.get(len(scenes)))
         for (key, p), r in zip(batch, results):
-            if r.converged:
-                previous[key] = r  # warm-start the next incidence from a converged neighbour only
+            if r.converged:  # warm-start the next incidence from converged neighbours only
+                _extend(chains[key], p.get("psi0_deg", 0.0), r)
         if accuracy is not None:
             half = ("half", len(scenes))
             if method != "bvp" and half not in models:
@@ -228,6 +234,52 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
             "iterations": str(r.iterations), "states": count, "Mbar_other": other_mbar, "reason": r.reason,
         }
     return [rows[p] for p in points]
+
+
+PREDICTOR_POINTS = 3  # the warm start extrapolates the last three neighbours: a quadratic in psi0
+# A neighbour that moved this many times farther than the one before it jumped to another state:
+# the chain starts again from it (an extrapolation across a jump would aim at neither state).
+PREDICTOR_JUMP = 4.0
+
+
+def predict(chain: list, psi0: float):
+    """The warm start of a line's next incidence: its neighbours' strains (``chain``, converged
+    ``(psi0, Result)``, the nearest first) extrapolated to ``psi0`` by the Lagrange polynomial
+    through them, with the nearest neighbour's stability check for the Krylov start; ``None``
+    without a neighbour.
+
+    The strains of a line's equilibria are smooth in ``psi0`` away from folds, so the quadratic
+    through three neighbours is off by ``O(dpsi^3)`` where the nearest alone is off by ``O(dpsi)``:
+    the relaxation starts closer and settles in fewer steps (docs/sweeps.md, "The warm start").
+    """
+    if not chain:
+        return None
+    nearest = chain[0][1]
+    if len(chain) == 1:
+        return nearest
+    x = np.array([c[0] for c in chain])
+    w = np.ones(len(chain))
+    for j in range(len(chain)):
+        for m in range(len(chain)):
+            if m != j:
+                w[j] *= (psi0 - x[m]) / (x[j] - x[m])
+    q = np.tensordot(w, np.stack([c[1].state.q for c in chain]), axes=1)
+    return WarmStart(RodState(q), nearest)
+
+
+def _extend(chain: list, psi0: float, result) -> None:
+    """Put a converged ``result`` at the head of its line's ``chain``; a jump (``PREDICTOR_JUMP``)
+    or another resolution starts the chain again from it."""
+    if chain and result.state is not None and chain[0][1].state is not None:
+        q, q1 = result.state.q, chain[0][1].state.q
+        if q.shape != q1.shape:
+            chain.clear()
+        elif len(chain) >= 2:
+            step, before = np.linalg.norm(q - q1), np.linalg.norm(q1 - chain[1][1].state.q)
+            if step > PREDICTOR_JUMP * before:
+                chain.clear()
+    chain.insert(0, (psi0, result))
+    del chain[PREDICTOR_POINTS:]
 
 
 def _states(r, other):

@@ -138,13 +138,18 @@ def test_bent_isotropic_column_is_stable_with_one_neutral_mode_and_no_push(W):
 
 
 def test_the_neutral_tolerance_comes_from_the_state_error():
-    # The same bent column relaxed to 1e-6 and to 1e-10: the measured state error, and with it the
-    # tolerance, falls with the residual (first order: ~1e4 for 4 decades, within a factor 10),
-    # and the neutral eigenvalue stays inside it.
+    # The same bent column relaxed to 1e-6 and to 1e-10. Its lowest eigenvalue is exactly 0 (the
+    # free turn about the vertical), so the computed one's size is its error. At both residuals the
+    # tolerance (10 e_state) holds that error and is at most 30 e_state-sized multiples of it
+    # (measured e_state / |lambda| = 2.8 to 13 from tol 1e-6 to 1e-10), and it falls with the
+    # residual (by 600 to 1e4 over these 4 decades; how much depends on the error's direction,
+    # which the relaxation's path sets).
     scene = Scene(ISOTROPIC, loads=(LoadBody.weight(-8.5),))
     loose, tight = (solve(scene, N, tol=tol).stability for tol in (1e-6, 1e-10))
-    assert 1e3 < loose.tolerance / tight.tolerance < 1e5
-    assert tight.neutral_modes == 1 and abs(tight.lowest_eigenvalue) <= tight.tolerance
+    for st in (loose, tight):
+        assert st.neutral_modes == 1
+        assert abs(st.lowest_eigenvalue) <= st.tolerance <= 300.0 * abs(st.lowest_eigenvalue)
+    assert tight.tolerance < loose.tolerance / 100.0
 
 
 def test_flow_verdicts_say_divergence_and_that_flutter_is_not_assessed():

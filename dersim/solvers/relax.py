@@ -88,9 +88,14 @@ class RelaxOptions:
         ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it on purpose: the top modes are
         few and fast, FIRE's uphill test catches their growth within a step and cuts ``dt``, and
         the larger step speeds the slow global modes that set the step count (measured in
-        docs/solvers.md, "FIRE's largest step").
+        docs/solvers.md, "FIRE's largest step"). ``dt0 = 1``: the first step is near the stable
+        limit already, so the slow modes start moving at once.
     n_delay : int
-        Steps downhill before the step may grow.
+        Steps downhill before the step may grow. ``0``: it grows from the first downhill step. In
+        molecular dynamics the delay keeps a start far from a minimum from running uphill; here
+        the uphill test cuts the step within one step, and the delay only held the step small
+        (docs/solvers.md, "FIRE's first step and delay": 18% fewer steps from the straight rod,
+        a third fewer from a neighbour's equilibrium, the same equilibria).
     f_inc, f_dec : float
         Growth and cut of the step.
     alpha0, f_alpha : float
@@ -113,9 +118,9 @@ class RelaxOptions:
     continuation: int = 1
     stage_tol: float = 1.0e-3
     chunk: int = 500
-    dt0: float = 0.5
+    dt0: float = 1.0
     dt_max: float = 1.5
-    n_delay: int = 5
+    n_delay: int = 0
     f_inc: float = 1.1
     f_dec: float = 0.5
     alpha0: float = 0.25

@@ -25,7 +25,7 @@ from __future__ import annotations
 import functools
 import os
 import time
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -43,7 +43,7 @@ from dersim.solvers.newton import KRYLOV_MAX
 from dersim.solvers.stability import DENSE_DOF, KRYLOV_BLOCK, KRYLOV_STEPS
 from dersim.validate import check_choice, check_int, check_tol
 
-__all__ = ["solve", "solve_batch", "METHODS", "ESCAPE_TRIES"]
+__all__ = ["solve", "solve_batch", "WarmStart", "METHODS", "ESCAPE_TRIES"]
 
 METHODS = ("dr", "newton", "bvp")
 ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported unstable
@@ -53,19 +53,36 @@ ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported 
 # warm-started along psi0 past 115 deg circled for 200,000 steps at a residual of 3e-3, where a start
 # from the straight rod converges in a few hundred); it is solved again from the straight rod.
 WARM_STEPS = 5000
+# A predicted start (a sweep's extrapolation, ``WarmStart``) that has not settled after this many
+# steps overshot, across a fold or a kink of its line (measured: the untwisted cattail's line is
+# symmetric about psi0 = 90 deg, and the quadratic through 60, 75 and 90 aims past the kink; from there
+# the relaxation took 477 steps to another state, where its neighbour's equilibrium gives the mirror
+# of 75 deg in 50); it is relaxed from the neighbour's equilibrium instead. A start from the
+# straight rod settles within 190 steps on every scene of docs/solvers.md.
+PREDICTED_STEPS = 200
 THREAD_MIN_RODS = 8  # a threaded batch gives each thread at least this many rods
 BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """A start that is not itself an equilibrium: a predicted ``state`` (a sweep extrapolates its
+    neighbours' strains), and the ``neighbour`` whose stability check gives the Krylov start of
+    this one's (its lowest mode)."""
+
+    state: RodState
+    neighbour: Result | None = None
 
 
 def _start_state(initial, n):
     if initial is None:
         return None
-    if isinstance(initial, Result):
+    if isinstance(initial, (Result, WarmStart)):
         initial = initial.state
     if initial is None:
         return None
     if not isinstance(initial, RodState):
-        raise ValueError(f"initial must be a Result, a RodState or None, got {type(initial).__name__}")
+        raise ValueError(f"initial must be a Result, a RodState, a WarmStart or None, got {type(initial).__name__}")
     return initial.resampled(n)
 
 
@@ -107,6 +124,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         return _solve_bvp(scenes, tol, initial, progress)
     check_size(method, n, len(scenes), check_stability=check_stability)
     starts = [_start_state(init, n) for init in initial]
+    fallbacks = [_start_state(init.neighbour, n) if isinstance(init, WarmStart) else None for init in initial]
     hints = [_warm_mode(init, n) for init in initial]
     # A batch shares one tabulated drag law: scenes with different custom laws are solved apart.
     groups: dict = {}
@@ -118,6 +136,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         own = model if model is not None and len(groups) == 1 else None
         got = _solve_rods([scenes[k] for k in idx], n, method=method, tol=tol, max_iter=max_iter,
                           continuation=continuation, starts=[starts[k] for k in idx], hints=[hints[k] for k in idx],
+                          fallbacks=[fallbacks[k] for k in idx],
                           device=device, model=own,
                           check_stability=check_stability, progress=progress, relax_options=relax_options)
         for k, r in zip(idx, got):
@@ -158,7 +177,10 @@ def _close_the_books(results, elapsed):
 
 
 def _warm_mode(initial, n):
-    """The lowest mode of a warm start's own stability check, where it has one at this ``n``."""
+    """The lowest mode of a warm start's own stability check (a ``WarmStart``'s neighbour's), where
+    it has one at this ``n``."""
+    if isinstance(initial, WarmStart):
+        initial = initial.neighbour
     st = getattr(initial, "stability", None)
     modes = getattr(st, "modes", None)
     return modes[0] if modes is not None and modes.shape[1] == n else None
@@ -173,7 +195,7 @@ def _relax_options(relax_options, tol, max_iter, continuation):
 
 
 def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints, device, check_stability,
-                progress, relax_options, model=None):
+                progress, relax_options, model=None, fallbacks=None):
     B = len(scenes)
     opts = _relax_options(relax_options, tol, max_iter, continuation)
     t_kernels = kernels.prepare(device)  # compiles on a fresh kernel cache (announced), else ~0
@@ -185,7 +207,7 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
     t_model = time.perf_counter() - t0
     t0 = time.perf_counter()
     if method == "dr":
-        outcomes = _relax_from(model, scenes, starts, opts, progress)
+        outcomes = _relax_from(model, scenes, starts, opts, progress, fallbacks)
     else:
         outcomes = ladder.newton_rods(model, starts, tol=tol, max_iter=max_iter, relax_options=opts)
     t_solve = time.perf_counter() - t0
@@ -216,35 +238,54 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
     return results
 
 
-def _relax_from(model, scenes, starts, opts, progress):
+def _relax_from(model, scenes, starts, opts, progress, fallbacks=None):
     """Relax every rod from its start. Cold rods (from the straight rod) get the whole budget and the
     load ramp asked for; warm-started rods start loaded, so at full load, with ``WARM_STEPS``, and
     those that do not settle there are relaxed again from the straight rod with the whole budget
-    (``Result.iterations`` counts both runs)."""
+    (``Result.iterations`` counts every run). A predicted start (``WarmStart``, its neighbour's
+    state in ``fallbacks``) gets ``PREDICTED_STEPS`` first; one that has not settled by then is
+    relaxed from its neighbour's state instead, as a plain warm start."""
     n = model.n
+    fallbacks = [None] * len(scenes) if fallbacks is None else fallbacks
     straight = [RodState.straight(sc, n).q for sc in scenes]
-    warm = np.array([st is not None for st in starts])
     out = [None] * len(scenes)
-    cold = np.nonzero(~warm)[0]
+    cold = np.array([b for b, st in enumerate(starts) if st is None], dtype=int)
     if cold.size:
         for b, o in zip(cold, ladder.relax_rods(model, np.stack([straight[b] for b in cold]), opts, rods=cold,
                                                 progress=progress)):
             out[b] = o
-    hot = np.nonzero(warm)[0]
+    at_full_load = replace(opts, continuation=1)
+    earlier = {}  # rod -> the outcome of its predicted start, where that did not settle
+    predicted = np.array([b for b, st in enumerate(starts) if st is not None and fallbacks[b] is not None], dtype=int)
+    if predicted.size:
+        got = ladder.relax_rods(model, np.stack([starts[b].q for b in predicted]),
+                                replace(at_full_load, max_iter=min(opts.max_iter, PREDICTED_STEPS)), rods=predicted,
+                                progress=progress)
+        for b, o in zip(predicted, got):
+            if o.status.converged or opts.max_iter <= PREDICTED_STEPS:
+                out[b] = o
+            else:
+                o.reason = (f"the predicted start had not settled after {PREDICTED_STEPS} steps (residual "
+                            f"{o.residual:.1e}), so it was relaxed from its neighbour's equilibrium")
+                earlier[b] = o
+    hot = np.array([b for b, st in enumerate(starts) if st is not None and out[b] is None], dtype=int)
     if not hot.size:
         return out
-    first = ladder.relax_rods(model, np.stack([starts[b].q for b in hot]),
-                              replace(opts, max_iter=min(opts.max_iter, WARM_STEPS), continuation=1), rods=hot,
+    first = ladder.relax_rods(model, np.stack([(fallbacks[b] if b in earlier else starts[b]).q for b in hot]),
+                              replace(at_full_load, max_iter=min(opts.max_iter, WARM_STEPS)), rods=hot,
                               progress=progress)
     again = [k for k, o in enumerate(first) if not o.status.converged and opts.max_iter > WARM_STEPS]
     for k, o in enumerate(first):
-        out[hot[k]] = o
+        b = hot[k]
+        if b in earlier:
+            o.after(earlier[b]).reason += "; " + earlier[b].reason
+        out[b] = o
     if again:
         rods = hot[again]
         for k, o in zip(again, ladder.relax_rods(model, np.stack([straight[b] for b in rods]), opts, rods=rods)):
             o.reason += (f"; the warm start had not settled after {WARM_STEPS} steps (residual "
                          f"{first[k].residual:.1e}), so it was relaxed again from the straight rod")
-            out[hot[k]] = o.after(first[k])
+            out[hot[k]] = o.after(out[hot[k]])
     return out
 
 
@@ -423,7 +464,7 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         of each Newton run (``"newton"``); ``Result.iterations`` counts every run's steps.
     continuation : int
         Load stages of the relaxation.
-    initial : Result or RodState, optional
+    initial : Result, RodState or WarmStart, optional
         A warm start (any resolution: its strains are resampled).
     device : str, optional
         Warp device (``"cpu"``, ``"cuda:0"``); the CPU when ``None`` (``rod.model.resolve_device``).
