@@ -478,3 +478,51 @@ def test_states_column_marks_the_points_with_two_stable_states(tmp_path):
     assert rows[45.0]["states"] == "2"
     low, high = sorted([float(rows[45.0]["Mbar"]), float(rows[45.0]["Mbar_other"])])
     assert low < 6.5 < 8.0 < high  # 6.1 and 8.3 at N = 76
+
+
+def test_the_predicted_start_is_the_lagrange_extrapolation_of_the_neighbours():
+    # Strains that are a quadratic in psi0 are predicted exactly from three neighbours (any
+    # spacing); two give the line, one gives that neighbour itself (a plain warm start).
+    import numpy as np
+
+    from dersim.results import Result
+    from dersim.rod.state import RodState
+    from dersim.solvers.solve import WarmStart
+    from dersim.sweep import predict
+
+    a, b, c = (np.random.default_rng(k).normal(size=(8, 3)) for k in range(3))
+
+    def at(psi):
+        r = Result.__new__(Result)
+        r.state = RodState(a + b * psi + c * psi**2)
+        return (psi, r)
+
+    chain = [at(40.0), at(25.0), at(5.0)]  # nearest first
+    got = predict(chain, 55.0)
+    assert isinstance(got, WarmStart) and got.neighbour is chain[0][1]
+    assert np.allclose(got.state.q, a + b * 55.0 + c * 55.0**2, rtol=1e-12, atol=1e-9)
+    line = predict(chain[:2], 55.0).state.q
+    assert np.allclose(line, chain[0][1].state.q + (chain[0][1].state.q - chain[1][1].state.q) * 15.0 / 15.0)
+    assert predict(chain[:1], 55.0) is chain[0][1] and predict([], 55.0) is None
+
+
+def test_a_predicted_start_across_a_kink_falls_back_to_the_neighbour():
+    # The untwisted cattail is its own mirror image about psi0 = 90 deg, so Mbar(90 + d) = Mbar(90 - d).
+    # Its line has a kink at 90: the quadratic through 60, 75 and 90 aims past it, and from there the
+    # relaxation would take 477 steps to another state (Mbar 3.92 at 105 against 4.09, measured at
+    # N = 152). The predicted start has not settled after PREDICTED_STEPS, and 105 is relaxed from
+    # 90's equilibrium instead: the mirror of 75, to the residual's accuracy (tol 1e-6, lowest
+    # eigenvalue ~0.95: 1e-4 leaves room).
+    from dersim.options import SceneOptions
+    from dersim.cases import get_case
+    from dersim.solvers.solve import PREDICTED_STEPS
+    from dersim.sweep import SweepPoint, solve_chunk
+
+    points = [SweepPoint.of(twist_deg=0.0, psi0_deg=15.0 * k) for k in range(13)]
+    rows = solve_chunk(SceneOptions(case=get_case("cattail")), points, 48, "dr", 1e-6)
+    mbar = {float(r["psi0_deg"]): float(r["Mbar"]) for r in rows}
+    for d in (15.0, 30.0, 45.0, 60.0, 75.0, 90.0):
+        assert abs(mbar[90.0 + d] - mbar[90.0 - d]) < 1e-4 * mbar[90.0 - d]
+    at105 = next(r for r in rows if float(r["psi0_deg"]) == 105.0)
+    assert f"predicted start had not settled after {PREDICTED_STEPS} steps" in at105["reason"]
+    assert all(r["converged"] == "True" for r in rows)
