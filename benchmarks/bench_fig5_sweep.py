@@ -80,7 +80,7 @@ def run_case(case, pool, tmp, label, **kw):
     out = str(Path(tmp) / f"{case.name}-{label}.csv")
     t0 = time.perf_counter()
     counts = run_sweep(case, {"twist_deg": twists, "psi0_deg": psis}, method=METHOD, tol=1e-6, out=out,
-                       chunk_lines=5, executor=pool, **kw)
+                       executor=pool, **kw)
     wall = time.perf_counter() - t0  # the sweep alone; the BVP checks are not timed
     with open(out) as fh:
         return list(csv.DictReader(fh)), wall, counts
@@ -154,6 +154,34 @@ def one_command(tmp, acc, workers) -> list[str]:
             "difference in Mbar from the per-case runs | it said |", "|---|---|---|---|---|---|", line]
 
 
+CHUNK_SIZES = (5, 9, 13, 25)
+
+
+def chunk_table(tmp, acc, repeats: int = 3) -> list[str]:
+    """The cattail's Fig. 5 sweep in this process at ``accuracy = acc`` with each chunk size, the
+    sizes taking turns (best of ``repeats``), and its rows against the first size's."""
+    twists = [30.0 * k for k in range(25)]
+    psis = [15.0 * k for k in range(13)]
+    best, rows = {}, {}
+    for rep in range(repeats):
+        for size in CHUNK_SIZES:
+            out = str(Path(tmp) / f"chunk{size}-{rep}.csv")
+            t0 = time.perf_counter()
+            run_sweep(CASES["cattail"], {"twist_deg": twists, "psi0_deg": psis}, method=METHOD, tol=1e-6, out=out,
+                      accuracy=acc, chunk_lines=size)
+            best[size] = min(best.get(size, float("inf")), time.perf_counter() - t0)
+            with open(out) as fh:
+                rows[size] = list(csv.DictReader(fh))
+    lines = ["| lines per chunk | chunks | wall, best of 3 [s] | ms per equilibrium | against 13 lines | "
+             "largest relative difference in Mbar from 5 lines |", "|---|---|---|---|---|---|"]
+    for size in CHUNK_SIZES:
+        diff = max(relative_change(float(a["Mbar"]), float(b["Mbar"])) for a, b in zip(rows[size], rows[CHUNK_SIZES[0]]))
+        lines.append(f"| {size} | {-(-25 // size)} | {best[size]:.2f} | {1e3 * best[size] / len(rows[size]):.1f} | "
+                     f"{best[size] / best[13]:.2f} | {diff:.1e} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--accuracy", type=float, nargs="*", default=[1e-3])
@@ -170,6 +198,11 @@ def main(argv=None):
                          "The whole figure as one `dersim sweep` (one pool for the accuracy probes and the chunks",
                          "of every case), timed as a process from the shell, its rows compared with the per-case",
                          "runs above.", "", *one_command(tmp, acc, args.workers), ""]
+            sections += ["### Chunk size", "",
+                         "The cattail's sweep (325 equilibria) in this process with each number of lines per chunk",
+                         "(`--chunk-lines`): a chunk's lines are one batch, one rod per line in every launch. The",
+                         "default, `sweep.chunk_size`, is up to 16 lines, fewer where that gives each worker two",
+                         "chunks: 13 here, and 13 for the one command above.", "", *chunk_table(tmp, acc), ""]
         for n in args.n:
             lines, total_points, total_wall = [], 0, 0.0
             for name, case in CASES.items():
@@ -197,8 +230,8 @@ def main(argv=None):
         "# The Fig. 5 sweep: 1,625 equilibria",
         "",
         f"Written by `benchmarks/bench_fig5_sweep.py` on {machine()}: the five Table 2 cases, tau0 = 0..720",
-        "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"dr\"` (the default), chunks of 5 twists on "
-        f"{args.workers} worker processes. Errors are relative, the larger of those of Mbar and D; the samples",
+        "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"dr\"` (the default), chunks of the default size on "
+        f"{args.workers} worker processes (7 twists each for one case). Errors are relative, the larger of those of Mbar and D; the samples",
         "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135), and the BVP is seeded from the row's state",
         "where its own continuation finds another equilibrium (see below).",
         "",

@@ -146,7 +146,8 @@ def build_parser() -> argparse.ArgumentParser:
                        help="run the chunks on Dask: a scheduler's address (tcp://HOST:PORT), or local:K for a "
                             "LocalCluster of K workers (pip install 'dersim[dask]')")
     sweep.add_argument("--chunk-lines", "--chunk-twists", dest="chunk_lines", type=_int_at_least("--chunk-lines", 1),
-                       default=5, help="lines (all incidences of one twist, flow, ...) per chunk (default 5)")
+                       default=None, help="lines (all incidences of one twist, flow, ...) per chunk (default: up to 16, "
+                                          "fewer where that gives each worker two chunks; the rows do not depend on it)")
     sweep.add_argument("--device", default=None, help="Warp device, cpu or cuda:0 (default cpu)")
     sweep.add_argument("--states", action="store_true",
                        help="also solve each point from the straight rod; rows where the two paths reach two "

@@ -509,6 +509,7 @@ def _check_settings(out: str, settings: dict) -> None:
     if os.path.exists(meta):
         with open(meta) as fh:
             before = json.load(fh)
+        before.pop("chunk_lines", None)  # a settings file may name it: the rows do not depend on it
         differ = [k for k in sorted(set(before) | set(settings)) if before.get(k) != settings.get(k)]
         if differ:
             k = differ[0]
@@ -638,7 +639,7 @@ def dask_results(chunks, run, scheduler):
 
 
 def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: float, out: str,
-              accuracy: float | None = None, chunk_lines: int = 5, executor=None, workers: int | None = None,
+              accuracy: float | None = None, chunk_lines: int | None = None, executor=None, workers: int | None = None,
               scheduler=None, device=None, progress=None, states: bool = False) -> dict:
     """Solve every point of the grid not already in ``out`` and append its row; returns counts.
 
@@ -656,8 +657,10 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     accuracy : float, optional
         Relative error asked of ``Mbar`` and ``D``: N is picked for each case by ``pick_resolution``
         and each row carries its own Richardson estimate (``solve_chunk``); the counts report the N.
-    chunk_lines : int
-        Lines (points that differ only in ``psi0``, solved as a warm-start chain) per chunk.
+    chunk_lines : int, optional
+        Lines (points that differ only in ``psi0``, solved as a warm-start chain) per chunk; by
+        default ``chunk_size``'s. The rows do not depend on it: a line's chain is the same in any
+        chunk, and a rod's solve does not depend on the others of its batch.
     executor : concurrent.futures.Executor, optional
         Where chunks run; a worker that dies then fails the sweep (the rows finished are kept).
     workers : int, optional
@@ -700,7 +703,8 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         if method == "bvp":
             raise ValueError("a sweep's accuracy mode picks N for the discrete rod (method dr or newton); "
                              "the BVP sweeps at its own collocation tolerance (--tol)")
-    chunk_lines = check_int("chunk_lines", chunk_lines, 1)
+    if chunk_lines is not None:
+        chunk_lines = check_int("chunk_lines", chunk_lines, 1)
     points = grid(axes)
     # Every point's scene is built (and so checked) before any work; it also gives the row's key.
     per_case = []
@@ -712,8 +716,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         per_case.append([identity(o, sc) for sc in scenes])
     scene_settings = [o.to_dict() for o in cases] if many else cases[0].to_dict()
     settings = {"scene": scene_settings, "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
-                "n": n, "accuracy": accuracy, "method": method, "tol": tol, "chunk_lines": chunk_lines,
-                "states": bool(states)}
+                "n": n, "accuracy": accuracy, "method": method, "tol": tol, "states": bool(states)}
     # One writer per file for the life of the sweep: a second sweep on the same --out is refused.
     with OutputLock(out):
         _check_settings(out, settings)
@@ -730,7 +733,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
                 ns = pick_resolutions(cases, axes, accuracy, method=method, executor=executor or pool, device=device)
             key_of = {(c, p): _key(ident, ns[c], method, accuracy)
                       for c, idents in enumerate(per_case) for p, ident in zip(points, idents)}
-            chunks = _chunks(points, len(cases), chunk_lines, key_of, done)
+            size = chunk_lines or chunk_size(len({p.line for p in points}), len(cases),
+                                             _parallel(workers, executor, scheduler))
+            chunks = _chunks(points, len(cases), size, key_of, done)
             _write_settings(out, settings)
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
                                     accuracy=accuracy, states=bool(states))
@@ -741,6 +746,35 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         n_out = ns[0] if not many else {label: v for label, v in zip(labels, ns)}
         return {"points": len(points) * len(cases), "skipped": len(points) * len(cases) - len(todo),
                 "written": written, "n": n_out}
+
+
+# A chunk of this many lines is one batch of as many rods per launch; larger batches share each
+# launch's and each solve's fixed costs among more rows (measured: docs/benchmarks-fig5.md, "Chunk
+# size"), and every chunk's rows are on disk as soon as it ends.
+CHUNK_LINES_MAX = 16
+CHUNKS_PER_WORKER = 2  # at least this many chunks per worker, where there are enough lines
+
+
+def chunk_size(lines: int, cases: int = 1, parallel: int | None = None) -> int:
+    """Lines per chunk for ``lines`` lines of each of ``cases`` cases on ``parallel`` workers: as
+    large as ``CHUNK_LINES_MAX`` allows while every worker gets ``CHUNKS_PER_WORKER`` chunks, then
+    evened out so that a case's chunks hold the same number of lines (25 lines on 16: 13 and 12)."""
+    size = CHUNK_LINES_MAX
+    if parallel is not None and parallel > 1:
+        size = min(size, math.ceil(lines * cases / (CHUNKS_PER_WORKER * parallel)))
+    size = max(1, min(size, lines))
+    return math.ceil(lines / math.ceil(lines / size))
+
+
+def _parallel(workers, executor, scheduler) -> int | None:
+    """How many chunks run at once: the pool's workers, a local cluster's, an executor's; ``None``
+    where that is not known here (a remote scheduler)."""
+    if scheduler is not None:
+        kind, where = parse_scheduler(scheduler) if isinstance(scheduler, str) else scheduler
+        return where if kind == "local" else None
+    if executor is not None:
+        return getattr(executor, "_max_workers", None)
+    return workers or 1
 
 
 def _chunks(points, n_cases, chunk_lines, key_of, done) -> list[tuple[int, list[SweepPoint]]]:
@@ -789,5 +823,5 @@ def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy, states=F
     return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy, states=states)
 
 
-__all__ = ["run_sweep", "solve_chunk", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+__all__ = ["run_sweep", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
            "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

@@ -526,3 +526,20 @@ def test_a_predicted_start_across_a_kink_falls_back_to_the_neighbour():
     at105 = next(r for r in rows if float(r["psi0_deg"]) == 105.0)
     assert f"predicted start had not settled after {PREDICTED_STEPS} steps" in at105["reason"]
     assert all(r["converged"] == "True" for r in rows)
+
+
+def test_the_default_chunk_size_and_rows_that_do_not_depend_on_it(tmp_path):
+    from dersim.cases import get_case
+    from dersim.sweep import chunk_size, run_sweep
+
+    # Up to 16 lines, fewer where each worker would get less than two chunks, evened over a case.
+    assert chunk_size(25, 5, 2) == 13  # Fig. 5 in one command: 10 chunks of 13 and 12 lines
+    assert chunk_size(25, 1, 2) == 7  # one case on two workers: 7, 7, 7, 4
+    assert chunk_size(25) == 13 and chunk_size(3) == 3 and chunk_size(40, 1, 1) == 14
+    assert chunk_size(2774, 1, 2) == 16 and chunk_size(1, 1, 8) == 1
+    # A line's chain is the same in any chunk and a rod's solve does not depend on its batch.
+    axes = {"twist_deg": [0.0, 90.0, 180.0], "psi0_deg": [0.0, 30.0, 60.0, 90.0]}
+    case = get_case("weightless-rod")
+    for size, name in ((1, "one.csv"), (None, "auto.csv")):
+        run_sweep(case, axes, n=24, method="dr", tol=1e-7, out=str(tmp_path / name), chunk_lines=size)
+    assert _rows(tmp_path / "one.csv") == _rows(tmp_path / "auto.csv")
