@@ -480,7 +480,7 @@ def main():
             "A whole `solve()` in the process (median of nine, after a warm-up): its elapsed time, its stages",
             "(`Result.stages`; `other` is what no stage measured) and the ratio of the whole to the",
             "relaxation. Then a sweep row: one chunk of `dersim sweep --case cattail` at N = 150 (five lines of",
-            "thirteen incidences, each warm-started from its neighbour), its elapsed time per row and the stages",
+            "thirteen incidences, each warm-started from its neighbours), its elapsed time per row and the stages",
             "summed over its rows (best of three).", ""],
          time_table()),
         ("## From the command line", [

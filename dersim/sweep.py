@@ -250,7 +250,9 @@ def predict(chain: list, psi0: float):
 
     The strains of a line's equilibria are smooth in ``psi0`` away from folds, so the quadratic
     through three neighbours is off by ``O(dpsi^3)`` where the nearest alone is off by ``O(dpsi)``:
-    the relaxation starts closer and settles in fewer steps (docs/sweeps.md, "The warm start").
+    the relaxation starts closer and settles in fewer steps (docs/solvers.md, "The warm start along a
+    sweep line"). A start that overshoots (a fold or a kink between the neighbours and ``psi0``) is
+    caught by ``solve.PREDICTED_STEPS``.
     """
     if not chain:
         return None

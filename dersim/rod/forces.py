@@ -227,7 +227,8 @@ class Evaluator:
 
     The states are copies: state ``c`` belongs to rod ``rods[c]`` (several copies of a rod at
     perturbed strains give its Jacobian by differences, ``solvers.stiffness.jacobian_fd``). Device
-    arrays and a recorded launch are kept per number of copies (``rod.buffers``);
+    arrays and recorded launches are kept for up to ``model.count`` copies, and for each larger
+    number asked (``rod.buffers``);
     ``Evaluator.of(model)`` is the model's own, shared.
     """
 
@@ -244,7 +245,11 @@ class Evaluator:
             model._evaluator = ev
         return ev
 
-    def _buffers(self, count):
+    def _buffers(self, states):
+        """The arrays and launches for ``states`` states: one set of ``model.count`` serves every call
+        of at most that many (their launches run the first ``states`` threads), a larger call has its
+        own."""
+        count = max(states, self.model.count)
         if count not in self._arrays:
             if len(self._arrays) > 6:
                 self._arrays.clear()
@@ -264,8 +269,14 @@ class Evaluator:
             b["launch"] = record(_forces_kernel, count, [
                 self.model.arrays, b["rods"].array, b["lf"].array, b["q"].array, b["work"], b["g"].array,
                 b["res"].array, b["floor"].array, b["force"].array, b["moment"].array], dev)
+            b["dim"] = count
             self._arrays[count] = b
-        return self._arrays[count]
+        b = self._arrays[count]
+        if b["dim"] != states:
+            b["launch"].set_dim(states)
+            b["summary_launch"].set_dim(states)
+            b["dim"] = states
+        return b
 
     def __call__(self, q, rods=None, load_factor=1.0):
         """``G`` at strains ``q (C, N, 3)``; returns ``(G (C, N, 3), residual (C,), floor (C,),
@@ -280,8 +291,9 @@ class Evaluator:
         buf["q"].write(q)
         buf["launch"].launch()
         self._last = (buf, C)
-        return (buf["g"].read(), buf["res"].read(), buf["floor"].read(), buf["force"].read().reshape(C, 3),
-                buf["moment"].read().reshape(C, 3))
+        n = self.model.n
+        return (buf["g"].read(C * n).reshape(C, n, 3), buf["res"].read(C), buf["floor"].read(C),
+                buf["force"].read(C).reshape(C, 3), buf["moment"].read(C).reshape(C, 3))
 
     def last_summary(self):
         """What ``measure`` reports of the states of the last call (``_summary_kernel``): ``summary

@@ -440,14 +440,15 @@ def _fire_params(opts: RelaxOptions) -> FireParams:
 
 
 class _Batch:
-    """A relaxation's device state for ``B`` rods of a model, kept with the model and reused by every
-    relaxation of that many rods (a sweep relaxes its chunk's batch a few dozen times): the arrays
-    are allocated and the launches recorded once (a relaxation of five rods at N = 152 had 1.3 ms of
-    fixed cost more without). The prepare kernel sets every value a relaxation reads, so nothing
-    needs zeroing between uses. Like the model's other buffers, one thread at a time."""
+    """A relaxation's device state for up to ``model.count`` rods, kept with the model and reused by
+    every relaxation on it, of any number of its rods (a sweep relaxes its chunk's rods a few dozen
+    times, all of them or a few): the arrays are allocated and the launches recorded once, and a
+    relaxation of ``B`` rods runs the first ``B`` threads (a relaxation of five rods at N = 152 had
+    1.3 ms of fixed cost more without). The prepare kernel sets every value a relaxation reads, so
+    nothing needs zeroing between uses. Like the model's other buffers, one thread at a time."""
 
-    def __init__(self, model: RodModel, B: int):
-        dev, n = model.device, model.n
+    def __init__(self, model: RodModel):
+        dev, n, B = model.device, model.n, model.count
         self.model = model
         st = RelaxState()
         self.rod_of = HostArray(B, int, dev)
@@ -469,27 +470,31 @@ class _Batch:
         self.st = st
         self._launches = {}
 
-    def launches(self, options: RelaxOptions):
-        """The prepare and step launches for ``options``, recorded on first use."""
+    def launches(self, options: RelaxOptions, rods: int):
+        """The prepare and step launches for ``options`` over the first ``rods`` threads, recorded on
+        first use."""
         if options not in self._launches:
             if len(self._launches) > 4:
                 self._launches.clear()
             fp, dev, ar = _fire_params(options), self.model.device, self.model.arrays
-            self._launches[options] = (
-                record(_prepare_kernel, self.rod_of.array.shape[0], [ar, self.st, fp, options.continuation], dev),
-                record(_relax_kernel, self.rod_of.array.shape[0], [ar, self.st, fp, options.chunk, options.tol,
-                                                                   options.stage_tol, options.continuation,
-                                                                   options.max_iter], dev))
-        return self._launches[options]
+            count = self.rod_of.array.shape[0]
+            self._launches[options] = [
+                record(_prepare_kernel, count, [ar, self.st, fp, options.continuation], dev),
+                record(_relax_kernel, count, [ar, self.st, fp, options.chunk, options.tol, options.stage_tol,
+                                              options.continuation, options.max_iter], dev), count]
+        pair = self._launches[options]
+        if pair[2] != rods:
+            pair[0].set_dim(rods)
+            pair[1].set_dim(rods)
+            pair[2] = rods
+        return pair[0], pair[1]
 
     @classmethod
-    def of(cls, model: RodModel, B: int) -> "_Batch":
-        kept = model.__dict__.setdefault("_relax_batches", {})
-        if B not in kept:
-            if len(kept) > 4:
-                kept.clear()
-            kept[B] = cls(model, B)
-        return kept[B]
+    def of(cls, model: RodModel) -> "_Batch":
+        batch = model.__dict__.get("_relax_batch")
+        if batch is None:
+            batch = model.__dict__["_relax_batch"] = cls(model)
+        return batch
 
 
 def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, rods=None, progress=None) -> list[Outcome]:
@@ -497,21 +502,21 @@ def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, rods=
     one row of ``q0`` per rod relaxed."""
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     B, n = len(rods), model.n
-    batch = _Batch.of(model, B)
+    batch = _Batch.of(model)
     batch.rod_of.write(rods.astype(np.int32))
     batch.q.write(np.ascontiguousarray(q0, dtype=float).reshape(B * n, 3))
-    prepare, steps = batch.launches(options)
+    prepare, steps = batch.launches(options, B)
     prepare.launch()
     out = batch.out
     while True:
         steps.launch()
-        status = out["status"].read()
+        status = out["status"].read(B)
         if progress is not None:
             progress(int(np.count_nonzero(status)), B)
         if np.all(status != RUNNING):
             break
-    q, v = batch.q.read(), batch.v.read()
-    iters, res, floor = out["iters"].read(), out["residual"].read(), out["floor"].read()
+    q, v = (a.view()[:B * n].reshape(B, n, 3) for a in (batch.q, batch.v))
+    iters, res, floor = out["iters"].read(B), out["residual"].read(B), out["floor"].read(B)
     return [Outcome(q[b].copy(), STATUS[int(status[b])], int(iters[b]), float(res[b]), float(floor[b]),
                     _reason(int(status[b]), float(res[b]), float(floor[b]), options), relax_steps=int(iters[b]),
                     velocity=v[b].copy())
