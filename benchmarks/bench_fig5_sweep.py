@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import re
 import csv
+import statistics
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
@@ -125,18 +126,21 @@ ACCURACY_NOTE = [
 ]
 
 
-def one_command(tmp, acc, workers) -> list[str]:
+def one_command(tmp, acc, workers, runs: int = 3) -> list[str]:
     """``dersim sweep --case all --accuracy acc --workers K`` as a user types it (a fresh process,
     start-up included), and its rows against the per-case runs above (same N, same chains)."""
     import subprocess
     import sys
 
-    out = str(Path(tmp) / "all.csv")
     exe = str(Path(sys.executable).with_name("dersim"))
-    t0 = time.perf_counter()
-    done = subprocess.run([exe, "sweep", "--case", "all", "--accuracy", f"{acc:g}", "--workers", str(workers),
-                           "--out", out], capture_output=True, text=True)
-    wall = time.perf_counter() - t0
+    walls = []
+    for run in range(runs):  # the machine is shared: the median of a few whole commands
+        out = str(Path(tmp) / f"all{run}.csv")
+        t0 = time.perf_counter()
+        done = subprocess.run([exe, "sweep", "--case", "all", "--accuracy", f"{acc:g}", "--workers", str(workers),
+                               "--out", out], capture_output=True, text=True)
+        walls.append(time.perf_counter() - t0)
+    wall = statistics.median(walls)
     with open(out) as fh:
         rows = list(csv.DictReader(fh))
     worst = 0.0
@@ -146,11 +150,12 @@ def one_command(tmp, acc, workers) -> list[str]:
         for r in rows:
             if r["case"] == name:
                 worst = max(worst, relative_change(float(r["Mbar"]), alone[(r["twist_deg"], r["psi0_deg"])]))
-    line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.1f} | "
+    line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.1f} "
+            f"({min(walls):.1f}-{max(walls):.1f}) | "
             f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
             f"{re.sub(r'/[^ ,]*/', '', done.stdout.strip().splitlines()[-1])} |")
     print(line, flush=True)
-    return ["| command | equilibria | wall, start-up included [s] | ms per equilibrium | largest relative "
+    return [f"| command | equilibria | wall, start-up included, median of {runs} (range) [s] | ms per equilibrium | largest relative "
             "difference in Mbar from the per-case runs | it said |", "|---|---|---|---|---|---|", line]
 
 

@@ -452,8 +452,11 @@ def main():
             f"(each Table 2 case at tau0 = {', '.join(f'{t:g}' for t in LINE_TWISTS)} deg, psi0 = 0..180 by 15, N = {LINE_N}: the",
             "steps of the 12 warm-started rows of each line, summed). The last column is the largest relative",
             "change of the root moment from the first row's, over every one of those solves: the same",
-            "equilibria. The delay is FIRE's guard against a start far from a minimum running uphill; here",
-            "the uphill test cuts the step within one step, and the delay only held the step small.", ""],
+            "equilibria. The delay (steps downhill before the step may grow and FIRE's mixing weight alpha",
+            "may decay) is FIRE's guard against a start far from a minimum running uphill; here the uphill",
+            "test stops such a motion within one step, and the delay only held alpha high, steering the",
+            "velocity toward the force. The steps do not depend on `dt_max` (the table above), so the",
+            "gain is alpha's earlier decay.", ""],
          fire_start_table(sc)),
         ("## The warm start along a sweep line", [
             "Steps per row of a sweep chunk (`sweep.solve_chunk`: the three lines above of each case in one",

@@ -279,7 +279,7 @@ def main():
         "   is `y* = y + dy` with `A dy = g` to first order, so `|dy| <= |g| / |lambda_min|`, and the",
         "   eigenvalues move by about `e_state = |y^T (A(y + dy) - A(y)) y|` for the low eigenvectors `y`.",
         "   Where every Ritz value is farther than 100 times `10 |dy|` from zero this bound stands for",
-        "   `e_state` (the ratio `e_state / |dy|` is measured below: at most 0.54); otherwise `e_state` is",
+        "   `e_state` (the ratio `e_state / |dy|` is measured in the table below); otherwise `e_state` is",
         "   measured: one Newton correction (GMRES on `A`) and the quadratic forms of the low Ritz vectors at",
         "   the corrected state.",
         "2. The operator's round-off: `eps (N + 1) max(1, |A|)`, a sum over the N vertices of the sweeps.",

@@ -9,9 +9,9 @@ motion ``M q'' = G(q) - damping`` in pseudo-time until the residual vanishes:
 * Fictitious masses per degree of freedom (Underwood's mass scaling): that diagonal plus a
   Gershgorin bound of the loads' stiffness (``rod.model.load_stiffness_bound``) times
   ``RelaxOptions.mass_load``. The bound is safe but pessimistic: weighted by 1 it makes a step
-  ``dt = 1`` stable for every mode, but the steps taken grow with the load (5,800 at ``C_Y = 1000``);
-  weighted by 0.001 FIRE's own step control keeps the motion stable and every measured scene takes
-  40-200 steps (docs/solvers.md). Either way the mass-scaled condition number, and so the number
+  ``dt = 1`` stable for every mode, but the steps taken grow with the load (up to 5,476 on the
+  scenes of docs/solvers.md); weighted by 0.001 FIRE's own step control keeps the motion stable and
+  every measured scene takes 39-120 steps. Either way the mass-scaled condition number, and so the number
   of steps, does not grow with ``N``.
 * FIRE 2.0 as the damping (Bitzek et al., PRL 97, 170201, 2006; Guenole et al., Comput. Mater. Sci.
   173, 109584, 2020): the velocity is steered toward the force and zeroed, half a step back, when
@@ -91,11 +91,13 @@ class RelaxOptions:
         docs/solvers.md, "FIRE's largest step"). ``dt0 = 1``: the first step is near the stable
         limit already, so the slow modes start moving at once.
     n_delay : int
-        Steps downhill before the step may grow. ``0``: it grows from the first downhill step. In
-        molecular dynamics the delay keeps a start far from a minimum from running uphill; here
-        the uphill test cuts the step within one step, and the delay only held the step small
-        (docs/solvers.md, "FIRE's first step and delay": 18% fewer steps from the straight rod,
-        a third fewer from a neighbour's equilibrium, the same equilibria).
+        Steps downhill before the step may grow and FIRE's mixing weight ``alpha`` may decay.
+        ``0``: from the first downhill step. In molecular dynamics the delay keeps a start far from
+        a minimum from running uphill; here the uphill test stops such a motion within one step,
+        and the delay only held ``alpha`` at ``alpha0``, steering the velocity toward the force and
+        so slowing the slow modes (the steps do not depend on ``dt_max``, so the gain is ``alpha``'s:
+        docs/solvers.md, "FIRE's first step and delay": 27% fewer steps from the straight rod, 26%
+        from a neighbour's equilibrium, the same equilibria).
     f_inc, f_dec : float
         Growth and cut of the step.
     alpha0, f_alpha : float

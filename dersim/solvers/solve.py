@@ -4,7 +4,7 @@ Methods
 -------
 ``"dr"`` (default)
     Dynamic relaxation of the discrete rod in its own coordinates (``solvers.relax``): FIRE
-    pseudo-time steps on the vertex strains, the same number at any ``N`` (51-80 to 1e-6 for the
+    pseudo-time steps on the vertex strains, the same number at any ``N`` (39-52 to 1e-6 for the
     scenes of docs/solvers.md).
 ``"newton"``
     Newton-Krylov on the same discrete equations (``solvers.newton``): GMRES on the exact
@@ -48,7 +48,7 @@ __all__ = ["solve", "solve_batch", "WarmStart", "METHODS", "ESCAPE_TRIES"]
 METHODS = ("dr", "newton", "bvp")
 ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported unstable
 # A relaxation from a neighbour's equilibrium settles in tens to a few hundred steps (docs/solvers.md:
-# 51-80 from the straight rod at tol 1e-6). One that has not settled after WARM_STEPS was carried by
+# 39-52 from the straight rod at tol 1e-6). One that has not settled after WARM_STEPS was carried by
 # its start into a region without a nearby stable state (measured: an untwisted ribbon at C_Y >= 40
 # warm-started along psi0 past 115 deg circled for 200,000 steps at a residual of 3e-3, where a start
 # from the straight rod converges in a few hundred); it is solved again from the straight rod.
@@ -58,7 +58,7 @@ WARM_STEPS = 5000
 # symmetric about psi0 = 90 deg, and the quadratic through 60, 75 and 90 aims past the kink; from there
 # the relaxation took 477 steps to another state, where its neighbour's equilibrium gives the mirror
 # of 75 deg in 50); it is relaxed from the neighbour's equilibrium instead. A start from the
-# straight rod settles within 190 steps on every scene of docs/solvers.md.
+# straight rod settles within 120 steps on every scene of docs/solvers.md.
 PREDICTED_STEPS = 200
 THREAD_MIN_RODS = 8  # a threaded batch gives each thread at least this many rods
 BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked

@@ -77,7 +77,7 @@ RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
 # scaled, |dy| <= |g| / |lambda_min|): the ratio e_state / |dy| measured on the ten scenes of
-# docs/solvers.md at tol 1e-6 and 1e-9 is at most 0.54 (docs/stability.md). Where every Ritz value is farther than CLEAR times that from zero the
+# docs/solvers.md at tol 1e-6 and 1e-9 is below 1 (docs/stability.md). Where every Ritz value is farther than CLEAR times that from zero the
 # bound stands for the measurement; otherwise e_state is measured.
 STATE_BOUND = 10.0
 CLEAR = 100.0
