@@ -150,10 +150,10 @@ def fire_start_table(sc) -> list[str]:
     for dt0, delay in FIRE_STARTS:
         opts = RelaxOptions(dt0=dt0, n_delay=delay)
         change = 0.0
-        cold = []
+        solved = []  # (name, steps from the straight rod or 0, result)
         for name, scene in list(sc.items()) + list(EXTREMES.items()):
             it, _, r = relax_once(scene, 100, opts, max_iter=20_000)
-            cold.append((name, it, r))
+            solved.append((name, it, r))
         warm = 0
         for case in CASES:
             scs = _line_scenes(case)
@@ -163,16 +163,16 @@ def fire_start_table(sc) -> list[str]:
                     r = solve(scs[13 * t + k], LINE_N, tol=TOL, initial=prev, check_stability=False, relax_options=opts)
                     if prev is not None:
                         warm += r.iterations
-                        cold.append((f"{case} {t} {k}", 0, r))
+                        solved.append((f"{case} {t} {k}", 0, r))
                     prev = r
-        for name, _, r in cold:
+        for name, _, r in solved:
             if name in first:
                 change = max(change, abs(r.root_bending_moment - first[name]) / max(abs(first[name]), 1e-12))
             else:
                 first[name] = r.root_bending_moment
         n_sc = len(sc)
-        scene_steps = [it for _, it, _ in cold[:n_sc]]
-        extreme_steps = [it for _, it, _ in cold[n_sc:n_sc + len(EXTREMES)]]
+        scene_steps = [it for _, it, _ in solved[:n_sc]]
+        extreme_steps = [it for _, it, _ in solved[n_sc:n_sc + len(EXTREMES)]]
         mark = " (default)" if (dt0, delay) == (RelaxOptions().dt0, RelaxOptions().n_delay) else ""
         lines.append(f"| {dt0:g}{mark} | {delay} | {sum(scene_steps)} ({max(scene_steps)}) | "
                      f"{sum(extreme_steps)} ({max(extreme_steps)}) | {warm} | {change:.1e} |")

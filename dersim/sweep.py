@@ -41,7 +41,7 @@ from dersim.solvers.dense import one_thread
 
 from dersim.solvers.accuracy import ACCURACY_MARGIN, next_resolution, richardson, solve_to_accuracy
 from dersim.solvers.ladder import nested
-from dersim.rod.state import RodState
+from dersim.rod.state import RodState, lagrange_weights
 from dersim.solvers.solve import WarmStart, solve_batch
 from dersim.validate import check_finite, check_in, check_int
 
@@ -259,12 +259,7 @@ def predict(chain: list, psi0: float):
     nearest = chain[0][1]
     if len(chain) == 1:
         return nearest
-    x = np.array([c[0] for c in chain])
-    w = np.ones(len(chain))
-    for j in range(len(chain)):
-        for m in range(len(chain)):
-            if m != j:
-                w[j] *= (psi0 - x[m]) / (x[j] - x[m])
+    w = lagrange_weights([c[0] for c in chain], psi0)
     q = np.tensordot(w, np.stack([c[1].state.q for c in chain]), axes=1)
     return WarmStart(RodState(q), nearest)
 

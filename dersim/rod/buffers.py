@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import warp as wp
 
-__all__ = ["HostArray", "record"]
+__all__ = ["HostArray", "record", "launch_first"]
 
 
 class HostArray:
@@ -52,3 +52,11 @@ def record(kernel, dim: int, inputs, device):
     """A launch of ``kernel`` over ``dim`` threads, recorded once: ``.launch()`` replays it and
     ``.set_dim(k)`` runs the first ``k`` threads."""
     return wp.launch(kernel, dim=dim, inputs=inputs, device=device, record_cmd=True)
+
+
+def launch_first(launch, threads: int) -> None:
+    """Replay a recorded launch over its first ``threads`` threads (a batch of fewer rods than its
+    arrays hold); its size is changed only where it differs (``set_dim`` costs microseconds)."""
+    if launch.bounds.size != threads:
+        launch.set_dim(threads)
+    launch.launch()

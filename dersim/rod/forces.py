@@ -37,7 +37,7 @@ import numpy as np
 import warp as wp
 
 from dersim.loads.aero import aero_force
-from dersim.rod.buffers import HostArray, record
+from dersim.rod.buffers import HostArray, launch_first, record
 from dersim.rod.kinematics import vertex_turn
 from dersim.rod.model import (AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays, RodLoads,
                               vertex_length)
@@ -247,8 +247,8 @@ class Evaluator:
 
     def _buffers(self, states):
         """The arrays and launches for ``states`` states: one set of ``model.count`` serves every call
-        of at most that many (their launches run the first ``states`` threads), a larger call has its
-        own."""
+        of at most that many (``launch_first`` runs the first ``states`` threads), a larger call has
+        its own."""
         count = max(states, self.model.count)
         if count not in self._arrays:
             if len(self._arrays) > 6:
@@ -269,14 +269,8 @@ class Evaluator:
             b["launch"] = record(_forces_kernel, count, [
                 self.model.arrays, b["rods"].array, b["lf"].array, b["q"].array, b["work"], b["g"].array,
                 b["res"].array, b["floor"].array, b["force"].array, b["moment"].array], dev)
-            b["dim"] = count
             self._arrays[count] = b
-        b = self._arrays[count]
-        if b["dim"] != states:
-            b["launch"].set_dim(states)
-            b["summary_launch"].set_dim(states)
-            b["dim"] = states
-        return b
+        return self._arrays[count]
 
     def __call__(self, q, rods=None, load_factor=1.0):
         """``G`` at strains ``q (C, N, 3)``; returns ``(G (C, N, 3), residual (C,), floor (C,),
@@ -289,7 +283,7 @@ class Evaluator:
         lf = np.asarray(load_factor, dtype=float)
         buf["lf"].write(np.full(C, float(lf)) if lf.ndim == 0 else lf)
         buf["q"].write(q)
-        buf["launch"].launch()
+        launch_first(buf["launch"], C)
         self._last = (buf, C)
         n = self.model.n
         return (buf["g"].read(C * n).reshape(C, n, 3), buf["res"].read(C), buf["floor"].read(C),
@@ -301,7 +295,7 @@ class Evaluator:
         reads, largest axial strain), ``kappa (C, N)`` (``k_t``) and ``psi (C, N)``. One launch."""
         buf, C = self._last
         n = self.model.n
-        buf["summary_launch"].launch()
+        launch_first(buf["summary_launch"], C)
         return (buf["summary"].read(C).reshape(C, 4), buf["kappa"].read(C * n).reshape(C, n),
                 buf["psi"].read(C * n).reshape(C, n))
 

@@ -9,7 +9,7 @@ import numpy as np
 from dersim.rod.model import rest_strains, vertex_arclength
 from dersim.scene import Scene
 
-__all__ = ["RodState", "lagrange4"]
+__all__ = ["RodState", "lagrange4", "lagrange_weights"]
 
 
 @dataclass
@@ -69,10 +69,18 @@ def lagrange4(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
             (at.shape[0],) + y.shape[1:])
     first = np.clip(np.searchsorted(x, at, side="right") - 2, 0, m - 4)
     idx = first[:, None] + np.arange(4)
-    xs = x[idx]  # (K, 4)
-    w = np.ones_like(xs)
-    for j in range(4):
-        for k in range(4):
-            if k != j:
-                w[:, j] *= (at - xs[:, k]) / (xs[:, j] - xs[:, k])
+    w = lagrange_weights(x[idx], at)  # (K, 4)
     return np.einsum("kj,kj...->k...", w, y[idx])
+
+
+def lagrange_weights(xs, at) -> np.ndarray:
+    """The weights ``w (..., m)`` of the values at the nodes ``xs (..., m)`` in the Lagrange
+    polynomial through them, evaluated at ``at (...)``: ``p(at) = sum_j w_j y_j``."""
+    xs, at = np.asarray(xs, dtype=float), np.asarray(at, dtype=float)
+    m = xs.shape[-1]
+    w = np.ones_like(xs)
+    for j in range(m):
+        for k in range(m):
+            if k != j:
+                w[..., j] *= (at - xs[..., k]) / (xs[..., j] - xs[..., k])
+    return w

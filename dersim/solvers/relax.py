@@ -36,7 +36,7 @@ import numpy as np
 import warp as wp
 
 from dersim.results import Status
-from dersim.rod.buffers import HostArray, record
+from dersim.rod.buffers import HostArray, launch_first, record
 from dersim.rod.forces import RodWork, rod_forces, work_arrays
 from dersim.rod.model import RodArrays, RodModel, vertex_length
 from dersim.validate import check_in, check_int, check_positive, check_tol
@@ -472,24 +472,19 @@ class _Batch:
         self.st = st
         self._launches = {}
 
-    def launches(self, options: RelaxOptions, rods: int):
-        """The prepare and step launches for ``options`` over the first ``rods`` threads, recorded on
-        first use."""
+    def launches(self, options: RelaxOptions):
+        """The prepare and step launches for ``options``, recorded on first use over all the rods
+        (``launch_first`` runs the first ones)."""
         if options not in self._launches:
             if len(self._launches) > 4:
                 self._launches.clear()
             fp, dev, ar = _fire_params(options), self.model.device, self.model.arrays
             count = self.rod_of.array.shape[0]
-            self._launches[options] = [
+            self._launches[options] = (
                 record(_prepare_kernel, count, [ar, self.st, fp, options.continuation], dev),
                 record(_relax_kernel, count, [ar, self.st, fp, options.chunk, options.tol, options.stage_tol,
-                                              options.continuation, options.max_iter], dev), count]
-        pair = self._launches[options]
-        if pair[2] != rods:
-            pair[0].set_dim(rods)
-            pair[1].set_dim(rods)
-            pair[2] = rods
-        return pair[0], pair[1]
+                                              options.continuation, options.max_iter], dev))
+        return self._launches[options]
 
     @classmethod
     def of(cls, model: RodModel) -> "_Batch":
@@ -507,11 +502,11 @@ def relax_model(model: RodModel, q0: np.ndarray, options: RelaxOptions, *, rods=
     batch = _Batch.of(model)
     batch.rod_of.write(rods.astype(np.int32))
     batch.q.write(np.ascontiguousarray(q0, dtype=float).reshape(B * n, 3))
-    prepare, steps = batch.launches(options, B)
-    prepare.launch()
+    prepare, steps = batch.launches(options)
+    launch_first(prepare, B)
     out = batch.out
     while True:
-        steps.launch()
+        launch_first(steps, B)
         status = out["status"].read(B)
         if progress is not None:
             progress(int(np.count_nonzero(status)), B)
