@@ -77,7 +77,7 @@ def state_error_table() -> list[str]:
             w = 1.0 / np.sqrt(op.diagonal.reshape(1, -1))
             vecs = v.modes.reshape(1, -1, w.shape[1]) / w[:, None, :]
             vecs = vecs / np.linalg.norm(vecs, axis=2, keepdims=True)
-            e = float(st._state_error(model, op, np.array([0]), w, vecs)[0])
+            e = float(st._state_error(model, op, np.array([0]), w, vecs, [0])[0])
             ratio = e / dy if dy > 0 else 0.0
             worst = max(worst, ratio)
             lines.append(f"| {name} | {tol:g} | {g:.1e} | {dy:.1e} | {e:.1e} | {ratio:.2f} |")

@@ -99,17 +99,23 @@ def _fixed_combination(vals, vecs):
     return mode if np.any(mode) else vecs[:, 0]
 
 
-def _state_error(model, op: Stiffness, rods, w, vectors) -> np.ndarray:
-    """``e_state`` of each state (module docstring): the change of ``y^T A y`` for its low Ritz
-    vectors ``vectors (C, k, m)`` (scaled coordinates, unit norm) under one Newton correction."""
-    C, k, m = vectors.shape
-    D = op.diagonal.reshape(C, -1)
-    corr = gmres(op.matvec, op.G.reshape(C, -1), precond=D, tol=CORRECTION_TOL, maxiter=60)
-    moved = _spare(model, rods, op.q + corr.x.reshape(op.q.shape))
-    states = np.repeat(np.arange(C), k)
-    Y = (vectors * w[:, None, :]).reshape(C * k, m)
-    before = np.einsum("km,km->k", Y, op.matvec(Y, states)).reshape(C, k)
-    after = np.einsum("km,km->k", Y, moved.matvec(Y, states)).reshape(C, k)
+def _state_error(model, op: Stiffness, rods, w, vectors, states) -> np.ndarray:
+    """``e_state`` of the listed ``states`` (indices into ``op``'s, shape ``(S,)``; module docstring):
+    the change of ``y^T A y`` for each one's low Ritz vectors ``vectors (C, k, m)`` (scaled
+    coordinates, unit norm) under one Newton correction. Only those states are solved for and
+    multiplied; the second operator is linearised at every state, the others unmoved (one launch)."""
+    states = np.asarray(states, dtype=int)
+    S, (C, k, m) = len(states), vectors.shape
+    D = op.diagonal.reshape(C, -1)[states]
+    corr = gmres(lambda V, idx: op.matvec(V, states[idx]), op.G.reshape(C, -1)[states], precond=D,
+                 tol=CORRECTION_TOL, maxiter=60)
+    q = op.q.copy()
+    q[states] += corr.x.reshape((S,) + op.q.shape[1:])
+    moved = _spare(model, rods, q)
+    of = np.repeat(states, k)
+    Y = (vectors[states] * w[states, None, :]).reshape(S * k, m)
+    before = np.einsum("km,km->k", Y, op.matvec(Y, of)).reshape(S, k)
+    after = np.einsum("km,km->k", Y, moved.matvec(Y, of)).reshape(S, k)
     return np.max(np.abs(after - before), axis=1)
 
 
@@ -296,9 +302,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     e_state = [_state_bound(v, r, gn) for v, r, gn in zip(values, resid, np.sqrt(np.einsum("bm,bm->b", g, g)).tolist())]
     far = [b for b in range(B) if not all(abs(v.real) - r > CLEAR * e_state[b] for v, r in zip(values[b], resid[b]))]
     if far:
-        measured = _state_error(model, op, rods, w, spec.vectors)
-        for b in far:
-            e_state[b] = float(measured[b])
+        measured = _state_error(model, op, rods, w, spec.vectors, far)
+        for b, e in zip(far, measured.tolist()):
+            e_state[b] = e
     small = m <= DENSE_DOF
     out = []
     for b in range(B):
