@@ -17,6 +17,8 @@ sweep writes a file at a time: it locks ``FILE.lock`` for its life, and a second
 
 from __future__ import annotations
 
+import contextlib
+
 import csv
 import functools
 import io
@@ -176,6 +178,13 @@ def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method:
 
 
 def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states=False):
+    # The chunk's models are lent from the pool (``RodModel.lent``): the next chunk of this worker
+    # at the same N reuses them, their solvers' buffers and recorded launches included.
+    with contextlib.ExitStack() as lent:
+        return _solve_lines(options, points, n, method, tol, device, accuracy, keep, states, lent)
+
+
+def _solve_lines(options, points, n, method, tol, device, accuracy, keep, states, lent):
     lines: dict[tuple, list[SweepPoint]] = {}
     for p in points:
         lines.setdefault(p.line, []).append(p)
@@ -195,7 +204,7 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
         else:
             initial = [predict(chains[key], p.get("psi0_deg", 0.0)) for key, p in batch]
         if method != "bvp" and len(scenes) not in models:
-            models[len(scenes)] = RodModel.build(scenes, n, device=device)
+            models[len(scenes)] = lent.enter_context(RodModel.lent(scenes, n, device=device))
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device,
                               model=models.get(len(scenes)))
         for (key, p), r in zip(batch, results):
@@ -204,7 +213,7 @@ def _solve_chunk(options, points, n, method, tol, device, accuracy, keep, states
         if accuracy is not None:
             half = ("half", len(scenes))
             if method != "bvp" and half not in models:
-                models[half] = RodModel.build(scenes, n // COMPANION, device=device)
+                models[half] = lent.enter_context(RodModel.lent(scenes, n // COMPANION, device=device))
             missed = _estimate_errors(scenes, results, n, accuracy, method=method, tol=tol, device=device,
                                       model=models.get(half))
             finer += [batch[i][1] for i in missed]

@@ -21,8 +21,10 @@ length needs no other code.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+import threading
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -34,7 +36,7 @@ from dersim.scene import Scene
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel",
-           "vertex_arclength", "vertex_lengths", "edge_arclength", "node_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
+           "vertex_arclength", "vertex_lengths", "POOL_IDLE", "edge_arclength", "node_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
 
@@ -451,6 +453,34 @@ class RodModel:
             return cls.build(scenes, n, device=device)
         return _cached(scenes, int(n), str(resolve_device(device)))
 
+    @classmethod
+    @contextlib.contextmanager
+    def lent(cls, scenes, n: int, *, device=None):
+        """A model of ``scenes`` at ``n``, lent for a ``with`` block: an idle one of the same ``N``,
+        batch size, device and tabulated drag law, moved to these scenes (``set_scenes``), else a
+        new one; it goes back to the pool afterwards. A model keeps its solvers' buffers and
+        recorded launches (the relaxation's batch, the evaluator, the stiffness and its Krylov
+        iteration), so a solve on a lent model allocates nothing: a sweep's chunks, an accuracy
+        ladder's probes and repeated ``solve`` calls reuse them (docs/solvers.md, "Where the time
+        goes"). A model in use is out of the pool: no other caller, and no other thread, moves it."""
+        scenes = list(scenes)
+        key = _pool_key(scenes, n, device)
+        model = None
+        if key is not None:
+            with _POOL_LOCK:
+                idle = _POOL.get(key)
+                if idle:
+                    model = idle.pop()
+        if model is None:
+            model = cls.build(scenes, n, device=device)
+        else:
+            model.set_scenes(scenes)  # a scene it refuses leaves the model half moved: it is dropped
+        try:
+            yield model
+        finally:
+            if key is not None:
+                _give_back(key, model)
+
     @property
     def count(self) -> int:
         return len(self.scenes)
@@ -476,6 +506,33 @@ def _conservative(scene: Scene) -> bool:
     fixed-direction tip moment."""
     aero = scene.load(LoadAero)
     return (aero is None or aero.cauchy == 0.0) and scene.load(LoadTipMoment) is None
+
+
+POOL_IDLE = 24  # idle lent models kept (the oldest go first): a few MB each at the sizes of a sweep
+_POOL: dict = {}  # (N, batch size, device, tabulated law) -> idle models
+_POOL_LOCK = threading.Lock()
+
+
+def _pool_key(scenes, n, device):
+    """The pool's key for a batch, or ``None`` where it has none (an unhashable custom law)."""
+    dev = str(resolve_device(device))
+    try:
+        laws = frozenset(a.law for a in (sc.load(LoadAero) for sc in scenes if isinstance(sc, Scene))
+                         if a is not None and a.law.is_table)
+    except TypeError:
+        return None
+    return int(n), len(scenes), dev, laws
+
+
+def _give_back(key, model) -> None:
+    with _POOL_LOCK:
+        _POOL.setdefault(key, []).append(model)
+        _POOL[key] = _POOL.pop(key)  # the most recently used last
+        while sum(len(v) for v in _POOL.values()) > POOL_IDLE:
+            oldest = next(iter(_POOL))
+            _POOL[oldest].pop(0)
+            if not _POOL[oldest]:
+                del _POOL[oldest]
 
 
 @functools.lru_cache(maxsize=128)

@@ -22,6 +22,8 @@ elapsed time of the call (a batch's rods share it equally).
 
 from __future__ import annotations
 
+import contextlib
+
 import functools
 import os
 import time
@@ -200,11 +202,19 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
     opts = _relax_options(relax_options, tol, max_iter, continuation)
     t_kernels = kernels.prepare(device)  # compiles on a fresh kernel cache (announced), else ~0
     t0 = time.perf_counter()
-    if model is not None and model.count == B and model.n == n:
+    own = model is not None and model.count == B and model.n == n
+    if own:
         model.set_scenes(scenes)
-    else:  # refuses a rod it cannot resolve (rod.model)
-        model = RodModel.cached(scenes, n, device=device)
-    t_model = time.perf_counter() - t0
+    # Else a pooled model, moved to these scenes (it refuses a rod it cannot resolve: rod.model).
+    with contextlib.nullcontext(model) if own else RodModel.lent(scenes, n, device=device) as model:
+        return _solve_on(model, scenes, opts, time.perf_counter() - t0, t_kernels, method=method, tol=tol,
+                         max_iter=max_iter, starts=starts, hints=hints, fallbacks=fallbacks,
+                         check_stability=check_stability, progress=progress)
+
+
+def _solve_on(model, scenes, opts, t_model, t_kernels, *, method, tol, max_iter, starts, hints, fallbacks,
+              check_stability, progress):
+    B = len(scenes)
     t0 = time.perf_counter()
     if method == "dr":
         outcomes = _relax_from(model, scenes, starts, opts, progress, fallbacks)
