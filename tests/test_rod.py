@@ -223,6 +223,29 @@ def test_a_model_moved_by_set_scenes_is_the_model_built_for_its_scenes():
         np.testing.assert_array_equal(model.symmetric, fresh.symmetric)
 
 
+def test_a_lent_model_is_reused_never_shared_and_solves_as_a_fresh_one():
+    # The pool lends an idle model of the same N and batch size, moved to the new scenes; one in use
+    # is not lent again; a solve on a model moved through other scenes gives the numbers of a solve
+    # on a model built for its scene alone (the solvers' buffers it keeps carry nothing over).
+    from dersim.solvers.solve import solve_batch
+
+    a = CASES["cattail"].scene(twist_deg=300.0, psi0_deg=60.0)
+    b = CASES["daffodil"].scene(twist_deg=90.0, psi0_deg=15.0)
+    with RodModel.lent([a], 37) as first:
+        with RodModel.lent([a], 37) as second:
+            assert second is not first  # in use: not lent twice
+    with RodModel.lent([b], 37) as again:
+        assert again in (first, second) and again.scenes == [b]
+    with RodModel.lent([a, b], 37) as pair:
+        assert pair not in (first, second)  # another batch size
+    fresh = solve_batch([a], 37, tol=1e-9, model=RodModel.build([a], 37))[0]
+    solve_batch([b], 37, tol=1e-9)  # moves a pooled model through another scene first
+    pooled = solve_batch([a], 37, tol=1e-9)[0]
+    assert pooled.iterations == fresh.iterations
+    np.testing.assert_array_equal(pooled.state.q, fresh.state.q)
+    assert pooled.stability.lowest_eigenvalue == fresh.stability.lowest_eigenvalue
+
+
 def test_drag_from_the_kernel_is_the_numpy_sum_of_the_edges_flow_loads():
     # D from the force sweep's own frames (Evaluator.last_drag) against the numpy law on the same
     # frames, width factors and load factor: an independent evaluation of sum_i f_x(e_i) h.

@@ -342,6 +342,10 @@ class RodModel:
     isotropic : ndarray of bool, shape (B,)
         Whether the rod bends as stiffly about ``e_x`` as about ``e_y`` at every vertex (a circular
         section): its bending eigenvalues can then be double.
+    lease : int
+        How many times the model has been lent (``lent``): what a solver learnt on it for its next
+        solve (the stability check's step to stop at) holds within one lease only, so that a
+        borrower's numbers do not depend on what the model solved before.
     """
 
     scenes: list
@@ -355,6 +359,7 @@ class RodModel:
     symmetric: np.ndarray
     _loads: _LoadsWriter | None = field(default=None, repr=False, compare=False)
     isotropic: np.ndarray | None = field(default=None, repr=False, compare=False)
+    lease: int = field(default=0, repr=False, compare=False)
 
     def __post_init__(self):
         if self.isotropic is None:
@@ -475,6 +480,7 @@ class RodModel:
             model = cls.build(scenes, n, device=device)
         else:
             model.set_scenes(scenes)  # a scene it refuses leaves the model half moved: it is dropped
+            model.lease += 1
         try:
             yield model
         finally:

@@ -163,6 +163,7 @@ class BlockKrylov:
         self.done = 0  # the steps of the states still running
         self.products = 0
         self.converged_at = None  # the step at which the last iteration stopped converged (a warm hint)
+        self.lease = op.model.lease  # the model's lease the hint was learnt in
         self._parts = None  # the running states' last decomposition: (key, (theta, Y, res))
         self._stopped = {}  # a stopped state's (theta, Y, res) from its last check
         # One launch recorded and replayed (its structs are not packed again): steps j0 .. j1 - 1.
@@ -284,6 +285,9 @@ def low_spectrum_kernel(op, scale, symmetric, *, steps: int, count: int, start, 
     # failed on a like problem; the stopping rule is the same. A check costs several block steps
     # (small dense eigenproblems through numpy), so the hint is the step that converged, one earlier
     # when the first check already did (so that it follows a problem that needs fewer steps).
+    # (Within the model's lease only: a model lent to another solve starts without it.)
+    if kr.lease != op.model.lease:
+        kr.converged_at, kr.lease = None, op.model.lease
     first_check = step = min(max(first, kr.converged_at or first), steps)
     while True:
         kr.advance(step)
