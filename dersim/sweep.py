@@ -20,6 +20,7 @@ from __future__ import annotations
 import contextlib
 
 import csv
+import dataclasses
 import functools
 import io
 import itertools
@@ -118,6 +119,19 @@ def scene_for(options: SceneOptions, point: SweepPoint) -> Scene:
     return options.with_(**dict(point.values)).scene()
 
 
+def _line_scene(line_scenes: dict, options: SceneOptions, key, point: SweepPoint) -> Scene:
+    """``scene_for(options, point)`` for a point of line ``key``: the line's first scene with the
+    point's incidence (the points of a line differ in ``psi0`` alone; building a scene from the
+    options costs several times what replacing its incidence does)."""
+    first = line_scenes.get(key)
+    if first is None:
+        first = line_scenes[key] = scene_for(options, point)
+    psi0 = point.get("psi0_deg")
+    if psi0 is None or float(psi0) == first.psi0_deg:
+        return first
+    return dataclasses.replace(first, psi0_deg=float(psi0))
+
+
 def grid(axes: dict) -> list[SweepPoint]:
     """Every point of the product of ``axes`` (name -> values), lines contiguous and each in
     incidence order."""
@@ -194,9 +208,10 @@ def _solve_lines(options, points, n, method, tol, device, accuracy, keep, states
     finer = []  # points whose estimate asks for a finer rod: solved together once the chunk is done
     chains: dict[tuple, list] = {key: [] for key in keys}  # each line's converged (psi0, result), last first
     models = {}  # one model per batch size, moved from incidence to incidence (only the clamp moves)
+    line_scenes = {}  # each line's scene at its first incidence: the others differ in psi0 alone
     for k in range(depth):
         batch = [(key, lines[key][k]) for key in keys if k < len(lines[key])]
-        scenes = [scene_for(options, p) for _, p in batch]
+        scenes = [_line_scene(line_scenes, options, key, p) for key, p in batch]
         # From the line's converged neighbours in incidence: a state does not depend on the clamp's
         # incidence, so the neighbours' strains, extrapolated to this psi0, are this rod's start.
         if method == "bvp":
@@ -268,8 +283,10 @@ def predict(chain: list, psi0: float):
     nearest = chain[0][1]
     if len(chain) == 1:
         return nearest
-    w = lagrange_weights([c[0] for c in chain], psi0)
-    q = np.tensordot(w, np.stack([c[1].state.q for c in chain]), axes=1)
+    w = lagrange_weights([c[0] for c in chain], psi0).tolist()
+    q = w[0] * nearest.state.q
+    for wj, (_, r) in zip(w[1:], chain[1:]):
+        q = q + wj * r.state.q
     return WarmStart(RodState(q), nearest)
 
 

@@ -506,6 +506,19 @@ def test_the_predicted_start_is_the_lagrange_extrapolation_of_the_neighbours():
     assert predict(chain[:1], 55.0) is chain[0][1] and predict([], 55.0) is None
 
 
+def test_a_lines_scenes_are_its_first_scene_at_each_incidence():
+    # The chunk builds a line's scene once and replaces its incidence: the same scenes as building
+    # each point's from the options (the paper's lift and a weight among them).
+    from dersim.options import SceneOptions
+    from dersim.sweep import _line_scene, grid, scene_for
+
+    for options in (SceneOptions(case="daffodil"), SceneOptions(case="eelgrass", lift="paper", W=-0.5)):
+        cache = {}
+        for p in grid({"twist_deg": [0.0, 270.0], "psi0_deg": [0.0, 15.0, 90.0, 165.0]}):
+            assert _line_scene(cache, options, p.line, p) == scene_for(options, p)
+        assert len(cache) == 2
+
+
 def test_a_predicted_start_across_a_kink_falls_back_to_the_neighbour():
     # The untwisted cattail is its own mirror image about psi0 = 90 deg, so Mbar(90 + d) = Mbar(90 - d).
     # Its line has a kink at 90: the quadratic through 60, 75 and 90 aims past it, and from there the

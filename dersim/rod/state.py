@@ -76,6 +76,14 @@ def lagrange4(x: np.ndarray, y: np.ndarray, at: np.ndarray) -> np.ndarray:
 def lagrange_weights(xs, at) -> np.ndarray:
     """The weights ``w (..., m)`` of the values at the nodes ``xs (..., m)`` in the Lagrange
     polynomial through them, evaluated at ``at (...)``: ``p(at) = sum_j w_j y_j``."""
+    if np.ndim(at) == 0 and np.ndim(xs) == 1:  # one point (a sweep's next incidence): in Python floats,
+        at, xs = float(at), [float(x) for x in xs]  # a twelfth of the time of the array arithmetic below
+        w = [1.0] * len(xs)
+        for j, xj in enumerate(xs):
+            for k, xk in enumerate(xs):
+                if k != j:
+                    w[j] *= (at - xk) / (xj - xk)
+        return np.array(w)
     xs, at = np.asarray(xs, dtype=float), np.asarray(at, dtype=float)
     m = xs.shape[-1]
     w = np.ones_like(xs)
