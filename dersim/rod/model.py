@@ -248,10 +248,16 @@ class _LoadsWriter:
         self._cpu = array.device.is_cpu
         self._host = array.numpy() if self._cpu else np.zeros(array.shape[0], dtype=RodLoads.numpy_dtype())
 
-    def write(self, scenes) -> None:
+    def write(self, scenes, whole=None, clamps=()) -> None:
+        """The records of rods ``whole`` (all by default) from their scenes, and the clamp frame
+        alone of rods ``clamps`` (a sweep's next incidence: nothing else of theirs changed)."""
         rec = self._host
-        rec.view(np.uint8)[:] = 0
-        for b, scene in enumerate(scenes):
+        for b in clamps:
+            r = rec[b]
+            r["clamp_d1"], r["clamp_d2"], r["clamp_t"] = scenes[b].clamp_frame()
+        for b in range(len(scenes)) if whole is None else whole:
+            rec[b:b + 1].view(np.uint8)[:] = 0
+            scene = scenes[b]
             r = rec[b]
             r["clamp_d1"], r["clamp_d2"], r["clamp_t"] = scene.clamp_frame()
             flags = 0
@@ -420,9 +426,12 @@ class RodModel:
         n = self.n
         a = self.arrays
         rods_changed = bounds_changed = False
+        whole, clamps = [], []  # the rods whose loads record is written again, whose clamp alone turned
         for b, scene in enumerate(scenes):
             if not isinstance(scene, Scene):
                 raise ValueError(f"scenes must be Scene objects, got {type(scene).__name__}")
+            if scene is self.scenes[b]:
+                continue
             aero, old = scene.load(LoadAero), self.scenes[b].load(LoadAero)
             if (aero is not None and aero.law.is_table) or (old is not None and old.law.is_table):
                 if aero is None or old is None or aero.law != old.law:
@@ -437,8 +446,11 @@ class RodModel:
             if scene.rod != before.rod or scene.loads != before.loads:  # not the clamp's incidence alone
                 self.load_bound[b] = load_stiffness_bound(scene, n, self.edge_factor[b])
                 bounds_changed = True
+                whole.append(b)
+                self.symmetric[b] = _conservative(scene)
+            else:
+                clamps.append(b)
             self.scenes[b] = scene
-            self.symmetric[b] = _conservative(scene)
         if rods_changed:
             self.isotropic = _isotropic(self.stiffness)
             a.stiffness.assign(self.stiffness.reshape(-1, 3))
@@ -446,7 +458,8 @@ class RodModel:
             a.edge_factor.assign(self.edge_factor.reshape(-1, 2))
         if bounds_changed:
             a.load_bound.assign(self.load_bound.reshape(-1))
-        self._loads.write(self.scenes)
+        if whole or clamps:
+            self._loads.write(self.scenes, whole, clamps)
 
     @classmethod
     def cached(cls, scenes, n: int, *, device=None) -> "RodModel":
