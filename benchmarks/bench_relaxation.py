@@ -37,7 +37,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene  # noqa: E402
 from dersim.cases import CASES  # noqa: E402
-from dersim.rod.forces import Evaluator  # noqa: E402
 from dersim.rod.model import RodModel  # noqa: E402
 from dersim.rod.state import RodState  # noqa: E402
 from dersim.solvers import solve  # noqa: E402
@@ -402,6 +401,36 @@ def time_table() -> list[str]:
     return lines
 
 
+def lent_table() -> list[str]:
+    """The default scene solved at a size the process has not solved before (its model and every
+    solver's buffers built), against the same solve again after two other scenes of that size,
+    on the model lent back."""
+    sc = scenes()
+    lines = ["| the default scene at N (median over 7 sizes) | whole [ms] | model [ms] | relaxation [ms] | "
+             "stability [ms] |", "|---|---|---|---|---|"]
+    runs = {"first": [], "again": []}
+    for n in range(101, 115, 2):  # sizes no other table solves
+        for key in ("first", "others", "again"):
+            if key == "others":
+                for name in ("cattail", "daffodil"):
+                    solve(sc[name], n, tol=TOL)
+                continue
+            t0 = time.perf_counter()
+            r = solve(sc["default scene"], n, tol=TOL)
+            elapsed = time.perf_counter() - t0
+            stages = {}
+            for st in r.stages:
+                stages[st.name] = stages.get(st.name, 0.0) + st.wall_time_s
+            runs[key].append((elapsed, stages))
+    for key, label in (("first", "the first solve of its size: a model built"),
+                       ("again", "again, after two other scenes of that size: the model lent")):
+        med = lambda f: 1e3 * float(np.median([f(e, s) for e, s in runs[key]]))  # noqa: E731
+        lines.append(f"| {label} | {med(lambda e, s: e):.2f} | {med(lambda e, s: s.get('model', 0.0)):.2f} | "
+                     f"{med(lambda e, s: s.get('relaxation', 0.0)):.2f} | {med(lambda e, s: s.get('stability', 0.0)):.2f} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def main():
     sc = scenes()
     for scene in sc.values():  # compile and warm up outside the timings (N = 40: Newton's ladder resamples)
@@ -486,6 +515,14 @@ def main():
             "thirteen incidences, each warm-started from its neighbours), its elapsed time per row and the stages",
             "summed over its rows (best of three).", ""],
          time_table()),
+        ("## A model built or lent", [
+            "A solve borrows its model from a pool (`RodModel.lent`: one of the same N, batch size, device and",
+            "tabulated law, moved to the new scenes); the model keeps the relaxation's batch, the evaluator,",
+            "the stiffness and its Krylov iteration with their buffers and recorded launches. The first solve",
+            "of a size in a process builds all of them; the next of that size, of any scenes, allocates",
+            "nothing, whatever scenes it solved before. Each row is a median over N = 101, 103, ..., 113: the",
+            "default scene, then the cattail and the daffodil, then the default scene again.", ""],
+         lent_table()),
         ("## From the command line", [
             "`dersim solve ... --n 100 --json` in a fresh process, as a user runs it (the median of three by",
             "its stability check): every stage of the first solve in a process, the loading of the cached",
