@@ -26,6 +26,7 @@ kernels; ratios are measured within one run.
 
 from __future__ import annotations
 
+import re
 import sys
 import time
 from pathlib import Path
@@ -401,6 +402,42 @@ def time_table() -> list[str]:
     return lines
 
 
+def first_check_table() -> list[str]:
+    """The stability stage of a whole solve for ``stability.FIRST_CHECK`` = 4, 6, 8, 10 (the values
+    taking turns, five rounds of three solves each: the median of each round's fastest)."""
+    import dersim.solvers.stability as stab
+
+    sc = scenes()
+    cases = [("default scene", 50), ("default scene", 100), ("cantilever, W = 3", 100), ("cattail", 100),
+             ("daffodil", 100), ("default scene", 400), ("default scene", 1000)]
+    firsts = (4, 6, 8, 10)
+    for name, n in cases:
+        solve(sc[name], n, tol=TOL)
+    kept = stab.FIRST_CHECK
+    times, steps = {}, {}
+    try:
+        for _ in range(5):
+            for first in firsts:
+                stab.FIRST_CHECK = first
+                for name, n in cases:
+                    best = float("inf")
+                    for _ in range(3):
+                        r = solve(sc[name], n, tol=TOL)
+                        best = min(best, sum(st.wall_time_s for st in r.stages if st.name == "stability"))
+                    times.setdefault((first, name, n), []).append(best)
+                    found = re.search(r"(\d+) steps", r.stability.method)
+                    steps[(first, name, n)] = found.group(1) if found else "assembled"
+    finally:
+        stab.FIRST_CHECK = kept
+    lines = ["| scene | N | " + " | ".join(f"first check {f} [ms]" for f in firsts) + " | Krylov steps |",
+             "|---|---|" + "---|" * (len(firsts) + 1)]
+    for name, n in cases:
+        cells = " | ".join(f"{1e3 * float(np.median(times[(f, name, n)])):.2f}" for f in firsts)
+        lines.append(f"| {name} | {n} | {cells} | {', '.join(str(steps[(f, name, n)]) for f in firsts)} |")
+        print(lines[-1], flush=True)
+    return lines
+
+
 def lent_table() -> list[str]:
     """The default scene solved at a size the process has not solved before (its model and every
     solver's buffers built), against the same solve again after two other scenes of that size,
@@ -515,6 +552,14 @@ def main():
             "thirteen incidences, each warm-started from its neighbours), its elapsed time per row and the stages",
             "summed over its rows (best of three).", ""],
          time_table()),
+        ("## The stability check's first check", [
+            "The stability stage of a whole `solve()` (N edges, tol 1e-6) when the Krylov iteration first",
+            "checks its Ritz values after 4, 6, 8 or 10 steps, then every second step",
+            "(`stability.FIRST_CHECK`, 8 by default); the values take turns, five rounds of three solves each,",
+            "the median of each round's fastest, and the Krylov steps taken in each case. A check (the small",
+            "eigenproblems through numpy, and their Python) costs more than a few Krylov steps of these rods;",
+            "most of them settle at 8. A sweep's next incidence first checks where its neighbour settled.", ""],
+         first_check_table()),
         ("## A model built or lent", [
             "A solve borrows its model from a pool (`RodModel.lent`: one of the same N, batch size, device and",
             "tabulated law, moved to the new scenes); the model keeps the relaxation's batch, the evaluator,",

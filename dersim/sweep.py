@@ -18,7 +18,6 @@ sweep writes a file at a time: it locks ``FILE.lock`` for its life, and a second
 from __future__ import annotations
 
 import contextlib
-
 import csv
 import dataclasses
 import functools

@@ -36,9 +36,9 @@ from dersim.scene import Scene
 wp.set_module_options({"enable_backward": False})
 
 __all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel",
-           "vertex_arclength", "vertex_lengths", "POOL_IDLE", "edge_arclength", "node_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
+           "vertex_arclength", "vertex_lengths", "edge_arclength", "node_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
            "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
-           "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR"]
+           "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR", "POOL_IDLE"]
 
 # Load flags (a bit mask per rod): a load absent from a scene is never evaluated.
 HAS_BODY = 1
@@ -418,7 +418,7 @@ class RodModel:
     def set_scenes(self, scenes) -> None:
         """Make the model's rods those of ``scenes`` (as many as it has), in place: the device arrays
         keep their memory, so launches recorded on this model stay valid. For a model of one's own
-        (``build``), never a shared one (``cached``): a continuation moves its parameter this way, a
+        (``build``, or one ``lent``), never a shared one (``cached``): a continuation moves its parameter this way, a
         sweep its incidence. A rod whose ``RodParams`` did not change keeps its arrays."""
         scenes = list(scenes)
         if len(scenes) != self.count:
@@ -479,8 +479,8 @@ class RodModel:
         new one; it goes back to the pool afterwards. A model keeps its solvers' buffers and
         recorded launches (the relaxation's batch, the evaluator, the stiffness and its Krylov
         iteration), so a solve on a lent model allocates nothing: a sweep's chunks, an accuracy
-        ladder's probes and repeated ``solve`` calls reuse them (docs/solvers.md, "Where the time
-        goes"). A model in use is out of the pool: no other caller, and no other thread, moves it."""
+        ladder's probes and repeated ``solve`` calls reuse them (docs/solvers.md, "A model built or
+        lent"). A model in use is out of the pool: no other caller, and no other thread, moves it."""
         scenes = list(scenes)
         key = _pool_key(scenes, n, device)
         model = None

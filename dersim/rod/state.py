@@ -77,7 +77,7 @@ def lagrange_weights(xs, at) -> np.ndarray:
     """The weights ``w (..., m)`` of the values at the nodes ``xs (..., m)`` in the Lagrange
     polynomial through them, evaluated at ``at (...)``: ``p(at) = sum_j w_j y_j``."""
     if np.ndim(at) == 0 and np.ndim(xs) == 1:  # one point (a sweep's next incidence): in Python floats,
-        at, xs = float(at), [float(x) for x in xs]  # a twelfth of the time of the array arithmetic below
+        at, xs = float(at), [float(x) for x in xs]  # where numpy's call overhead would be most of the cost
         w = [1.0] * len(xs)
         for j, xj in enumerate(xs):
             for k, xk in enumerate(xs):

@@ -23,7 +23,6 @@ elapsed time of the call (a batch's rods share it equally).
 from __future__ import annotations
 
 import contextlib
-
 import functools
 import os
 import time

@@ -71,7 +71,11 @@ COUNT = 6  # Ritz values kept per rod
 # could depend on), is known to RITZ_RTOL of itself: its sign is then certain, its value good to
 # three digits.
 WATCH = 0.1
-FIRST_CHECK = 4  # block steps before the first check
+# Block steps before the first check (then every second step). The scenes of docs/solvers.md settle
+# in 7 to 14 steps, and a check (the small eigenproblems through numpy, and their Python) costs more
+# than a few steps of a rod of a few hundred edges: docs/solvers.md, "The stability check's first
+# check", measures 4, 6, 8 and 10. A sweep's next incidence starts where its neighbour settled.
+FIRST_CHECK = 8
 WARM_MIX = 0.3  # the share of a random vector in a warm Krylov start
 RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
