@@ -72,7 +72,7 @@ COUNT = 6  # Ritz values kept per rod
 # three digits.
 WATCH = 0.1
 # Block steps before the first check (then every second step). The scenes of docs/solvers.md settle
-# in 7 to 14 steps, and a check (the small eigenproblems through numpy, and their Python) costs more
+# in 8 to 14 steps, and a check (the small eigenproblems through numpy, and their Python) costs more
 # than a few steps of a rod of a few hundred edges: docs/solvers.md, "The stability check's first
 # check", measures 4, 6, 8 and 10. A sweep's next incidence starts where its neighbour settled.
 FIRST_CHECK = 8
