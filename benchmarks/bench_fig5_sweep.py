@@ -200,9 +200,9 @@ def main(argv=None):
         for acc in args.accuracy:
             sections += [f"## `accuracy = {acc:g}`", "", *ACCURACY_NOTE, "", *accuracy_table(pool, tmp, acc), ""]
             sections += [f"### All five cases in one command (`accuracy = {acc:g}`)", "",
-                         "The whole figure as one `dersim sweep` (one pool for the accuracy probes and the chunks",
-                         "of every case), timed as a process from the shell, its rows compared with the per-case",
-                         "runs above.", "", *one_command(tmp, acc, args.workers), ""]
+                         "The whole figure as one `dersim sweep` (the accuracy probes of every case in its",
+                         "process, one pool for the chunks of every case), timed as a process from the shell, its",
+                         "rows compared with the per-case runs above.", "", *one_command(tmp, acc, args.workers), ""]
             sections += ["### Chunk size", "",
                          "The cattail's sweep (325 equilibria) in this process with each number of lines per chunk",
                          "(`--chunk-lines`): a chunk's lines are one batch, one rod per line in every launch. The",

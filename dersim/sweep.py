@@ -41,7 +41,8 @@ from dersim.rod.model import RodModel, check_resolution, min_edges
 from dersim.scene import Scene
 from dersim.solvers.dense import one_thread
 
-from dersim.solvers.accuracy import ACCURACY_MARGIN, next_resolution, richardson, solve_to_accuracy
+from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resolution, richardson, solve_to_accuracy,
+                                     solve_to_accuracy_batch)
 from dersim.solvers.ladder import nested
 from dersim.rod.state import RodState, lagrange_weights
 from dersim.solvers.solve import WarmStart, solve_batch
@@ -340,31 +341,70 @@ def _estimate_errors(scenes, results, n, accuracy, *, method, tol, device, model
     return missed
 
 
+# A row past its accuracy is refined at the first N of the ladder nested(n REFINE_SPREAD^k) at or
+# above the N its estimate asks for: the chunk's rows that ask for nearby N share one batch (and
+# one model) at most about this much finer than they asked, and a row's N depends on its own
+# estimate alone, not on the chunk it is in.
+REFINE_SPREAD = 1.25
+REFINE_ROUNDS = 3  # each round refines from the last one's equilibrium at the N its estimate asks for
+
+
+def refine_resolution(n: int, ask: int) -> int:
+    """The N a row of a sweep at ``n`` edges is refined at when its estimate asks for ``ask``."""
+    k = 1
+    while (m := nested(math.ceil(n * REFINE_SPREAD**k))) < ask:
+        k += 1
+    return m
+
+
 def _refine(scenes, results, n, accuracy, *, method, tol, device):
-    """Rows past what N resolves: once more at the N each estimate asks for, from its own
-    equilibrium (those asking for the same N in one batch), the pair (N, N') giving the estimate;
-    a row still past it, by ``solve_to_accuracy``."""
+    """Rows past what N resolves: solved again finer from their own equilibria, at the N each
+    estimate asks for on the ladder of ``refine_resolution`` (the rows at one N in one batch), the
+    pair of the last two resolutions giving the estimate, for up to ``REFINE_ROUNDS`` rounds; a row
+    still past it, or without an estimate, by ``solve_to_accuracy``."""
     out = list(results)
-    by_n: dict[int, list[int]] = {}
+    last = {}  # row -> (N, result) of the finest converged resolution so far
+    asks = {}
     again = []
     for i, r in enumerate(results):
         est = r.error_estimate
         if est is not None and np.isfinite(est):
-            by_n.setdefault(next_resolution(n, est, accuracy), []).append(i)
+            last[i] = (n, r)
+            asks[i] = min(refine_resolution(n, next_resolution(n, est, accuracy)), ACCURACY_N_MAX)
         else:
             again.append(i)
-    for m, idx in sorted(by_n.items()):
-        fine = solve_batch([scenes[i] for i in idx], m, method=method, tol=tol, device=device,
-                           initial=[results[i].state for i in idx])
-        for i, f in zip(idx, fine):
-            if f.converged:
-                f.error_estimate = richardson(f, results[i], m / n)
+    for _ in range(REFINE_ROUNDS):
+        if not asks:
+            break
+        missed = {}
+        by_n: dict[int, list[int]] = {}
+        for i, m in asks.items():
+            by_n.setdefault(m, []).append(i)
+        for m, idx in sorted(by_n.items()):
+            fine = solve_batch([scenes[i] for i in idx], m, method=method, tol=tol, device=device,
+                               initial=[last[i][1].state for i in idx])
+            for i, f in zip(idx, fine):
+                if not f.converged:
+                    again.append(i)
+                    continue
+                m0, prev = last[i]
+                f.error_estimate = richardson(f, prev, m / m0)
+                if prev is not results[i]:
+                    f.iterations += prev.iterations  # the rounds before this one
+                last[i] = (m, f)
                 if f.error_estimate <= accuracy / ACCURACY_MARGIN:
                     out[i] = _refined(f, results[i], n)
-                    continue
-            again.append(i)
-    for i in sorted(again):
-        out[i] = _refined(solve_to_accuracy(scenes[i], accuracy, method=method, device=device), results[i], n)
+                elif m < ACCURACY_N_MAX:
+                    ask = max(next_resolution(m, f.error_estimate, accuracy), m + 2)
+                    missed[i] = min(refine_resolution(n, ask), ACCURACY_N_MAX)
+                else:
+                    again.append(i)
+        asks = missed
+    for i in sorted(again + list(asks)):
+        r = solve_to_accuracy(scenes[i], accuracy, method=method, device=device)
+        if i in last and last[i][1] is not results[i]:
+            r.iterations += last[i][1].iterations  # the rounds that did not reach it
+        out[i] = _refined(r, results[i], n)
     return out
 
 
@@ -400,35 +440,39 @@ def pick_resolution(options: SceneOptions, axes: dict, accuracy: float, *, metho
     """The N a sweep at ``accuracy`` runs at: the largest that ``solve_to_accuracy`` needs at the
     corners of the grid (first and last twist, first, middle and last incidence; ``_probe_plan``),
     made even so that the rows' companion solves at N / 2 are on the ladder."""
-    probes, resolved = _probe_plan(options, axes)
-    args = [(options, pt, accuracy, method, device) for pt in probes]
-    if executor is None:
-        needed = [_probe(*a) for a in args]
-    else:
-        needed = list(executor.map(_probe, *zip(*args)))
-    n = nested(max(max(needed), resolved))
-    return n + n % 2
+    return pick_resolutions([options], axes, accuracy, method=method, executor=executor, device=device)[0]
 
 
 def pick_resolutions(cases, axes: dict, accuracy: float, *, method: str = "dr", executor=None,
                      device=None) -> list[int]:
-    """``pick_resolution`` for each of ``cases``, their probes all submitted at once to ``executor``."""
-    if executor is None or len(cases) == 1:
-        return [pick_resolution(o, axes, accuracy, method=method, executor=executor, device=device) for o in cases]
+    """``pick_resolution`` for each of ``cases``: their probes together, split into one part per
+    worker of ``executor`` (all in this process without one), each part one
+    ``solve_to_accuracy_batch``."""
     plans = [_probe_plan(o, axes) for o in cases]
-    futures = [[executor.submit(_probe, o, pt, accuracy, method, device) for pt in probes]
-               for o, (probes, _) in zip(cases, plans)]
+    probes = [(c, pt) for c, (pts, _) in enumerate(plans) for pt in pts]
+    parts = 1 if executor is None else max(1, min(getattr(executor, "_max_workers", 1) or 1, len(probes)))
+    # Every part gets probes of every case (round robin): the cases' costs differ.
+    split = [probes[k::parts] for k in range(parts)]
+    args = [([cases[c] for c, _ in part], [pt for _, pt in part], accuracy, method, device) for part in split]
+    needed = [_probe(*a) for a in args] if executor is None else list(executor.map(_probe, *zip(*args)))
+    most = [0] * len(cases)
+    for part, got in zip(split, needed):
+        for (c, _), m in zip(part, got):
+            most[c] = max(most[c], m)
     out = []
-    for fs, (_, resolved) in zip(futures, plans):
-        n = nested(max(max(f.result() for f in fs), resolved))
+    for c, (_, resolved) in enumerate(plans):
+        n = nested(max(most[c], resolved))
         out.append(n + n % 2)
     return out
 
 
-def _probe(options, point, accuracy, method, device):
+def _probe(options, points, accuracy, method, device) -> list[int]:
+    """The N ``solve_to_accuracy`` needs at each of ``points`` (of ``options``, one each)."""
+    scenes = [scene_for(o, p) for o, p in zip(options, points)]
     with one_thread():
-        r = solve_to_accuracy(scene_for(options, point), accuracy, method=method, device=device)
-    return r.n
+        if method == "bvp":
+            return [solve_to_accuracy(sc, accuracy, method=method, device=device).n for sc in scenes]
+        return [r.n for r in solve_to_accuracy_batch(scenes, accuracy, method=method, device=device)]
 
 
 def _read_done(path: str) -> set:
@@ -686,8 +730,8 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     executor : concurrent.futures.Executor, optional
         Where chunks run; a worker that dies then fails the sweep (the rows finished are kept).
     workers : int, optional
-        Run the chunks (and the accuracy probes) on one pool of this many processes, which the
-        sweep starts again (and gives the unfinished chunks again) when a worker dies.
+        Run the chunks on one pool of this many processes, which the sweep starts again (and gives
+        the unfinished chunks again) when a worker dies. The accuracy probes run in this process.
     scheduler : str, optional
         ``"local:K"`` or a Dask scheduler's address: the chunks run on that cluster
         (``dask_results``), and their rows are written as they arrive.
@@ -746,13 +790,15 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         todo = [(c, p) for c, idents in enumerate(per_case) for p, ident in zip(points, idents)
                 if _key(ident, n, method, accuracy) not in done]
         pool = None
-        if workers and executor is None and scheduler is None and (todo or accuracy is not None):
+        if workers and executor is None and scheduler is None and todo:
             kernels.prepare(device)  # loaded before the fork: every worker inherits them
             pool = ProcessPoolExecutor(workers)
         try:
             ns = [n] * len(cases)
             if accuracy is not None and todo:
-                ns = pick_resolutions(cases, axes, accuracy, method=method, executor=executor or pool, device=device)
+                # In this process: a few small batches, cheaper here than in fresh workers (each
+                # would build its own models for the probes' resolutions).
+                ns = pick_resolutions(cases, axes, accuracy, method=method, device=device)
             key_of = {(c, p): _key(ident, ns[c], method, accuracy)
                       for c, idents in enumerate(per_case) for p, ident in zip(points, idents)}
             size = chunk_lines or chunk_size(len({p.line for p in points}), len(cases),

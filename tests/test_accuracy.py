@@ -54,3 +54,21 @@ def test_accuracy_past_buckling_is_measured_on_the_bent_branch():
     fine = solve(scene, 4 * r.n, tol=1e-9, initial=r)
     actual = relative_change(r.root_bending_moment, fine.root_bending_moment) / (1.0 - 1.0 / 16.0)
     assert 0.5 * est < actual < 2.0 * est  # the Richardson estimate of a second-order error
+
+
+def test_a_batch_to_accuracy_gives_each_scene_its_own_result():
+    # The accuracy probes of a sweep run as one batch: each scene climbs its own resolutions, those
+    # at the same N solved together. A rod's solve does not depend on its batch, so every result is
+    # the one the scene gets alone, to the bit: the same N, the same resolutions, the same numbers.
+    from dersim.solvers.accuracy import solve_to_accuracy_batch
+
+    scenes = list(CASES.values()) + [Scene(RodParams(lam=1.0, eta=1.0), 0.0, (LoadBody.weight(-20.0),))]
+    together = solve_to_accuracy_batch(scenes, 1e-3)
+    for scene, r in zip(scenes, together):
+        alone = solve_to_accuracy(scene, 1e-3)
+        assert r.converged and (r.n, r.notes, r.iterations) == (alone.n, alone.notes, alone.iterations)
+        assert (r.root_bending_moment, r.drag, r.error_estimate) == (alone.root_bending_moment, alone.drag,
+                                                                     alone.error_estimate)
+    assert len({r.n for r in together}) >= 2  # they did climb apart
+    with pytest.raises(ValueError, match="method"):
+        solve_to_accuracy_batch(scenes, 1e-3, method="bvp")

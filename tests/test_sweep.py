@@ -232,11 +232,26 @@ def test_accuracy_sweep_rows_carry_estimates_that_hold_against_the_bvp(tmp_path)
     assert again["written"] == 0 and again["skipped"] == 4
 
 
+def test_a_row_is_refined_at_the_first_n_of_the_ladder_at_or_above_its_ask():
+    # Rows of a chunk that ask for nearby N share one batch: each row's N is the first of the fixed
+    # ladder nested(n 1.25^k) at or above what its estimate asks, so it is never coarser than asked,
+    # at most one ladder step finer, and depends on that row alone.
+    from dersim.solvers.ladder import nested
+    from dersim.sweep import REFINE_SPREAD, refine_resolution
+
+    ladder = [refine_resolution(128, a) for a in (129, 160, 161, 170, 200, 208, 209, 260)]
+    assert ladder == [160, 160, 208, 208, 208, 208, 256, 320]
+    for ask in range(85, 2000, 7):
+        m = refine_resolution(84, ask)
+        assert ask <= m <= nested(int(REFINE_SPREAD * nested(ask)) + 1) and m == nested(m)
+    assert len({refine_resolution(84, ask) for ask in range(100, 125)}) <= 2
+
+
 def test_rows_refined_together_meet_the_accuracy_against_the_bvp():
-    # Rows whose estimate at the chunk's N misses the accuracy are solved again at the N each
-    # estimate asks for, those asking for the same N in one batch. At N = 84 three rows of these
-    # two weightless-rod lines miss 1e-3 and ask for two finer N; each refined row must carry an
-    # estimate within the margin and meet the accuracy against the BVP.
+    # Rows whose estimate at the chunk's N misses the accuracy are solved again, finer, from their
+    # own equilibria (batched by _refine_groups). At N = 84 three rows of these two weightless-rod
+    # lines miss 1e-3; each refined row must carry an estimate within the margin and meet the
+    # accuracy against the BVP.
     from dersim.solvers.bvp import solve_bvp
     from dersim.solvers.accuracy import relative_change
     from dersim.options import SceneOptions
@@ -247,7 +262,9 @@ def test_rows_refined_together_meet_the_accuracy_against_the_bvp():
     accuracy = 1e-3
     rows = solve_chunk(opts, points, 84, "dr", 1e-6, accuracy=accuracy)
     refined = [r for r in rows if "refined from n = 84" in r["reason"]]
-    assert len(refined) >= 2 and len({r["n"] for r in refined}) >= 2
+    assert len(refined) >= 2
+    # A refined row's N comes from its own estimate alone: each line alone gives the same rows.
+    assert rows == [row for k in (0, 3) for row in solve_chunk(opts, points[k:k + 3], 84, "dr", 1e-6, accuracy=accuracy)]
     for row in refined:
         assert row["converged"] == "True" and int(row["n"]) > 84
         assert float(row["error_estimate"]) <= accuracy / 2  # solvers.accuracy.ACCURACY_MARGIN
@@ -255,6 +272,34 @@ def test_rows_refined_together_meet_the_accuracy_against_the_bvp():
         ref = solve_bvp(scene_for(opts, point), tol=1e-8)
         assert max(relative_change(float(row["Mbar"]), ref.root_bending_moment),
                    relative_change(float(row["D"]), ref.drag)) <= accuracy
+
+
+def test_a_row_whose_refinement_misses_is_refined_again_from_it(monkeypatch):
+    # At N = 24 the eelgrass estimates are outside their second-order range: this row's refinement
+    # at the N its estimate asked (48) still misses 1e-3, and so does the next (76). Each round
+    # starts from the last one's equilibrium, its estimate from the last two resolutions, never
+    # again from the coarsest rod (solve_to_accuracy); the row must end within the margin and meet
+    # the accuracy against the BVP.
+    import dersim.sweep as sweep
+    from dersim.solvers.bvp import solve_bvp
+    from dersim.solvers.accuracy import relative_change
+    from dersim.options import SceneOptions
+
+    resolutions = []
+    solve_batch = sweep.solve_batch
+    monkeypatch.setattr(sweep, "solve_batch", lambda scenes, n, **kw: resolutions.append(n) or solve_batch(scenes, n, **kw))
+    monkeypatch.setattr(sweep, "solve_to_accuracy", None)  # called, it would fail the test
+    opts = SceneOptions(case="eelgrass")
+    point = sweep.SweepPoint.of(twist_deg=180.0, psi0_deg=45.0)
+    accuracy = 1e-3
+    (row,) = sweep.solve_chunk(opts, [point], 24, "dr", 1e-7, accuracy=accuracy)
+    refined = resolutions[2:]  # after the chunk's own solve and its companion at N / 2
+    assert resolutions[:2] == [24, 12] and len(refined) >= 2 and refined == sorted(set(refined))
+    assert row["converged"] == "True" and row["n"] == str(refined[-1]) and "refined from n = 24" in row["reason"]
+    assert float(row["error_estimate"]) <= accuracy / 2  # solvers.accuracy.ACCURACY_MARGIN
+    ref = solve_bvp(sweep.scene_for(opts, point), tol=1e-7)
+    assert max(relative_change(float(row["Mbar"]), ref.root_bending_moment),
+               relative_change(float(row["D"]), ref.drag)) <= accuracy
 
 
 def test_sweep_n_and_accuracy_exclusive(tmp_path):

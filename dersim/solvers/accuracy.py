@@ -12,17 +12,18 @@ import numpy as np
 
 from dersim.results import Result, Stage, Status
 from dersim.scene import Scene
-from dersim.solvers.solve import solve
+from dersim.solvers.solve import solve_batch
 from dersim.rod.model import min_edges
 from dersim.solvers.ladder import nested
 from dersim.validate import check_choice, check_in, check_int
 
-__all__ = ["solve_to_accuracy", "relative_change", "richardson", "ACCURACY_N0", "ACCURACY_MARGIN", "ACCURACY_SAFETY",
-           "accuracy_tol"]
+__all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "richardson", "ACCURACY_N0", "ACCURACY_MARGIN", "ACCURACY_SAFETY",
+           "ACCURACY_N_MAX", "accuracy_tol"]
 
 ACCURACY_N0 = 24  # the first pair of resolutions is (N0, 2 N0)
 ACCURACY_MARGIN = 2.0  # the estimate must be below accuracy / MARGIN: it is itself only ~30 % accurate
 ACCURACY_SAFETY = 1.2  # the next resolution aims 1.2^2 below that
+ACCURACY_N_MAX = 4096  # the finest rod the knob tries
 BVP_TOL_RATIO = 10.0  # the BVP's two tolerances, accuracy / 10 and accuracy / 100
 BVP_TOL_MIN = 1e-10
 
@@ -50,7 +51,8 @@ def next_resolution(n: int, estimate: float, accuracy: float) -> int:
     return nested(int(np.ceil(n * np.sqrt(estimate * ACCURACY_MARGIN / accuracy) * ACCURACY_SAFETY)))
 
 
-def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_max: int = 4096, device=None) -> Result:
+def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_max: int = ACCURACY_N_MAX,
+                      device=None) -> Result:
     """The discrete rod at the least ``N`` (or the BVP at the loosest tolerance) whose root moment
     and drag meet ``accuracy``, relative.
 
@@ -68,38 +70,76 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
     check_choice("method", method, ("dr", "newton", "bvp"))
     if method == "bvp":
         return _bvp_to_accuracy(scene, accuracy)
+    return solve_to_accuracy_batch([scene], accuracy, method=method, n_max=n_max, device=device)[0]
+
+
+def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_max: int = ACCURACY_N_MAX,
+                            device=None) -> list[Result]:
+    """``solve_to_accuracy`` of each scene, the discrete rod only: each follows its own resolutions,
+    and those at the same ``N`` in the same round are solved as one batch (a rod's solve does not
+    depend on the others of its batch, so each result is the one it would get alone)."""
+    accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
+    check_choice("method", method, ("dr", "newton"))
     n_max = check_int("n_max", n_max, 8)
     tol = accuracy_tol(accuracy)
-    n_prev = nested(max(ACCURACY_N0, min_edges(scene)))
-    prev = solve(scene, n_prev, method=method, tol=tol, device=device)
-    n = 2 * n_prev
-    tried = [n_prev]
-    solves = [prev]
-    while True:
-        cur = solve(scene, n, method=method, tol=tol, device=device, initial=prev if prev.converged else None)
-        if not cur.converged and prev.converged:
-            solves.append(cur)  # the warm attempt's time and steps count too
-            cur = solve(scene, n, method=method, tol=tol, device=device)
-        solves.append(cur)
-        tried.append(n)
-        if not (cur.converged and prev.converged):
-            cur.error_estimate = float("nan")
-            cur.notes.append(f"resolutions tried: {tried}")
-            cur.reason += "; accuracy not established (a solve on the way did not converge)"
-            if cur.converged:
-                cur.status = Status.FAILED
-            return _with_every_stage(cur, solves)
-        est = richardson(cur, prev, n / n_prev)
-        if est <= accuracy / ACCURACY_MARGIN or n >= n_max:
-            break
-        n_prev, prev = n, cur
-        n = min(max(next_resolution(n, est, accuracy), n + 2), n_max)
-    cur.error_estimate = float(est)
-    cur.notes.append(f"resolutions tried: {tried}")
-    if est > accuracy / ACCURACY_MARGIN:
-        cur.status = Status.FAILED
-        cur.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
-    return _with_every_stage(cur, solves)
+    scenes = list(scenes)
+    n_prev = [nested(max(ACCURACY_N0, min_edges(sc))) for sc in scenes]
+    prev = _solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device)
+    n = [2 * m for m in n_prev]
+    tried = [[m] for m in n_prev]
+    solves = [[r] for r in prev]
+    out: list[Result | None] = [None] * len(scenes)
+    active = list(range(len(scenes)))
+    while active:
+        cur = dict(zip(active, _solve_grouped([scenes[i] for i in active], [n[i] for i in active],
+                                              [prev[i] if prev[i].converged else None for i in active],
+                                              method, tol, device)))
+        cold = [i for i in active if not cur[i].converged and prev[i].converged]
+        for i in cold:
+            solves[i].append(cur[i])  # the warm attempt's time and steps count too
+        cur.update(zip(cold, _solve_grouped([scenes[i] for i in cold], [n[i] for i in cold], [None] * len(cold),
+                                            method, tol, device)))
+        going = []
+        for i in active:
+            c = cur[i]
+            solves[i].append(c)
+            tried[i].append(n[i])
+            if not (c.converged and prev[i].converged):
+                c.error_estimate = float("nan")
+                c.notes.append(f"resolutions tried: {tried[i]}")
+                c.reason += "; accuracy not established (a solve on the way did not converge)"
+                if c.converged:
+                    c.status = Status.FAILED
+                out[i] = _with_every_stage(c, solves[i])
+                continue
+            est = richardson(c, prev[i], n[i] / n_prev[i])
+            if est <= accuracy / ACCURACY_MARGIN or n[i] >= n_max:
+                c.error_estimate = float(est)
+                c.notes.append(f"resolutions tried: {tried[i]}")
+                if est > accuracy / ACCURACY_MARGIN:
+                    c.status = Status.FAILED
+                    c.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
+                out[i] = _with_every_stage(c, solves[i])
+                continue
+            n_prev[i], prev[i] = n[i], c
+            n[i] = min(max(next_resolution(n[i], est, accuracy), n[i] + 2), n_max)
+            going.append(i)
+        active = going
+    return out
+
+
+def _solve_grouped(scenes, ns, initial, method, tol, device) -> list[Result]:
+    """Each scene solved at its own N: those at the same N in one batch."""
+    by_n: dict[int, list[int]] = {}
+    for k, m in enumerate(ns):
+        by_n.setdefault(m, []).append(k)
+    out: list[Result | None] = [None] * len(scenes)
+    for m, idx in sorted(by_n.items()):
+        got = solve_batch([scenes[k] for k in idx], m, method=method, tol=tol, device=device,
+                          initial=[initial[k] for k in idx])
+        for k, r in zip(idx, got):
+            out[k] = r
+    return out
 
 
 def _with_every_stage(result: Result, solves) -> Result:
