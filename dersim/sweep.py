@@ -775,11 +775,13 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     # Every point's scene is built (and so checked) before any work; it also gives the row's key.
     per_case = []
     for o in cases:
-        scenes = [scene_for(o, p) for p in points]
+        line_scenes: dict = {}
+        scenes = [_line_scene(line_scenes, o, p.line, p) for p in points]
         if n is not None and method != "bvp":
-            # Refused before any work, with the N that would do.
-            check_resolution(max(scenes, key=lambda sc: sc.rod.largest_twist_rate_deg()), n)
-        per_case.append([identity(o, sc) for sc in scenes])
+            # Refused before any work, with the N that would do (a line's points share their rod).
+            check_resolution(max(line_scenes.values(), key=lambda sc: sc.rod.largest_twist_rate_deg()), n)
+        lines = {key: identity(o, sc) for key, sc in line_scenes.items()}  # a line's rows differ in psi0 alone
+        per_case.append([{**lines[p.line], "psi0_deg": f"{sc.psi0_deg:g}"} for p, sc in zip(points, scenes)])
     scene_settings = [o.to_dict() for o in cases] if many else cases[0].to_dict()
     settings = {"scene": scene_settings, "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
                 "n": n, "accuracy": accuracy, "method": method, "tol": tol, "states": bool(states)}
