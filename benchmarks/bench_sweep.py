@@ -232,7 +232,8 @@ def main(argv=None):
         f"{big['unconverged']} not converged,",
         f"  rows per N: {', '.join(f'{k}: {v:,}' for k, v in sorted(big['n'].items(), key=lambda kv: int(kv[0])))}",
         "  (the grid's N, and the rows whose estimate there was above half the accuracy, solved again at a",
-        "  finer N or by `solve_to_accuracy` on its own ladder, which may end coarser);",
+        "  finer N of the ladder N 1.25^k, or by `solve_to_accuracy` on its own ladder where that did",
+        "  not settle, which may end coarser);",
         f"  the largest per-row error estimate {big['largest_estimate']:.1e} (the sweep promises 1e-3).",
         f"- It said: `{big['said']}`",
         *([f"- The {big['unconverged']} rows not converged say so in the file (`converged` False, with the reason): "
