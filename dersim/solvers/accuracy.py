@@ -17,8 +17,8 @@ from dersim.rod.model import min_edges
 from dersim.solvers.ladder import nested
 from dersim.validate import check_choice, check_in, check_int
 
-__all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "richardson", "ACCURACY_N0", "ACCURACY_MARGIN", "ACCURACY_SAFETY",
-           "ACCURACY_N_MAX", "accuracy_tol"]
+__all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "richardson", "ACCURACY_N0",
+           "ACCURACY_MARGIN", "ACCURACY_SAFETY", "ACCURACY_N_MAX", "accuracy_tol"]
 
 ACCURACY_N0 = 24  # the first pair of resolutions is (N0, 2 N0)
 ACCURACY_MARGIN = 2.0  # the estimate must be below accuracy / MARGIN: it is itself only ~30 % accurate
