@@ -162,7 +162,7 @@ def one_command(tmp, acc, workers, runs: int = 3) -> list[str]:
 CHUNK_SIZES = (5, 9, 13, 25)
 
 
-def chunk_table(tmp, acc, repeats: int = 3) -> list[str]:
+def chunk_table(tmp, acc, repeats: int = 5) -> list[str]:
     """The cattail's Fig. 5 sweep in this process at ``accuracy = acc`` with each chunk size, the
     sizes taking turns (best of ``repeats``), and its rows against the first size's."""
     twists = [30.0 * k for k in range(25)]
@@ -177,7 +177,7 @@ def chunk_table(tmp, acc, repeats: int = 3) -> list[str]:
             best[size] = min(best.get(size, float("inf")), time.perf_counter() - t0)
             with open(out) as fh:
                 rows[size] = list(csv.DictReader(fh))
-    lines = ["| lines per chunk | chunks | wall, best of 3 [s] | ms per equilibrium | against 13 lines | "
+    lines = [f"| lines per chunk | chunks | wall, best of {repeats} [s] | ms per equilibrium | against 13 lines | "
              "largest relative difference in Mbar from 5 lines |", "|---|---|---|---|---|---|"]
     for size in CHUNK_SIZES:
         diff = max(relative_change(float(a["Mbar"]), float(b["Mbar"])) for a, b in zip(rows[size], rows[CHUNK_SIZES[0]]))
