@@ -126,7 +126,7 @@ ACCURACY_NOTE = [
 ]
 
 
-def one_command(tmp, acc, workers, runs: int = 3) -> list[str]:
+def one_command(tmp, acc, workers, runs: int = 5) -> list[str]:
     """``dersim sweep --case all --accuracy acc --workers K`` as a user types it (a fresh process,
     start-up included), and its rows against the per-case runs above (same N, same chains)."""
     import subprocess
