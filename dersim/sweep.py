@@ -174,8 +174,9 @@ def solve_chunk(options: SceneOptions, points: list[SweepPoint], n: int, method:
     With ``accuracy``, each row also gets its error: the batch is solved again at ``n / 2``,
     starting from its own equilibria, and Richardson's comparison of the two resolutions (second
     order) estimates the relative error of ``Mbar`` and ``D`` at ``n``. A row whose estimate is
-    above ``accuracy / ACCURACY_MARGIN`` is solved again at the N its estimate asks for (the
-    chunk's such rows together, one batch per N; ``solve_to_accuracy`` where that is not enough).
+    above ``accuracy / ACCURACY_MARGIN`` is solved again from its own equilibrium at the first N of
+    the ladder ``refine_resolution`` at or above what its estimate asks for (the chunk's such rows
+    together, one batch per N), and again from there while it misses (``_refine``).
 
     ``results``, a dict given in the same process, receives each point's ``Result`` (its state).
 
