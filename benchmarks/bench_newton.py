@@ -224,7 +224,7 @@ def whole_runs(sc) -> tuple[list[str], list[float]]:
              "|---|---|---|---|---|---|---|---|"]
     ratios = []
     for name, scene in sc.items():
-        solve(scene, WHOLE_N)  # untimed: the cached model, the operators' buffers
+        solve(scene, WHOLE_N)  # untimed: a model of this size in the pool, the operators' buffers
         solve(scene, WHOLE_N, method="newton")
         runs = {"dr": [], "newton": []}
         for _ in range(WHOLE_REPEATS):

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import argparse
 import atexit
+import functools
 import gc
 import json
 import math
@@ -604,18 +605,14 @@ def cmd_plot(args) -> int:
     return 0
 
 
-_EXIT_HOOK = []
-
-
+@functools.cache  # registered once per process, however often main runs
 def _freeze_at_exit() -> None:
     """Let the process end without walking every object in the interpreter's last garbage
     collections (``gc.freeze`` at exit): Warp leaves over a hundred thousand, and the walk is a
     measurable part of a short command (docs/startup.md, "Exit"). Objects are still freed by their
     reference counts; only finalizers of objects left in reference cycles at exit are skipped,
     which Python does not promise to run anyway."""
-    if not _EXIT_HOOK:
-        atexit.register(gc.freeze)
-        _EXIT_HOOK.append(True)
+    atexit.register(gc.freeze)
 
 
 def main(argv=None) -> int:

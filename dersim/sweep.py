@@ -41,8 +41,8 @@ from dersim.rod.model import RodModel, check_resolution, min_edges
 from dersim.scene import Scene
 from dersim.solvers.dense import one_thread
 
-from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resolution, richardson, solve_to_accuracy,
-                                     solve_to_accuracy_batch)
+from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resolution, richardson, solve_grouped,
+                                     solve_to_accuracy, solve_to_accuracy_batch)
 from dersim.solvers.ladder import nested
 from dersim.rod.state import RodState, lagrange_weights
 from dersim.solvers.solve import WarmStart, solve_batch
@@ -378,28 +378,26 @@ def _refine(scenes, results, n, accuracy, *, method, tol, device):
         if not asks:
             break
         missed = {}
-        by_n: dict[int, list[int]] = {}
-        for i, m in asks.items():
-            by_n.setdefault(m, []).append(i)
-        for m, idx in sorted(by_n.items()):
-            fine = solve_batch([scenes[i] for i in idx], m, method=method, tol=tol, device=device,
-                               initial=[last[i][1].state for i in idx])
-            for i, f in zip(idx, fine):
-                if not f.converged:
-                    again.append(i)
-                    continue
-                m0, prev = last[i]
-                f.error_estimate = richardson(f, prev, m / m0)
-                if prev is not results[i]:
-                    f.iterations += prev.iterations  # the rounds before this one
-                last[i] = (m, f)
-                if f.error_estimate <= accuracy / ACCURACY_MARGIN:
-                    out[i] = _refined(f, results[i], n)
-                elif m < ACCURACY_N_MAX:
-                    ask = max(next_resolution(m, f.error_estimate, accuracy), m + 2)
-                    missed[i] = min(refine_resolution(n, ask), ACCURACY_N_MAX)
-                else:
-                    again.append(i)
+        rows = list(asks)
+        fine = solve_grouped([scenes[i] for i in rows], [asks[i] for i in rows], [last[i][1].state for i in rows],
+                             method, tol, device)
+        for i, f in zip(rows, fine):
+            if not f.converged:
+                again.append(i)
+                continue
+            m0, prev = last[i]
+            m = asks[i]
+            f.error_estimate = richardson(f, prev, m / m0)
+            if prev is not results[i]:
+                f.iterations += prev.iterations  # the rounds before this one
+            last[i] = (m, f)
+            if f.error_estimate <= accuracy / ACCURACY_MARGIN:
+                out[i] = _refined(f, results[i], n)
+            elif m < ACCURACY_N_MAX:
+                ask = max(next_resolution(m, f.error_estimate, accuracy), m + 2)
+                missed[i] = min(refine_resolution(n, ask), ACCURACY_N_MAX)
+            else:
+                again.append(i)
         asks = missed
     for i in sorted(again + list(asks)):
         r = solve_to_accuracy(scenes[i], accuracy, method=method, device=device)

@@ -34,8 +34,8 @@ def test_a_threaded_batch_gives_the_same_rows():
         assert a.root_bending_moment == b.root_bending_moment and np.array_equal(a.tip, b.tip)
         assert a.stable == b.stable
     # Two halves of one scene, one from the straight rod and one warm-started elsewhere: each thread
-    # solves on a model of its own (a model keeps its solvers' buffers; equal scenes would otherwise
-    # share one cached model), so the halves cannot write into each other's.
+    # solves on a model of its own (a model keeps its solvers' buffers, which two threads must not
+    # share), so the halves cannot write into each other's.
     same = [scenes[3]] * 32
     starts = [None] * 16 + [one[12]] * 16
     serial, threaded = solve_batch(same, 40, initial=starts), solve_batch(same, 40, initial=starts, threads=2)

@@ -285,9 +285,13 @@ def test_a_row_whose_refinement_misses_is_refined_again_from_it(monkeypatch):
     from dersim.solvers.accuracy import relative_change
     from dersim.options import SceneOptions
 
+    import dersim.solvers.accuracy as accuracy
+
     resolutions = []
     solve_batch = sweep.solve_batch
-    monkeypatch.setattr(sweep, "solve_batch", lambda scenes, n, **kw: resolutions.append(n) or solve_batch(scenes, n, **kw))
+    record = lambda scenes, n, **kw: resolutions.append(n) or solve_batch(scenes, n, **kw)  # noqa: E731
+    monkeypatch.setattr(sweep, "solve_batch", record)  # the chunk's solves and their companions
+    monkeypatch.setattr(accuracy, "solve_batch", record)  # the refinements (accuracy.solve_grouped)
     monkeypatch.setattr(sweep, "solve_to_accuracy", None)  # called, it would fail the test
     opts = SceneOptions(case="eelgrass")
     point = sweep.SweepPoint.of(twist_deg=180.0, psi0_deg=45.0)

@@ -85,10 +85,10 @@ def straight_stiffness(rod: RodParams, n: int, psi0_deg: float = 0.0, device=Non
     if not rod.straight:
         raise ValueError("buckling needs a straight rest state (kx0 = ky0 = 0 and no kappa0 column in the profile)")
     scene = weight_scene(rod, psi0_deg, 1.0)
-    model = RodModel.cached([scene], n, device=device)
-    q0 = RodState.straight(scene, n).q[None]
-    J = -Stiffness(model, q0).dense()[0]  # dG/dq, exact (rod.tangent)
-    D = (vertex_lengths(n)[:, None] * model.stiffness[0]).reshape(-1)
+    with RodModel.lent([scene], n, device=device) as model:
+        q0 = RodState.straight(scene, n).q[None]
+        J = -Stiffness(model, q0).dense()[0]  # dG/dq, exact (rod.tangent)
+        D = (vertex_lengths(n)[:, None] * model.stiffness[0]).reshape(-1)
     A = J + np.diag(D)
     scale = np.abs(A).max()
     asym = float(np.abs(A - A.T).max() / scale) if scale > 0 else 0.0
@@ -189,11 +189,11 @@ def _mode_displacement(rod, n, psi0_deg, v, device):
     """Nodal displacement of the strain mode ``v`` (a directional difference of the rebuild), scaled
     as ``BucklingResult.mode_displacement`` says; returns it and the strain mode with that scale."""
     scene = weight_scene(rod, psi0_deg, 1.0)
-    model = RodModel.cached([scene], n, device=device)
     q0 = RodState.straight(scene, n).q
     v = v.reshape(n, 3)
     eps = 1e-6 / max(np.max(np.abs(v)), 1e-300)
-    x, _ = geometry(model, np.stack([q0 + eps * v, q0 - eps * v]), rods=[0, 0])
+    with RodModel.lent([scene], n, device=device) as model:
+        x, _ = geometry(model, np.stack([q0 + eps * v, q0 - eps * v]), rods=[0, 0])
     disp = (x[0] - x[1]) / (2 * eps)
     lateral = np.hypot(disp[:, 0], disp[:, 1])
     scale = lateral.max() or np.abs(disp).max() or 1.0

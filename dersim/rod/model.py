@@ -252,14 +252,14 @@ class _LoadsWriter:
         """The records of rods ``whole`` (all by default) from their scenes, and the clamp frame
         alone of rods ``clamps`` (a sweep's next incidence: nothing else of theirs changed)."""
         rec = self._host
-        for b in clamps:
-            r = rec[b]
-            r["clamp_d1"], r["clamp_d2"], r["clamp_t"] = scenes[b].clamp_frame()
-        for b in range(len(scenes)) if whole is None else whole:
+        whole = range(len(scenes)) if whole is None else whole
+        for b in whole:
             rec[b:b + 1].view(np.uint8)[:] = 0
+        for b in (*clamps, *whole):
+            rec[b]["clamp_d1"], rec[b]["clamp_d2"], rec[b]["clamp_t"] = scenes[b].clamp_frame()
+        for b in whole:
             scene = scenes[b]
             r = rec[b]
-            r["clamp_d1"], r["clamp_d2"], r["clamp_t"] = scene.clamp_frame()
             flags = 0
             body = scene.load(LoadBody)
             if body is not None:
@@ -418,7 +418,7 @@ class RodModel:
     def set_scenes(self, scenes) -> None:
         """Make the model's rods those of ``scenes`` (as many as it has), in place: the device arrays
         keep their memory, so launches recorded on this model stay valid. For a model of one's own
-        (``build``, or one ``lent``), never a shared one (``cached``): a continuation moves its parameter this way, a
+        (``build``, or one ``lent`` while it is lent): a continuation moves its parameter this way, a
         sweep its incidence. A rod whose ``RodParams`` did not change keeps its arrays."""
         scenes = list(scenes)
         if len(scenes) != self.count:
@@ -460,16 +460,6 @@ class RodModel:
             a.load_bound.assign(self.load_bound.reshape(-1))
         if whole or clamps:
             self._loads.write(self.scenes, whole, clamps)
-
-    @classmethod
-    def cached(cls, scenes, n: int, *, device=None) -> "RodModel":
-        """``build``, remembered: the same scenes at the same ``N`` share one model (scenes are frozen)."""
-        scenes = tuple(scenes)
-        try:
-            hash(scenes)
-        except TypeError:  # a custom law built from unhashable callables
-            return cls.build(scenes, n, device=device)
-        return _cached(scenes, int(n), str(resolve_device(device)))
 
     @classmethod
     @contextlib.contextmanager
@@ -552,11 +542,6 @@ def _give_back(key, model) -> None:
             _POOL[oldest].pop(0)
             if not _POOL[oldest]:
                 del _POOL[oldest]
-
-
-@functools.lru_cache(maxsize=128)
-def _cached(scenes: tuple, n: int, device: str) -> RodModel:
-    return RodModel.build(scenes, n, device=device)
 
 
 def _law_tables(scenes, device):

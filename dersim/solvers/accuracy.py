@@ -18,7 +18,7 @@ from dersim.solvers.ladder import nested
 from dersim.validate import check_choice, check_in, check_int
 
 __all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "richardson", "ACCURACY_N0",
-           "ACCURACY_MARGIN", "ACCURACY_SAFETY", "ACCURACY_N_MAX", "accuracy_tol"]
+           "ACCURACY_MARGIN", "ACCURACY_SAFETY", "ACCURACY_N_MAX", "accuracy_tol", "solve_grouped"]
 
 ACCURACY_N0 = 24  # the first pair of resolutions is (N0, 2 N0)
 ACCURACY_MARGIN = 2.0  # the estimate must be below accuracy / MARGIN: it is itself only ~30 % accurate
@@ -84,20 +84,20 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
     tol = accuracy_tol(accuracy)
     scenes = list(scenes)
     n_prev = [nested(max(ACCURACY_N0, min_edges(sc))) for sc in scenes]
-    prev = _solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device)
+    prev = solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device)
     n = [2 * m for m in n_prev]
     tried = [[m] for m in n_prev]
     solves = [[r] for r in prev]
     out: list[Result | None] = [None] * len(scenes)
     active = list(range(len(scenes)))
     while active:
-        cur = dict(zip(active, _solve_grouped([scenes[i] for i in active], [n[i] for i in active],
+        cur = dict(zip(active, solve_grouped([scenes[i] for i in active], [n[i] for i in active],
                                               [prev[i] if prev[i].converged else None for i in active],
                                               method, tol, device)))
         cold = [i for i in active if not cur[i].converged and prev[i].converged]
         for i in cold:
             solves[i].append(cur[i])  # the warm attempt's time and steps count too
-        cur.update(zip(cold, _solve_grouped([scenes[i] for i in cold], [n[i] for i in cold], [None] * len(cold),
+        cur.update(zip(cold, solve_grouped([scenes[i] for i in cold], [n[i] for i in cold], [None] * len(cold),
                                             method, tol, device)))
         going = []
         for i in active:
@@ -128,8 +128,9 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
     return out
 
 
-def _solve_grouped(scenes, ns, initial, method, tol, device) -> list[Result]:
-    """Each scene solved at its own N: those at the same N in one batch."""
+def solve_grouped(scenes, ns, initial, method, tol, device) -> list[Result]:
+    """Each scene solved at its own N (``ns``) from its own start (``initial``): those at the same N
+    in one batch, in increasing N."""
     by_n: dict[int, list[int]] = {}
     for k, m in enumerate(ns):
         by_n.setdefault(m, []).append(k)

@@ -93,7 +93,8 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     """The equilibria of several scenes, solved together (shared launches); see ``solve``.
 
     ``model``: a ``RodModel`` of one's own to solve on, moved to these scenes in place
-    (``RodModel.set_scenes``: a sweep keeps one per chunk); by default a cached one.
+    (``RodModel.set_scenes``: a sweep keeps one per chunk); by default one lent from the pool
+    (``RodModel.lent``).
     ``threads``: split the batch into this many parts solved in as many threads (``0``: one per
     core). A Warp launch runs on one CPU thread and releases the GIL, so two threads launching their
     own parts use two cores (measured in docs/solvers.md, "Both cores").
@@ -154,7 +155,7 @@ def _threaded(scenes, n, threads, *, initial, **options):
     initial = [None] * len(scenes) if initial is None else list(initial)
     parts = [p for p in np.array_split(np.arange(len(scenes)), min(threads, len(scenes) // THREAD_MIN_RODS)) if p.size]
     # A model of its own per part: a model keeps its solvers' buffers, which two threads must not share
-    # (two parts of equal scenes would get one cached model).
+    # (each part builds its own, whatever the pool holds).
     own = [RodModel.build([scenes[k] for k in p], n, device=options.get("device")) if options.get("method") != "bvp"
            else None for p in parts]
     with ThreadPoolExecutor(len(parts)) as pool:
