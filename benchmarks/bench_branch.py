@@ -51,7 +51,7 @@ OPTIONS = dict(ds_max=0.3, max_points=200)
 N_MAIN = 100
 NS = (50, 100, 200, 400)
 REPEATS = 5  # at N_MAIN
-SCALE_REPEATS = {50: 2, 200: 2, 400: 1}  # at the other N (a branch at N = 400 takes about a minute)
+SCALE_REPEATS = {50: 3, 200: 3, 400: 1}  # at the other N (a branch at N = 400 takes about a minute)
 PROFILE_ROWS = 12
 
 
@@ -183,7 +183,8 @@ PHASES = [
     (cont, "measure", "measuring the points"),
 ]
 # Eigensolvers that multiply inside a Warp kernel, where the code has one: (module, function).
-KERNEL_SPECTRA = [(importlib.import_module("dersim.solvers.stability"), "low_spectrum_kernel")]
+KERNEL_SPECTRA = [(importlib.import_module("dersim.solvers.stability"), "low_spectrum_kernel"),
+                  (cont, "low_spectrum_kernel")]  # the continuation's own spectra (its events' null vectors)
 ORDER = [label for _, _, label in PHASES if label != "locating events"] + ["locating events", "the rest"]
 ORDER = list(dict.fromkeys(ORDER))
 
@@ -380,14 +381,15 @@ def main():
         "the relaxation's own stability check), and each product of the stiffness is counted in the",
         "part that asked for it: those through `Stiffness.matvec`/`rmatvec` (GMRES, the Python block",
         "Krylov, dense assemblies) and those of a block-Krylov iteration run inside one Warp launch",
-        "(its `Spectrum.products`). `the rest` is the loop itself, the parameter's derivative, the",
-        "scene changes (`RodModel.set_scene`) and the start's Newton polish outside those parts.",
+        "(its `Spectrum.products`). `the rest` is the loop itself and the scene changes",
+        "(`RodModel.set_scene`); the start's polish and tangent are in the corrector and tangent rows.",
         "",
         *ph_lines,
         "",
         "## Against N",
         "",
-        f"The median run of those counted in `runs` (the N = {N_MAIN} row is the first table's); points per second",
+        f"The median run of those counted in `runs` (the N = {N_MAIN} row is the first table's; at N = 400 the one",
+        "run); points per second",
         "count the points after the first over the time after it (the start equilibrium left out).",
         "",
         *sc_lines,
@@ -395,7 +397,7 @@ def main():
         "## Profile",
         "",
         f"cProfile of one branch at N = {N_MAIN} with detection: the dersim functions with the largest cumulative",
-        "time (the profiler's own overhead included, so the total exceeds the times above).",
+        "time (one run, the profiler's own overhead included: not comparable with the medians above).",
         "",
     ]
     for name, (lines, note) in prof.items():

@@ -30,8 +30,7 @@ def default_scene() -> Scene:
 
 def main(ns=(50, 100, 200, 1000)) -> str:
     scene = default_scene()
-    # Compile the kernels and import what the solvers import lazily (Newton's coarse-to-fine ladder
-    # resamples with scipy.interpolate, 0.26 s the first time) outside the timings.
+    # Compile the kernels and import what the solvers import lazily outside the timings.
     for method in ("dr", "newton"):
         solve(scene, 40, method=method, tol=1e-3)
     rows = []
@@ -51,7 +50,8 @@ def main(ns=(50, 100, 200, 1000)) -> str:
         "Upright chiral ribbon in wind (the quick start's scene): lambda = 0.0022, eta = 0.675, tau0 = 360 deg,",
         f"psi0 = 0, W = -1.93, C_Y = 30, from the straight rod to `tol = {TOL:g}`. Each row is one `solve` call:",
         "the model's arrays, the solver, the result's measurement and the stability check, whose times are",
-        "the stages (ms). `dr` counts pseudo-time steps, `newton` the Newton steps of every level of its ladder.",
+        "the stages (ms). `dr` counts pseudo-time steps; `newton` counts its relaxation steps to a residual of",
+        "1e-2 (its start) plus its Newton steps.",
         f"Machine: {machine()}. Written by `benchmarks/bench_default_scene.py`.",
         "",
         "| N | method | wall [ms] | stages [ms] | steps | converged | residual | stable | Mbar | D |",

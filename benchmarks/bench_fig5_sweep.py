@@ -26,7 +26,7 @@ from dersim.cases import CASES
 from dersim.solvers.accuracy import relative_change
 from dersim.solvers.bvp import solve_bvp
 from dersim.options import SceneOptions
-from dersim.sweep import SweepPoint, run_sweep, scene_for, solve_chunk
+from dersim.sweep import SweepPoint, chunk_size, run_sweep, scene_for, solve_chunk
 
 SAMPLES = [(0.0, 0.0), (150.0, 45.0), (360.0, 90.0), (720.0, 135.0)]
 METHOD = "dr"
@@ -118,7 +118,8 @@ def accuracy_table(pool, tmp, acc) -> list[str]:
 ACCURACY_NOTE = [
     "N is picked per case by `pick_resolution` (`solve_to_accuracy` at the grid's corners); each row",
     "carries its Richardson estimate from a second solve at N / 2, and a row whose estimate is above",
-    "half the accuracy asked is solved again finer (\"refined\"). The true error is measured against",
+    "half the accuracy asked is solved again finer (\"refined\"; its estimate is then that of its last",
+    "two resolutions). The true error is measured against",
     "the BVP at the four samples and the two rows of largest estimate: the worst of the six, with that",
     "row's estimate. Where the BVP's own continuation ends on another equilibrium than the row's (tips",
     f"more than {BRANCH:g} apart: the daffodil has several stable states), the BVP is started from the",
@@ -153,7 +154,7 @@ def one_command(tmp, acc, workers, runs: int = 5) -> list[str]:
     line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.1f} "
             f"({min(walls):.1f}-{max(walls):.1f}) | "
             f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
-            f"{re.sub(r'/[^ ,]*/', '', done.stdout.strip().splitlines()[-1])} |")
+            f"{re.sub(r'in [^ ,]*[.]csv', 'in the --out file', done.stdout.strip().splitlines()[-1])} |")
     print(line, flush=True)
     return [f"| command | equilibria | wall, start-up included, median of {runs} (range) [s] | ms per equilibrium | largest relative "
             "difference in Mbar from the per-case runs | it said |", "|---|---|---|---|---|---|", line]
@@ -236,7 +237,7 @@ def main(argv=None):
         "",
         f"Written by `benchmarks/bench_fig5_sweep.py` on {machine()}: the five Table 2 cases, tau0 = 0..720",
         "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"dr\"` (the default), chunks of the default size on "
-        f"{args.workers} worker processes (7 twists each for one case). Errors are relative, the larger of those of Mbar and D; the samples",
+        f"{args.workers} worker processes (chunks of up to {chunk_size(25, 1, args.workers)} twists for one case). Errors are relative, the larger of those of Mbar and D; the samples",
         "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135), and the BVP is seeded from the row's state",
         "where its own continuation finds another equilibrium (see below).",
         "",

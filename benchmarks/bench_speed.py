@@ -65,7 +65,7 @@ def trade_table(quick):
         for n in ns:
             for method in ("dr", "newton"):
                 if method == "newton" and n > 192:
-                    continue  # dense Jacobian: O(N^2) work and O(N^3) solves
+                    continue  # the table's N above 192 are the relaxation's; Newton's cost against N is bench_newton's
                 for tol in tols:
                     if n < 2 * abs(scene.rod.twist_deg) / 45.0:
                         continue
@@ -186,10 +186,13 @@ def main(argv=None):
         "",
         f"Written by `benchmarks/bench_speed.py`{' --quick' if args.quick else ''} on {machine()}, in one run.",
         "Times are wall milliseconds per equilibrium (a whole `solve` from the straight rod, without the",
-        "stability check unless said); errors are relative to a BVP solved at tol 1e-9, the larger of the",
-        "errors in Mbar and D.",
+        "stability check) where a table does not say otherwise; errors are relative to a BVP solved at tol",
+        "1e-9, the larger of the errors in Mbar and D.",
         "",
         "## The accuracy knob against the BVP (default scene: upright ribbon, tau0 = 360 deg)",
+        "",
+        "Each knob row times the whole call: every resolution tried, the finer ones warm-started from the",
+        "coarser, each with its stability check; the BVP's, both of its collocation solves.",
         "",
         "| solver | wall [ms] | resolution | error |",
         "|---|---|---|---|",
@@ -208,11 +211,12 @@ def main(argv=None):
         "",
         "## Warm starts along a psi0 sweep",
         "",
-        "Steps per equilibrium after the first (relaxation steps for `dr`; Newton steps of every level of the",
-        "ladder for `newton`, each one dense Jacobian). A cold solve starts from the straight rod; a warm one",
+        "Steps per equilibrium after the first (relaxation steps for `dr`; for `newton`, its Newton-Krylov",
+        "steps plus, from the straight rod, the relaxation steps to a residual of 1e-2 that start it), and the",
+        "wall time of the whole sweep of 13 equilibria. A cold solve starts from the straight rod; a warm one",
         "from the neighbour's strains (the same strains are the neighbour turned onto the new clamp).",
         "",
-        "| sweep | method | steps cold | warm | wall cold [ms] | warm [ms] | speed-up |",
+        "| sweep | method | steps cold | warm | wall cold, 13 equilibria [ms] | warm, 13 equilibria [ms] | speed-up |",
         "|---|---|---|---|---|---|---|",
         *warm,
         "",

@@ -135,7 +135,7 @@ def test_text_output_names_the_scene_and_stability():
 @pytest.mark.parametrize("method", ["dr", "newton", "bvp"])
 def test_accuracy_works_with_every_method(method):
     # The knob on the default scene: every method reaches its estimate, and agrees with the others
-    # within the accuracy asked (the discrete rod's true error is 4.0e-5 here: docs/benchmarks.md).
+    # within the accuracy asked (the discrete rod's true error is about 4e-5 here: docs/benchmarks.md).
     out = run("solve", "--accuracy", "1e-4", "--method", method, "--json")
     assert out.returncode == 0, out.stderr
     data = json.loads(out.stdout)

@@ -1,6 +1,6 @@
 """The discrete rod converges to the continuum (the embedded BVP) at second order.
 
-A fast subset of benchmarks/convergence.py (docs/convergence.md has the full table to N = 400).
+A fast subset of benchmarks/convergence.py (docs/convergence.md has the full table to N = 800).
 The order is the least-squares slope of log(error) against log(N) over N = 25, 50, 100; second
 order is the design target (docs/physics.md, "The discrete rod"), and the errors at N = 100 are the issue's
 acceptance level (1e-3 relative in Mbar and D for the upright ribbon).

@@ -5,7 +5,7 @@ Newton and the relaxation solve one discrete rod and agree to their tolerances. 
 ``(K + mu D) dq = G`` matrix-free: ``K = -dG/dq`` is applied exactly (``solvers.stiffness``, one
 O(N) sweep per product) inside GMRES (``solvers.krylov``), right-preconditioned by the elastic
 diagonal ``D = l (EI)``. ``D^-1 K`` is the identity plus the loads' part, whose spectrum clusters
-at zero, so GMRES needs about ten products per step at any ``N`` (docs/solvers.md). The linear
+at zero, so GMRES needs a few products per step at any ``N`` (docs/benchmarks-newton.md). The linear
 tolerance follows the residual (an inexact Newton method: loose far from the solution, tight near
 it, so the convergence stays quadratic). ``mu = 0`` unless a step fails (then a Levenberg-Marquardt
 shift). The step is capped so that no vertex turns by more than ``MAX_TURN`` (a trust region),
@@ -37,7 +37,7 @@ MIN_INCREMENT = 1.0 / 256
 # A full Newton correction below this (radians of turn per vertex) means the state is exact to
 # round-off: the residual is then at its float64 floor.
 STEP_FLOOR = 1e-11
-KRYLOV_MAX = 80  # GMRES steps per Newton step at most (about ten are used, docs/solvers.md)
+KRYLOV_MAX = 80  # GMRES steps per Newton step at most (a few are used: docs/benchmarks-newton.md)
 FORCING_MAX = 1e-3  # the linear solve's relative tolerance far from the solution
 FORCING_MIN = 1e-12
 
