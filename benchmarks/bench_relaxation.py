@@ -278,10 +278,10 @@ def batch_table() -> list[str]:
     run = relax_model(model, q0, opts)
     t_batch = time.perf_counter() - t0
     steps = np.array([o.iterations for o in run])
-    singles = batch[::50]
+    singles = [(RodModel.build([sc], n), RodState.straight(sc, n).q[None]) for sc in batch[::50]]
     t0 = time.perf_counter()
-    for sc in singles:
-        relax_model(RodModel.build([sc], n), RodState.straight(sc, n).q[None], opts)
+    for one, q in singles:
+        relax_model(one, q, opts)
     t_single = (time.perf_counter() - t0) / len(singles)
     per_rod = t_batch / count
     line = (f"| {count} rods, N = {n} | {t_batch:.2f} s in one batch ({1e3 * per_rod:.2f} ms per rod, "
@@ -488,10 +488,12 @@ def main():
         ("## Damping: FIRE, kinetic, viscous", [
             "Steps to `tol = 1e-6` at N = 100 (cap 20,000). Kinetic damping zeroes the velocities at each peak of",
             "the kinetic energy; viscous damping `v' = a - c v` is shown with a fixed `c` and with the critical `c`",
-            "of the slowest mode, computed from the spectrum beforehand (the best a fixed constant can do, and",
-            "not available before the solve). The flow is a follower load: its stiffness is not symmetric, the",
-            "pseudo-time motion is not a descent of any energy, and a fixed damping can leave it circling the",
-            "equilibrium; FIRE stops and restarts the motion whenever it turns uphill (`G . v < 0`).", ""],
+            "of the slowest mode, computed beforehand from the stability check's spectrum (the stiffness scaled",
+            "by its elastic diagonal; the best a fixed constant can do, and not available before the solve);",
+            "kinetic and viscous damping step at the fixed `dt = 1`. The flow is a follower load: its stiffness",
+            "is not symmetric, the pseudo-time motion is not a descent of any energy, and a fixed damping can",
+            "leave it circling the equilibrium; FIRE stops and restarts the motion whenever it turns uphill",
+            "(`G . v <= 0`).", ""],
          damping_table(sc)),
         ("## The loads' share in the masses", [
             "Steps to `tol = 1e-6` at N = 100 for the weight of the loads' Gershgorin bound in the masses",
@@ -507,13 +509,15 @@ def main():
          floor_table()),
         ("## FIRE's largest step", [
             "Steps to `tol = 1e-6` at N = 100 for FIRE's `dt_max`. The scaled stiffness tops out near 2.81, so a",
-            "plain explicit step is stable to `dt = 2 / sqrt(2.81) = 1.19`; FIRE's uphill test (`G . v < 0`)",
-            "stops and shortens a step that excites the few fast modes, so a larger `dt_max` still converges and",
-            "moves the slow global modes faster. The default is 1.5.", ""],
+            "plain explicit step is stable to `dt = 2 / sqrt(2.81) = 1.19`; FIRE's uphill test (`G . v <= 0`)",
+            "stops the motion and halves the step whenever it turns uphill, and on these scenes that keeps the",
+            "step below 1 throughout: the steps are the same for every `dt_max` from 1 to 2. The default is 1.5.",
+            ""],
          dt_table(sc)),
         ("## FIRE's first step and delay", [
-            "Steps to `tol = 1e-6` at N = 100 for FIRE's first step `dt0` and its delay `n_delay` (steps",
-            "downhill before the step may grow): from the straight rod on the scenes above and the three",
+            "Steps to `tol = 1e-6` at N = 100 for FIRE's initial step `dt0` (the first step taken is",
+            "`dt0 f_dec = dt0 / 2`: the motion starts at rest, and `G . v = 0` counts as uphill) and its delay",
+            "`n_delay` (steps downhill before the step may grow): from the straight rod on the scenes above and the three",
             "extremes of the masses' table, and from the nearest neighbour's equilibrium along sweep lines",
             f"(each Table 2 case at tau0 = {', '.join(f'{t:g}' for t in LINE_TWISTS)} deg, psi0 = 0..180 by 15, N = {LINE_N}: the",
             "steps of the 12 warm-started rows of each line, summed). The last column is the largest relative",
@@ -535,7 +539,7 @@ def main():
          predictor_table()),
         ("## Batching", [
             "The default scene at 1,000 incidences psi0 relaxed in one launch (one thread per rod), against one",
-            "launch per rod (every 50th of them); the relaxation alone.", ""],
+            "launch per rod (every 50th of them); the relaxation alone, every model built before the clock.", ""],
          batch_table()),
         ("## Both cores", [
             "A Warp launch runs on one CPU thread and releases the GIL: `solve_batch(..., threads=2)` splits a",

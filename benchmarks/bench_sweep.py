@@ -206,7 +206,7 @@ def main(argv=None):
           for label, rows, wall, same in table],
         "",
         f"Starting a `LocalCluster`: {startups[1]:.1f} s with 1 worker, {startups[2]:.1f} s with 2 (then each worker",
-        "imports dersim and Warp on its first chunk, about a second). `--scheduler local:K` pays both once per run.",
+        "imports dersim and Warp on its first chunk: docs/startup.md). `--scheduler local:K` pays both once per run.",
         "",
         "## The scheduler's cost per chunk",
         "",

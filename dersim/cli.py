@@ -520,7 +520,8 @@ def cmd_sweep(args) -> int:
 
 
 def cmd_branch(args) -> int:
-    from dersim.branch.output import BranchWriter, write_series
+    from dersim.branch.output import BranchWriter
+    from dersim.export import write_branch_series
     from dersim.branch.switching import diagram
 
     scene = scene_from_args(args)
@@ -537,7 +538,7 @@ def cmd_branch(args) -> int:
         if writer:
             writer.close()
     if args.vtk:
-        print(f"vtk: {write_series(branches, args.vtk)}", file=sys.stderr if args.json else sys.stdout)
+        print(f"vtk: {write_branch_series(branches, args.vtk)}", file=sys.stderr if args.json else sys.stdout)
     if args.json:
         out = {"param": args.param, "points": [p.to_dict() for b in branches for p in b.points],
                "events": [e.to_dict() for b in branches for e in b.events],

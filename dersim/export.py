@@ -18,7 +18,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-__all__ = ["node_frames", "node_fields", "positions", "result_to_polydata", "write_vtk", "write_pvd"]
+__all__ = ["node_frames", "node_fields", "positions", "result_to_polydata", "write_vtk", "write_pvd",
+           "write_branch_series"]
 
 # meshio can read these back; ".vtp" is written through pyvista (meshio has no .vtp reader).
 _MESHIO_FORMATS = {".vtu": "vtu", ".vtk": "vtk"}
@@ -300,3 +301,25 @@ def write_pvd(results, path, *, times=None, name: str = "step", ext: str = ".vtu
         tmp.unlink(missing_ok=True)
         raise
     return path
+
+
+def write_branch_series(branches, directory) -> Path:
+    """The states along ``branches`` as VTK files and a ParaView series (``branch.pvd``) in
+    ``directory``; the series' time is the point's place along the branches (the parameter can turn
+    back at a fold; it is in the CSV)."""
+    from dersim.branch.params import with_param
+    from dersim.measure import measure
+    from dersim.results import Status
+    from dersim.rod.model import RodModel
+
+    directory = Path(directory)
+    directory.mkdir(parents=True, exist_ok=True)
+    results, times = [], []
+    for b in branches:
+        model = RodModel.build([b.scene], b.n)
+        for p in b.points:
+            model.set_scene(0, with_param(b.scene, b.param, p.value))
+            results += measure(model, p.state[None], method="dr", status=[Status.CONVERGED], reason=[""],
+                               iterations=[0], tol=1e-9)
+            times.append(len(times))
+    return write_pvd(results, directory / "branch.pvd", times=np.array(times), name="point")

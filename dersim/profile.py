@@ -79,7 +79,8 @@ class Profile:
 
     @classmethod
     def stations(cls, s, source: str = "stations", **columns) -> "Profile":
-        """Columns given at stations ``s`` (strictly increasing from 0 to 1), interpolated linearly."""
+        """Columns given at stations ``s`` (strictly increasing from 0 to 1), interpolated by monotone
+        cubics (PCHIP)."""
         try:
             s = np.asarray(s, dtype=float).reshape(-1)
         except (TypeError, ValueError):

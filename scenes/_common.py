@@ -1,5 +1,6 @@
-"""What every scene script shares: arguments, output folders, atomic CSV/JSON files, the optional
-matplotlib import, progress bars, sweeps in batches, a stability probe and the final check.
+"""What every scene script shares: arguments, output folders, atomic CSV/JSON files, the
+matplotlib import (a dependency; an install without it is said, not raised), progress bars, sweeps in
+batches, a stability probe and the final check.
 
 Not a scene itself. Each ``scenes/NAME.py`` puts ``scenes/`` on ``sys.path`` (Python does that
 when it runs a script) and does ``from _common import ...``.
@@ -170,8 +171,8 @@ def pyplot(args, what: str):
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
     except ImportError:
-        print(f"[plot] skipped {what}: matplotlib is not installed "
-              "(it is optional: pip install -e '.[plot]')")
+        print(f"[plot] skipped {what}: matplotlib cannot be imported (it is a dependency of dersim: "
+              "pip install -e . installs it)")
         return None
     return plt
 

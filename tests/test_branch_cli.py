@@ -2,7 +2,6 @@
 
 import csv
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -43,6 +42,24 @@ def test_a_branch_in_the_flow_speed_from_still_air_is_judged_as_flow(tmp_path, c
     rows = list(csv.DictReader(open(out)))
     assert rows[0]["stability_kind"] == "energy" and float(rows[0]["cauchy"]) == 0.0
     assert len(rows) > 2 and all(r["stability_kind"] == "divergence" for r in rows[1:])
+
+
+def test_branch_vtk_series_holds_every_point_at_its_own_parameter(tmp_path, capsys):
+    # One piece per CSV row, each the point's state measured again at its own C_Y: its tip is the row's.
+    import xml.etree.ElementTree as ET
+
+    import meshio
+
+    out, vtk = tmp_path / "flow.csv", tmp_path / "vtk"
+    assert main(["branch", "--W", "-1", "--cauchy", "0", "--param", "cauchy", "--to", "2", "--n", "30",
+                 "--max-points", "6", "--out", str(out), "--vtk", str(vtk)]) == 0
+    assert f"vtk: {vtk / 'branch.pvd'}" in capsys.readouterr().out
+    rows = list(csv.DictReader(open(out)))
+    pieces = [d.get("file") for d in ET.parse(vtk / "branch.pvd").getroot().iter("DataSet")]
+    assert len(pieces) == len(rows) > 2
+    for row, piece in zip(rows, pieces):
+        tip = meshio.read(vtk / piece).points[30]  # the rod's N + 1 nodes come first: node N is the tip
+        assert tip == pytest.approx([float(row[k]) for k in ("tip_x", "tip_y", "tip_z")], abs=1e-9)
 
 
 def test_bad_branch_requests_get_one_line_and_exit_code_2(capsys):

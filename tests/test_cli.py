@@ -16,6 +16,14 @@ def run(*args):
     return subprocess.run([sys.executable, "-m", "dersim.cli", *args], capture_output=True, text=True, timeout=600)
 
 
+def test_python_m_dersim_is_the_command():
+    # ``python -m dersim`` runs the same command: its usage, and a bad value's one line and exit 2.
+    out = subprocess.run([sys.executable, "-m", "dersim", "solve", "--n", "1"], capture_output=True, text=True,
+                         timeout=600)
+    assert out.returncode == 2 and out.stderr.strip().count("\n") == 0
+    assert out.stderr.startswith("dersim: error: argument --n: --n must be an integer >= 2")
+
+
 def test_solve_upright_chiral_ribbon_json():
     # The paper's upright ribbon (Fig. 4d) at N = 100, the default method.
     out = run("solve", "--section", "ribbon", "--lam", "0.0022", "--eta", "0.675", "--twist-deg", "360",

@@ -34,7 +34,7 @@ def taper_ei(s):
 
 @pytest.mark.parametrize("method", ["dr", "newton"])
 def test_terminal_moment_gives_m_over_ei(method):
-    """k_t(s) = M / EI(s) at every vertex, within 1e-3 at N = 100 (measured 1.7e-4 for dr)."""
+    """k_t(s) = M / EI(s) at every vertex, within 1e-3 at N = 100 (measured 3.9e-4; 2.5e-5 at N = 400)."""
     M = 0.8
     scene = Scene(RodParams(lam=1.0, eta=1.3, profile=TAPER), 0.0, (LoadTipMoment((0.0, M, 0.0)),))
     r = solve(scene, 100, method=method, tol=1e-10)
@@ -164,7 +164,8 @@ def test_tapered_buckling_converges_to_the_continuum():
 
 
 def test_resolution_uses_the_largest_twist_rate():
-    # 360 deg in the first tenth: 3600 deg per unit length there, so 120 edges (not 12).
+    # 360 deg in the first tenth: at least 3600 deg per unit length there, so at least 120 edges (not 12);
+    # PCHIP through these stations peaks higher (161).
     p = Profile.stations([0.0, 0.1, 1.0], twist_deg=[0.0, 360.0, 360.0])
     scene = Scene(RodParams(profile=p), 0.0, ())
     assert min_edges(scene) >= 120
@@ -191,6 +192,7 @@ def test_tapered_ribbon_surface_has_the_local_width():
     ("ei_y\n1\n1\n", "needs a column 's'"),
     ("s,ei_y\n0,1\n1,stiff\n", "must be a number"),
     ("s,twist_deg\n0,10\n1,100\n", "must be 0 at s = 0"),
+    ("s,w\n0,1\n1,-0.5\n", "'w' must be >= 0"),
 ])
 def test_bad_profiles_are_refused(tmp_path, capsys, rows, message):
     path = tmp_path / "p.csv"
@@ -202,6 +204,16 @@ def test_bad_profiles_are_refused(tmp_path, capsys, rows, message):
         assert main(command + ["--profile", str(path)]) == 2
         err = capsys.readouterr().err.strip()
         assert err.startswith("dersim: error: ") and "\n" not in err and "profile" in err
+
+
+def test_unreadable_profile_is_refused(tmp_path, capsys):
+    for path in (tmp_path / "missing.csv", tmp_path):  # no such file; a directory
+        with pytest.raises(ValueError, match="cannot be read"):
+            Profile.read_csv(path)
+        capsys.readouterr()
+        assert main(["solve", "--profile", str(path)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("dersim: error: profile ") and "cannot be read" in err and "\n" not in err
 
 
 def test_profile_conflicts_are_refused():

@@ -1,4 +1,4 @@
-"""Writing branches as they are computed: a CSV flushed per point, a JSON of the events, VTK series.
+"""Writing branches as they are computed: a CSV flushed per point and a JSON of the events.
 
 The CSV has one row per point (``BranchPoint.row``): the branch's id, the point's index and label
 (``EP`` at the ends, ``LP`` at a fold, ``BP`` at a branch point, as AUTO labels them), the
@@ -6,6 +6,7 @@ parameter, ``Mbar``, ``D``, the tip, the stability and the step. Every row is fl
 its point is found, so a run that is killed keeps every point it finished. The events go to
 ``FILE.events.json``, rewritten whole (to a temporary file renamed over it) after each event.
 A two-parameter locus goes to ``FILE.locus.csv`` (``LocusWriter``), a row per point, flushed too.
+The VTK series of a branch's states is ``export.write_branch_series``'s.
 """
 
 from __future__ import annotations
@@ -17,7 +18,7 @@ from pathlib import Path
 
 from dersim.results import jsonable
 
-__all__ = ["BranchWriter", "LocusWriter", "point_columns", "write_series"]
+__all__ = ["BranchWriter", "LocusWriter", "point_columns"]
 
 
 def point_columns(param: str) -> list[str]:
@@ -79,31 +80,3 @@ class LocusWriter:
         self._file.close()
 
 
-def write_series(branches, directory) -> Path:
-    """The states along ``branches`` as VTK files and a ParaView series (``branch.pvd``) in
-    ``directory``; the series' time is the point's place along the branches (the parameter can turn
-    back at a fold; it is in the CSV)."""
-    from dersim.export import write_pvd
-    from dersim.measure import measure
-    from dersim.results import Status
-    from dersim.rod.model import RodModel
-
-    import numpy as np
-
-    directory = Path(directory)
-    directory.mkdir(parents=True, exist_ok=True)
-    results, times = [], []
-    for b in branches:
-        model = RodModel.build([b.scene], b.n)
-        for p in b.points:
-            model.set_scene(0, _scene_at(b, p.value))
-            results += measure(model, p.state[None], method="dr", status=[Status.CONVERGED], reason=[""],
-                               iterations=[0], tol=1e-9)
-            times.append(len(times))
-    return write_pvd(results, directory / "branch.pvd", times=np.array(times), name="point")
-
-
-def _scene_at(branch, value):
-    from dersim.branch.params import with_param
-
-    return with_param(branch.scene, branch.param, value)

@@ -85,11 +85,12 @@ class RelaxOptions:
     dt0, dt_max : float
         FIRE's first and largest pseudo-time steps. With the masses from the elastic diagonal the
         mass-scaled stiffness tops out at about 2.81, so an explicit step is stable up to
-        ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it on purpose: the top modes are
-        few and fast, FIRE's uphill test catches their growth within a step and cuts ``dt``, and
-        the larger step speeds the slow global modes that set the step count (measured in
-        docs/solvers.md, "FIRE's largest step"). ``dt0 = 1``: the first step is near the stable
-        limit already, so the slow modes start moving at once.
+        ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it: the top modes are few and
+        fast, and FIRE's uphill test catches their growth within a step and halves ``dt``. On the
+        scenes of docs/solvers.md ("FIRE's largest step") the step stays below 1 throughout, so the
+        steps are the same for any ``dt_max`` from 1 to 2. The first step taken is ``dt0 f_dec``:
+        the motion starts at rest, and ``G . v = 0`` counts as uphill (docs/solvers.md, "FIRE's
+        first step and delay").
     n_delay : int
         Steps downhill before the step may grow and FIRE's mixing weight ``alpha`` may decay.
         ``0``: from the first downhill step. In molecular dynamics the delay keeps a start far from
