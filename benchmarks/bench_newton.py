@@ -55,7 +55,7 @@ LIMIT = 5.0  # the design's bound on a whole Newton solve over a whole default o
 SPLIT = (("default", 100), ("default", 1000), ("default", 10000), ("cattail", 100), ("cattail", 1000),
          ("cattail", 10000))
 SPLIT_TOL = 1e-10
-SPLIT_REPEATS = 3
+SPLIT_REPEATS = 5
 
 
 def repeats(n: int) -> int:
@@ -200,16 +200,17 @@ def split_table(sc) -> list[str]:
                    (Stiffness, "update", "linearisations", False), (Stiffness, "__init__", "operator set-up", False),
                    (Evaluator, "__call__", "force evaluations", False),
                    (newton_module, "gmres", "GMRES's own work", False)]
-        total = 0.0
+        walls = []
         with split.around(targets):
             for _ in range(SPLIT_REPEATS):
                 t0 = time.perf_counter()
                 o = newton_model(model, q0, tol=SPLIT_TOL)[0]
-                total += time.perf_counter() - t0
+                walls.append(time.perf_counter() - t0)
+        total = sum(walls)
         parts = [split.seconds[p] for p in NEWTON_PARTS]
         cells = [f"{100 * v / total:.0f}%" for v in parts] + [f"{100 * (total - sum(parts)) / total:.0f}%"]
         per = 1e6 * split.seconds["operator products"] / max(split.products, 1)
-        lines.append(f"| {name} | {n} | {ms(total / SPLIT_REPEATS)} | " + " | ".join(cells) + f" | {per:.0f} |")
+        lines.append(f"| {name} | {n} | {ms(sorted(walls)[len(walls) // 2])} | " + " | ".join(cells) + f" | {per:.0f} |")
         print(lines[-1], f"({o.newton_steps} steps, {split.products // SPLIT_REPEATS} products)", flush=True)
     return lines
 
@@ -326,7 +327,7 @@ def main():
         "and out), `Stiffness.update` (the linearisation at a new state), `Stiffness.__init__` (buffers and",
         "recorded launches, once per `newton_model` call), `Evaluator.__call__` (the residual and the line",
         "search's trial states) and `gmres` (its Gram-Schmidt, rotations and small solves, the products",
-        "taken out). Each share is of the runs' wall time (the column before: their mean), a wrapped call",
+        "taken out). Each share is of the runs' summed wall time (the column before: their median), a wrapped call",
         "inside another counted once, in the inner one. The timers add a few microseconds a call.",
         "",
         *split,

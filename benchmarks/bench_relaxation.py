@@ -278,10 +278,15 @@ def batch_table() -> list[str]:
     run = relax_model(model, q0, opts)
     t_batch = time.perf_counter() - t0
     steps = np.array([o.iterations for o in run])
-    singles = [(RodModel.build([sc], n), RodState.straight(sc, n).q[None]) for sc in batch[::50]]
+    # One at a time as a solve does it: one model of one rod, moved to each scene (its buffers and
+    # recorded launches kept, as RodModel.lent keeps them), warmed by an untimed relaxation.
+    singles = batch[::50]
+    one = RodModel.build([singles[0]], n)
+    relax_model(one, RodState.straight(singles[0], n).q[None], opts)
     t0 = time.perf_counter()
-    for one, q in singles:
-        relax_model(one, q, opts)
+    for sc in singles:
+        one.set_scenes([sc])
+        relax_model(one, RodState.straight(sc, n).q[None], opts)
     t_single = (time.perf_counter() - t0) / len(singles)
     per_rod = t_batch / count
     line = (f"| {count} rods, N = {n} | {t_batch:.2f} s in one batch ({1e3 * per_rod:.2f} ms per rod, "
@@ -539,7 +544,8 @@ def main():
          predictor_table()),
         ("## Batching", [
             "The default scene at 1,000 incidences psi0 relaxed in one launch (one thread per rod), against one",
-            "launch per rod (every 50th of them); the relaxation alone, every model built before the clock.", ""],
+            "launch per rod (every 50th of them, on one model of one rod moved from scene to scene, as a",
+            "solve's lent model is); the relaxation alone, the models built and warmed before the clock.", ""],
          batch_table()),
         ("## Both cores", [
             "A Warp launch runs on one CPU thread and releases the GIL: `solve_batch(..., threads=2)` splits a",
