@@ -311,4 +311,4 @@ def test_plots_skip_without_matplotlib(monkeypatch, capsys):
 
     assert _common.pyplot(Args(), "a plot") is None
     said = capsys.readouterr().out
-    assert "matplotlib is not installed" in said and "[plot]" in said
+    assert "matplotlib cannot be imported" in said and "[plot]" in said
