@@ -128,10 +128,15 @@ def dt_table(sc) -> list[str]:
             cells.append(f"{it}" + ("" if r.converged else " (cap)"))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
+    same = sum(len(set(row.split(" | ")[1:])) == 1 for row in lines[2:])
+    lines += ["", (f"The steps are the same for every `dt_max` in all {same} scenes: the uphill test keeps the step "
+                   "below 1 throughout." if same == len(lines) - 3 else
+                   f"The steps are the same for every `dt_max` in {same} of the {len(lines) - 3} scenes.")]
     return lines
 
 
 FIRE_STARTS = ((0.5, 5), (1.0, 5), (0.5, 0), (1.0, 0), (1.5, 0))  # (dt0, n_delay); (1, 0) the default
+FIRE_CUTS = (0.5, 0.6, 0.7, 0.8, 0.9)  # f_dec, FIRE's cut of the step when the motion turns uphill
 LINE_TWISTS = (90.0, 450.0, 720.0)
 LINE_N = 100
 
@@ -143,12 +148,25 @@ def _line_scenes(case):
 def fire_start_table(sc) -> list[str]:
     """Steps of each (dt0, n_delay): from the straight rod on every scene and extreme, and from the
     nearest neighbour's equilibrium along sweep lines of the five cases."""
-    lines = ["| dt0 | n_delay | from the straight rod: steps, all scenes (largest) | the extremes (largest) | "
+    return fire_steps_table(sc, ["dt0", "n_delay"], [dict(dt0=d, n_delay=k) for d, k in FIRE_STARTS])
+
+
+def fire_cut_table(sc) -> list[str]:
+    """The same steps for each cut ``f_dec`` of the step when the motion turns uphill."""
+    return fire_steps_table(sc, ["f_dec"], [dict(f_dec=f) for f in FIRE_CUTS])
+
+
+def fire_steps_table(sc, names, settings) -> list[str]:
+    """Steps of each setting of ``RelaxOptions`` (``names`` its fields): from the straight rod on every
+    scene and extreme, and from the nearest neighbour's equilibrium along sweep lines of the five
+    cases; the default marked."""
+    lines = ["| " + " | ".join(names) + " | from the straight rod: steps, all scenes (largest) | the extremes (largest) | "
              "from the neighbour, three lines of each case | largest relative change of Mbar |",
-             "|---|---|---|---|---|---|"]
+             "|---|" + "---|" * len(names) + "---|---|---|---|"]
     first = {}
-    for dt0, delay in FIRE_STARTS:
-        opts = RelaxOptions(dt0=dt0, n_delay=delay)
+    default = RelaxOptions()
+    for setting in settings:
+        opts = RelaxOptions(**setting)
         change = 0.0
         solved = []  # (name, steps from the straight rod or 0, result)
         for name, scene in list(sc.items()) + list(EXTREMES.items()):
@@ -173,8 +191,10 @@ def fire_start_table(sc) -> list[str]:
         n_sc = len(sc)
         scene_steps = [it for _, it, _ in solved[:n_sc]]
         extreme_steps = [it for _, it, _ in solved[n_sc:n_sc + len(EXTREMES)]]
-        mark = " (default)" if (dt0, delay) == (RelaxOptions().dt0, RelaxOptions().n_delay) else ""
-        lines.append(f"| {dt0:g}{mark} | {delay} | {sum(scene_steps)} ({max(scene_steps)}) | "
+        mark = " (default)" if all(getattr(default, k) == v for k, v in setting.items()) else ""
+        cells = [f"{setting[k]:g}" for k in names]
+        cells[-1] += mark
+        lines.append(f"| {' | '.join(cells)} | {sum(scene_steps)} ({max(scene_steps)}) | "
                      f"{sum(extreme_steps)} ({max(extreme_steps)}) | {warm} | {change:.1e} |")
         print(lines[-1], flush=True)
     return lines
@@ -515,13 +535,12 @@ def main():
         ("## FIRE's largest step", [
             "Steps to `tol = 1e-6` at N = 100 for FIRE's `dt_max`. The scaled stiffness tops out near 2.81, so a",
             "plain explicit step is stable to `dt = 2 / sqrt(2.81) = 1.19`; FIRE's uphill test (`G . v <= 0`)",
-            "stops the motion and halves the step whenever it turns uphill, and on these scenes that keeps the",
-            "step below 1 throughout: the steps are the same for every `dt_max` from 1 to 2. The default is 1.5.",
-            ""],
+            f"stops the motion and cuts the step (by `f_dec = {RelaxOptions().f_dec:g}`) whenever it turns uphill. "
+            f"The default is {RelaxOptions().dt_max:g}.", ""],
          dt_table(sc)),
         ("## FIRE's first step and delay", [
             "Steps to `tol = 1e-6` at N = 100 for FIRE's initial step `dt0` (the first step taken is",
-            "`dt0 f_dec = dt0 / 2`: the motion starts at rest, and `G . v = 0` counts as uphill) and its delay",
+            f"`dt0 f_dec = {RelaxOptions().f_dec:g} dt0`: the motion starts at rest, and `G . v = 0` counts as uphill) and its delay",
             "`n_delay` (steps downhill before the step may grow): from the straight rod on the scenes above and the three",
             "extremes of the masses' table, and from the nearest neighbour's equilibrium along sweep lines",
             f"(each Table 2 case at tau0 = {', '.join(f'{t:g}' for t in LINE_TWISTS)} deg, psi0 = 0..180 by 15, N = {LINE_N}: the",
@@ -530,9 +549,13 @@ def main():
             "equilibria. The delay (steps downhill before the step may grow and FIRE's mixing weight alpha",
             "may decay) is FIRE's guard against a start far from a minimum running uphill; here the uphill",
             "test stops such a motion within one step, and the delay only held alpha high, steering the",
-            "velocity toward the force. The steps do not depend on `dt_max` (the table above), so the",
-            "gain is alpha's earlier decay.", ""],
+            "velocity toward the force; without it alpha decays from the first downhill step.", ""],
          fire_start_table(sc)),
+        ("## FIRE's cut of the step", [
+            "The same steps for FIRE's cut `f_dec` of the step when the motion turns uphill (FIRE 2.0 takes",
+            "0.5). The motion is stopped at each uphill turn, so a milder cut keeps more of the step the slow",
+            "modes need; too mild a cut lets the fast modes grow again before the next turn.", ""],
+         fire_cut_table(sc)),
         ("## The warm start along a sweep line", [
             "Steps per row of a sweep chunk (`sweep.solve_chunk`: the three lines above of each case in one",
             "batch, with stability checks) when each incidence starts from its nearest converged neighbour,",

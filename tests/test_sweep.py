@@ -463,9 +463,9 @@ def test_weight_and_stiffness_axes_over_a_case(tmp_path):
 
 
 def test_warm_starts_that_do_not_settle_are_solved_again(tmp_path):
-    """Measured in a 102,638-point sweep (docs/sweeps.md): the untwisted flexible ribbon at C_Y = 40,
-    warm-started along psi0, reached psi0 = 120 deg on a branch with no stable state near, and the
-    relaxation circled for its 200,000 steps (residual 3e-3). A warm start that has not settled after
+    """The untwisted flexible ribbon at C_Y = 40 and 76, warm-started along psi0, reaches psi0 = 115 deg
+    on a branch with no stable state near: the relaxation there is still at a residual of 2.5e-4 and
+    1.2e-5 after WARM_STEPS (measured; solve.WARM_STEPS). A warm start that has not settled after
     WARM_STEPS is relaxed again from the straight rod, and a push off an unstable state that does
     not settle is tried on the other side: every row converges, each in a bounded number of steps."""
     from dersim.options import SceneOptions
@@ -571,8 +571,8 @@ def test_a_lines_scenes_are_its_first_scene_at_each_incidence():
 def test_a_predicted_start_across_a_kink_falls_back_to_the_neighbour():
     # The untwisted cattail is its own mirror image about psi0 = 90 deg, so Mbar(90 + d) = Mbar(90 - d).
     # Its line has a kink at 90: the quadratic through 60, 75 and 90 aims past it, and from there the
-    # relaxation would take 477 steps to another state (Mbar 3.92 at 105 against 4.09, measured at
-    # N = 152). The predicted start has not settled after PREDICTED_STEPS, and 105 is relaxed from
+    # relaxation is still at a residual of 1.5e-4 after 200 steps (measured at N = 48 and 152). The
+    # predicted start has not settled after PREDICTED_STEPS, and 105 is relaxed from
     # 90's equilibrium instead: the mirror of 75, to the residual's accuracy (tol 1e-6, lowest
     # eigenvalue ~0.95: 1e-4 leaves room).
     from dersim.options import SceneOptions

@@ -139,7 +139,7 @@ def test_newton_and_relaxation_reach_the_same_discrete_equilibrium(name):
 def test_relaxation_steps_do_not_grow_with_n(name, n):
     # In strain coordinates the mass-scaled stiffness has a condition number independent of N
     # (docs/solvers.md): every scene of the table relaxes to 1e-6 in at most 1,000 steps, at
-    # N = 50 as at N = 1000 (measured 70-160).
+    # N = 50 as at N = 1000 (measured: tens; docs/solvers.md, "Steps and solver time against N").
     r = solve(MUST_SHOW[name], n, tol=1e-6, check_stability=False)
     assert r.converged and r.iterations <= 1000
 

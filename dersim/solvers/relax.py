@@ -9,10 +9,10 @@ motion ``M q'' = G(q) - damping`` in pseudo-time until the residual vanishes:
 * Fictitious masses per degree of freedom (Underwood's mass scaling): that diagonal plus a
   Gershgorin bound of the loads' stiffness (``rod.model.load_stiffness_bound``) times
   ``RelaxOptions.mass_load``. The bound is safe but pessimistic: weighted by 1 it makes a step
-  ``dt = 1`` stable for every mode, but the steps taken grow with the load (up to 5,476 on the
+  ``dt = 1`` stable for every mode, but the steps taken grow with the load (to thousands on the
   scenes of docs/solvers.md); weighted by 0.001 FIRE's own step control keeps the motion stable and
-  every measured scene takes 39-120 steps. Either way the mass-scaled condition number, and so the number
-  of steps, does not grow with ``N``.
+  every measured scene takes tens of steps (docs/solvers.md, "The loads' share in the masses").
+  Either way the mass-scaled condition number, and so the number of steps, does not grow with ``N``.
 * FIRE 2.0 as the damping (Bitzek et al., PRL 97, 170201, 2006; Guenole et al., Comput. Mater. Sci.
   173, 109584, 2020): the velocity is steered toward the force and zeroed, half a step back, when
   the power ``G.v`` turns negative; the step grows while the motion goes downhill. It needs no
@@ -86,7 +86,7 @@ class RelaxOptions:
         FIRE's first and largest pseudo-time steps. With the masses from the elastic diagonal the
         mass-scaled stiffness tops out at about 2.81, so an explicit step is stable up to
         ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it: the top modes are few and
-        fast, and FIRE's uphill test catches their growth within a step and halves ``dt``. On the
+        fast, and FIRE's uphill test catches their growth within a step and cuts ``dt``. On the
         scenes of docs/solvers.md ("FIRE's largest step") the step stays below 1 throughout, so the
         steps are the same for any ``dt_max`` from 1 to 2. The first step taken is ``dt0 f_dec``:
         the motion starts at rest, and ``G . v = 0`` counts as uphill (docs/solvers.md, "FIRE's
@@ -96,11 +96,13 @@ class RelaxOptions:
         ``0``: from the first downhill step. In molecular dynamics the delay keeps a start far from
         a minimum from running uphill; here the uphill test stops such a motion within one step,
         and the delay only held ``alpha`` at ``alpha0``, steering the velocity toward the force and
-        so slowing the slow modes (the steps do not depend on ``dt_max``, so the gain is ``alpha``'s:
-        docs/solvers.md, "FIRE's first step and delay": 27% fewer steps from the straight rod, 26%
-        from a neighbour's equilibrium, the same equilibria).
+        so slowing the slow modes (docs/solvers.md, "FIRE's first step and delay": fewer steps without
+        it, from the straight rod and from a neighbour's equilibrium, to the same equilibria).
     f_inc, f_dec : float
-        Growth and cut of the step.
+        Growth and cut of the step. ``f_dec = 0.7``, milder than FIRE 2.0's 0.5: the motion is stopped
+        at every uphill turn anyway, and a milder cut keeps more of the step the slow modes need
+        (docs/solvers.md, "FIRE's cut of the step", measures the cuts from 0.5 to 0.9: too mild a cut
+        lets the fast modes grow back).
     alpha0, f_alpha : float
         FIRE's first mixing weight and its decay per step downhill.
     mass_load : float
@@ -125,7 +127,7 @@ class RelaxOptions:
     dt_max: float = 1.5
     n_delay: int = 0
     f_inc: float = 1.1
-    f_dec: float = 0.5
+    f_dec: float = 0.7
     alpha0: float = 0.25
     f_alpha: float = 0.99
     mass_load: float = MASS_LOAD

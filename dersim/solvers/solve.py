@@ -48,18 +48,20 @@ __all__ = ["solve", "solve_batch", "WarmStart", "METHODS", "ESCAPE_TRIES"]
 
 METHODS = ("dr", "newton", "bvp")
 ESCAPE_TRIES = 3  # pushes along an unstable mode before the result is reported unstable
-# A relaxation from a neighbour's equilibrium settles in tens to a few hundred steps (docs/solvers.md:
-# 39-52 from the straight rod at tol 1e-6). One that has not settled after WARM_STEPS was carried by
-# its start into a region without a nearby stable state (measured: an untwisted ribbon at C_Y >= 40
-# warm-started along psi0 past 115 deg circled for 200,000 steps at a residual of 3e-3, where a start
-# from the straight rod converges in a few hundred); it is solved again from the straight rod.
+# A relaxation from a neighbour's equilibrium settles in tens to a few hundred steps (docs/solvers.md,
+# "Steps and solver time against N": tens from the straight rod at tol 1e-6). One that has not
+# settled after WARM_STEPS was carried by its start into a region without a nearby stable state
+# (measured: the untwisted flexible ribbon at C_Y = 40 and 76, warm-started along psi0 by 5 deg, is
+# still at a residual of 2.5e-4 and 1.2e-5 after 5,000 steps at psi0 = 115 deg, where a start from
+# the straight rod converges in a few hundred); it is solved again from the straight rod.
 WARM_STEPS = 5000
 # A predicted start (a sweep's extrapolation, ``WarmStart``) that has not settled after this many
 # steps overshot, across a fold or a kink of its line (measured: the untwisted cattail's line is
 # symmetric about psi0 = 90 deg, and the quadratic through 60, 75 and 90 aims past the kink; from there
-# the relaxation took 477 steps to another state, where its neighbour's equilibrium gives the mirror
-# of 75 deg in 50); it is relaxed from the neighbour's equilibrium instead. A start from the
-# straight rod settles within 120 steps on every scene of docs/solvers.md.
+# the relaxation is still at a residual of 1.5e-4 after 200 steps, at N = 48 as at 152, where its
+# neighbour's equilibrium gives the mirror of 75 deg in about 40); it is relaxed from the neighbour's
+# equilibrium instead. A start from the
+# straight rod settles well within PREDICTED_STEPS on every scene of docs/solvers.md.
 PREDICTED_STEPS = 200
 THREAD_MIN_RODS = 8  # a threaded batch gives each thread at least this many rods
 BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked
@@ -353,9 +355,8 @@ def _stabilise(model, results, opts):
 def _escape(model, olds, rods, opts):
     """Relax unstable equilibria pushed along their unstable mode. A push that has not settled after
     ``2 WARM_STEPS`` is tried on the other side (the flow can carry a rod into a region with no
-    stable state near: measured on the untwisted ribbon at C_Y = 40, psi0 = 120 deg, where one side
-    circles for 200,000 steps and the other settles in a few hundred); if neither settles, the first
-    side gets the whole budget."""
+    stable state near, as it carries the untwisted ribbon in flow past psi0 = 115 deg: ``WARM_STEPS``);
+    if neither settles, the first side gets the whole budget."""
     # A pushed state is loaded already: it relaxes at full load (a ramp from a fraction of the load
     # could take it back toward the branch it was pushed off).
     opts = replace(opts, continuation=1)
