@@ -17,6 +17,15 @@ def machine() -> str:
             f"Python {sys.version.split()[0]}, warp {wp.__version__}")
 
 
+def replace_block(page: str, marker: str, lines: list[str]) -> str:
+    """``page`` with the lines between ``<!-- marker: begin -->`` and ``<!-- marker: end -->`` (a
+    generated part of a page otherwise written by hand) replaced by ``lines``."""
+    begin, end = f"<!-- {marker}: begin -->", f"<!-- {marker}: end -->"
+    head, rest = page.split(begin, 1)
+    _, tail = rest.split(end, 1)
+    return head + "\n".join([begin, *lines, end]) + tail
+
+
 def write_doc(name: str, text: str) -> Path:
     """Write ``docs/name`` through a temporary file, so an interrupted run leaves the old page."""
     DOCS.mkdir(exist_ok=True)

@@ -25,7 +25,7 @@ from unittest import mock
 
 import numpy as np
 import scipy.integrate._bvp as scipy_bvp
-from _docs import DOCS, machine, write_doc
+from _docs import DOCS, machine, replace_block, write_doc
 
 from dersim.cases import get_case
 from dersim.loads import LoadAero, LoadBody, LoadTipMoment
@@ -161,13 +161,6 @@ def jacobian_row(name: str, scene: Scene) -> str:
             f"{lu_an:.2f} / {lu_fd:.2f} | {100 * (jac_fd - jac_an) / wall_fd:.0f} % | {100 * lu_fd / wall_fd:.0f} % |")
 
 
-def replace_block(page: str, key: str, lines: list[str]) -> str:
-    begin, end = f"<!-- bench_bvp {key}: begin -->", f"<!-- bench_bvp {key}: end -->"
-    head, rest = page.split(begin, 1)
-    _, tail = rest.split(end, 1)
-    return head + "\n".join([begin, *lines, end]) + tail
-
-
 def main():
     t_start = time.perf_counter()
     where = f"Computed on {machine()} by `benchmarks/bench_bvp.py`:"
@@ -198,9 +191,8 @@ def main():
         jacobian.append(jacobian_row(name, cases[name][1]))
         print(jacobian[-1], flush=True)
     page = (DOCS / PAGE).read_text()
-    page = replace_block(page, "accuracy", [where, "", *accuracy])
-    page = replace_block(page, "equilibria", [where, "", *equilibria])
-    page = replace_block(page, "jacobian", [where, "", *jacobian])
+    for key, lines in (("accuracy", accuracy), ("equilibria", equilibria), ("jacobian", jacobian)):
+        page = replace_block(page, f"bench_bvp {key}", [where, "", *lines])
     write_doc(PAGE, page)
     print(f"\nwrote docs/{PAGE} in {time.perf_counter() - t_start:.0f} s", flush=True)
 

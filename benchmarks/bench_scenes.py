@@ -14,7 +14,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from _docs import DOCS, machine, write_doc
+from _docs import DOCS, machine, replace_block, write_doc
 
 ROOT = Path(__file__).resolve().parents[1]
 # script -> (what it reproduces, what its full run solves)
@@ -33,7 +33,6 @@ SCENES = {
     "branches_fig2b": ("Fig. 2b by continuation (`dersim.branch`)", "N = 100: 10 rods, 5 loci"),
     "fig5_branches": ("Fig. 5 on every stable branch, and its folds", "N = 50: 100 branches, 8 fold loci"),
 }
-BEGIN, END = "<!-- bench_scenes: begin -->", "<!-- bench_scenes: end -->"
 
 
 def run(name, quick, out):
@@ -54,10 +53,8 @@ def main():
                          f"{'yes' if rq == rf == 0 else f'no (exit {rq}, {rf})'} |")
             print(lines[-1], flush=True)
     page = (DOCS / "scenes.md").read_text()
-    head, rest = page.split(BEGIN, 1)
-    _, tail = rest.split(END, 1)
-    block = [BEGIN, f"Measured on {machine()} by `benchmarks/bench_scenes.py`:", "", *lines, END]
-    write_doc("scenes.md", head + "\n".join(block) + tail)
+    write_doc("scenes.md", replace_block(page, "bench_scenes", [f"Measured on {machine()} by "
+                                                                 "`benchmarks/bench_scenes.py`:", "", *lines]))
 
 
 if __name__ == "__main__":

@@ -314,12 +314,12 @@ def write_branch_series(branches, directory) -> Path:
 
     directory = Path(directory)
     directory.mkdir(parents=True, exist_ok=True)
-    results, times = [], []
-    for b in branches:
-        model = RodModel.build([b.scene], b.n)
-        for p in b.points:
-            model.set_scene(0, with_param(b.scene, b.param, p.value))
-            results += measure(model, p.state[None], method="dr", status=[Status.CONVERGED], reason=[""],
-                               iterations=[0], tol=1e-9)
-            times.append(len(times))
-    return write_pvd(results, directory / "branch.pvd", times=np.array(times), name="point")
+    results = []
+    for b in branches:  # a branch's points are one batch: one model, one measuring launch
+        k = len(b.points)
+        if not k:
+            continue
+        model = RodModel.build([with_param(b.scene, b.param, p.value) for p in b.points], b.n)
+        results += measure(model, np.stack([p.state for p in b.points]), method="dr", status=[Status.CONVERGED] * k,
+                           reason=[""] * k, iterations=[0] * k, tol=1e-9)
+    return write_pvd(results, directory / "branch.pvd", times=np.arange(len(results)), name="point")

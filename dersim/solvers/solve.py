@@ -60,8 +60,8 @@ WARM_STEPS = 5000
 # symmetric about psi0 = 90 deg, and the quadratic through 60, 75 and 90 aims past the kink; from there
 # the relaxation is still at a residual of 1.5e-4 after 200 steps, at N = 48 as at 152, where its
 # neighbour's equilibrium gives the mirror of 75 deg in about 40); it is relaxed from the neighbour's
-# equilibrium instead. A start from the
-# straight rod settles well within PREDICTED_STEPS on every scene of docs/solvers.md.
+# equilibrium instead. A start from the straight rod settles well within PREDICTED_STEPS on every
+# scene of docs/solvers.md.
 PREDICTED_STEPS = 200
 THREAD_MIN_RODS = 8  # a threaded batch gives each thread at least this many rods
 BVP_TOL_MAX = 1e-6  # the BVP's collocation tolerance is at most this, whatever tol the discrete rod was asked
