@@ -81,13 +81,19 @@ RITZ_RTOL = 1e-3
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
 # scaled, |dy| <= |g| / |lambda_min|): the ratio e_state / |dy| measured on the ten scenes of
-# docs/solvers.md at tol 1e-6 and 1e-9 is below 1 (docs/stability.md). Where every Ritz value is farther than CLEAR times that from zero the
-# bound stands for the measurement; otherwise e_state is measured.
+# docs/solvers.md at tol 1e-6 and 1e-9 is below 1.1 (docs/stability.md).
 STATE_BOUND = 10.0
-CLEAR = 100.0
+# A Ritz value farther than tau from zero (|theta| - r > tau) is counted the same by every tolerance
+# up to tau: it is neither neutral nor undecided, and unstable exactly when negative. So where every
+# Ritz value of a rod is farther from zero than CLEAR times the tolerance the bound gives, the bound
+# stands for e_state (the verdict is the one a measured e_state up to CLEAR times the bound would
+# give, the tolerance reported an upper bound); otherwise e_state is measured.
+CLEAR = 2.0
 ROUND_FACTOR = 100.0
 EPS = np.finfo(float).eps
-CORRECTION_TOL = 1e-6  # GMRES tolerance of the Newton correction that measures the state's error
+# GMRES tolerance of the Newton correction that measures the state's error: e_state is a tolerance's
+# size, and at 1e-3 it is within 0.05% of e_state at 1e-6 (the daffodil's sweep), in 9 steps for 13.
+CORRECTION_TOL = 1e-3
 KICK = 0.05  # largest change of curvature (per unit length) of the push along an unstable mode
 DEGENERATE = 1e-6  # eigenvalues this close (relative) span one mode for the push
 
@@ -164,6 +170,12 @@ def _state_bound(values, resid, g_norm: float) -> float:
     state's error's effect on the eigenvalues (module docstring)."""
     gap = max(abs(values[0].real) - resid[0], 1e-300)
     return STATE_BOUND * g_norm / gap
+
+
+def _tolerance(e_state: float, values, n: int) -> float:
+    """The neutral tolerance ``tau`` of a rod of ``n`` edges (module docstring) from its ``e_state``
+    and its Ritz values."""
+    return STATE_FACTOR * e_state + ROUND_FACTOR * EPS * (n + 1) * max(1.0, max(abs(v) for v in values))
 
 
 @dataclass
@@ -304,7 +316,8 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     # on arrays this small would cost more than the arithmetic.
     values, resid = spec.values.tolist(), spec.residuals.tolist()
     e_state = [_state_bound(v, r, gn) for v, r, gn in zip(values, resid, np.sqrt(np.einsum("bm,bm->b", g, g)).tolist())]
-    far = [b for b in range(B) if not all(abs(v.real) - r > CLEAR * e_state[b] for v, r in zip(values[b], resid[b]))]
+    far = [b for b in range(B)
+           if not all(abs(v.real) - r > CLEAR * _tolerance(e_state[b], values[b], n) for v, r in zip(values[b], resid[b]))]
     if far:
         measured = _state_error(model, op, rods, w, spec.vectors, far)
         for b, e in zip(far, measured.tolist()):
@@ -315,7 +328,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         sym = bool(op.symmetric[b])
         kind = ENERGY if sym else DIVERGENCE
         theta, res = values[b], resid[b]
-        t = STATE_FACTOR * e_state[b] + ROUND_FACTOR * EPS * (n + 1) * max(1.0, max(abs(v) for v in theta))
+        t = _tolerance(e_state[b], theta, n)
         counts = _krylov_counts(theta, res, t)
         close = theta[0].real - res[0] <= t
         if not exact_counts and sym:
