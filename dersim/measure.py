@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from dersim.results import Result, Status, bending_moment
+from dersim.results import Result, Status
 from dersim.rod.forces import Evaluator
 from dersim.rod.model import RodModel, edge_arclength, node_arclength, turn_note, vertex_arclength
 from dersim.rod.state import RodState
@@ -41,8 +41,10 @@ def measure(model: RodModel, q, *, method: str, status, reason, iterations, resi
     scenes = [model.scenes[r] for r in rods]
     summary, kappa, psis = ev.last_summary()  # drag, largest turn, curvature, strain; k_t; psi
     drags, turns, curv, strains = (summary[:, k].tolist() for k in range(4))
-    bending = bending_moment(root_moment, np.stack([sc.clamp_frame() for sc in scenes])).tolist()
-    strains_t = np.ascontiguousarray(np.moveaxis(q, 2, 1))  # (B, 3, N): kx, ky, twist of each rod, contiguous
+    # Mbar (results.bending_moment) leaves out m(0)'s component along e_z(0); every clamp frame turns
+    # about e_Z (Scene.clamp_frame), so e_z(0) = e_Z and Mbar is the horizontal part of m(0).
+    bending = np.hypot(root_moment[:, 0], root_moment[:, 1]).tolist()
+    strains_t = q.transpose(0, 2, 1).copy()  # (B, 3, N): kx, ky, twist of each rod, contiguous
     tips = x[:, -1].copy()
     residual, floor = np.asarray(residual, dtype=float).tolist(), np.asarray(floor, dtype=float).tolist()
     out = []

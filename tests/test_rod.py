@@ -137,6 +137,23 @@ def test_root_reactions_balance_the_loads():
     assert np.allclose(Mroot[0], M + np.cross(x[0, -1], P) + np.cross(mid, f).sum(axis=0), atol=1e-13)
 
 
+def test_mbar_is_the_root_moment_without_its_twisting_part_at_any_incidence():
+    # Mbar = hypot(m(0) . e_x(0), m(0) . e_y(0)) (docs/physics.md, "Outputs"); measure takes the
+    # horizontal part of m(0), which is the same because every clamp frame turns about e_Z.
+    from dersim.measure import measure
+    from dersim.results import bending_moment
+
+    scenes = [Scene(RodParams(lam=0.1, twist_deg=90), psi0, (LoadBody((0.3, 0.5, -3.0)), LoadTipMoment((0.2, 0.4, 0.7))))
+              for psi0 in (0.0, 37.0, 90.0, 161.0)]
+    n = 16
+    model = RodModel.build(scenes, n)
+    q = np.stack([_random_state(n, 1.0) for _ in scenes])
+    got = measure(model, q, method="dr", status=Status.CONVERGED, reason="", iterations=0, tol=1e-6)
+    for sc, r in zip(scenes, got):
+        assert abs(r.root_bending_moment - bending_moment(r.root_moment, sc.clamp_frame())) <= 1e-14 * r.root_bending_moment
+        assert r.root_bending_moment < np.linalg.norm(r.root_moment)  # the twisting part is left out
+
+
 def test_lagrange4_is_exact_for_cubics_and_fourth_order():
     # The cubic through four neighbours reproduces a cubic to round-off, and the error on a smooth
     # function falls by 2^4 per halving of h (measured order within 0.3 of 4).

@@ -172,6 +172,7 @@ class BlockKrylov:
                                                             self._vin, self._vout, self._turn, self._theta,
                                                             self._start.array, self._active.array, 0, 0, self.kb,
                                                             self.block], dev)
+        self._steps_set = (0, 0)  # the launch's j0 and j1
 
     def set_scale(self, scale) -> None:
         self._scale.write(np.asarray(scale, dtype=float).reshape(self.C, self.n, 3))
@@ -209,8 +210,10 @@ class BlockKrylov:
         to = min(int(to), self.steps)
         if to <= self.done:
             return
-        self._launch.set_param_at_index(J0, self.done)
-        self._launch.set_param_at_index(J0 + 1, to)
+        if self._steps_set != (self.done, to):  # setting a parameter costs tens of microseconds
+            self._launch.set_param_at_index(J0, self.done)
+            self._launch.set_param_at_index(J0 + 1, to)
+            self._steps_set = (self.done, to)
         self._launch.launch()
         self.products += int(np.count_nonzero(self.running)) * self.block * (to - self.done)
         self.state_steps[self.running] = to

@@ -30,7 +30,8 @@ only checks between launches whether every rod of the batch has stopped.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import functools
+from dataclasses import dataclass, replace
 
 import numpy as np
 import warp as wp
@@ -150,6 +151,16 @@ class RelaxOptions:
         check_in("f_dec", self.f_dec, 0.0, 1.0, closed_low=False)
         check_in("alpha0", self.alpha0, 0.0, 1.0, closed_low=False)
         check_in("f_alpha", self.f_alpha, 0.0, 1.0, closed_low=False, closed_high=True)
+
+    def with_(self, **changes) -> "RelaxOptions":
+        """``dataclasses.replace(self, **changes)``, each distinct one built (and checked) once: a
+        solve derives the same few options on every call."""
+        return _derived(self, tuple(sorted(changes.items())))
+
+
+@functools.lru_cache(maxsize=64)
+def _derived(options: RelaxOptions, changes: tuple) -> RelaxOptions:
+    return replace(options, **dict(changes))
 
 
 @wp.struct

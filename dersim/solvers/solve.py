@@ -190,12 +190,15 @@ def _warm_mode(initial, n):
     return modes[0] if modes is not None and modes.shape[1] == n else None
 
 
+_DEFAULT_OPTIONS = RelaxOptions()
+
+
 def _relax_options(relax_options, tol, max_iter, continuation):
-    opts = relax_options or RelaxOptions()
+    opts = relax_options or _DEFAULT_OPTIONS
     changes = {"tol": tol, "continuation": continuation}
     if max_iter is not None:
         changes["max_iter"] = max_iter
-    return replace(opts, **changes)
+    return opts.with_(**changes)
 
 
 def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints, device, check_stability,
@@ -266,12 +269,12 @@ def _relax_from(model, scenes, starts, opts, progress, fallbacks=None):
         for b, o in zip(cold, ladder.relax_rods(model, np.stack([straight[b] for b in cold]), opts, rods=cold,
                                                 progress=progress)):
             out[b] = o
-    at_full_load = replace(opts, continuation=1)
+    at_full_load = opts.with_(continuation=1)
     earlier = {}  # rod -> the outcome of its predicted start, where that did not settle
     predicted = np.array([b for b, st in enumerate(starts) if st is not None and fallbacks[b] is not None], dtype=int)
     if predicted.size:
         got = ladder.relax_rods(model, np.stack([starts[b].q for b in predicted]),
-                                replace(at_full_load, max_iter=min(opts.max_iter, PREDICTED_STEPS)), rods=predicted,
+                                at_full_load.with_(max_iter=min(opts.max_iter, PREDICTED_STEPS)), rods=predicted,
                                 progress=progress)
         for b, o in zip(predicted, got):
             if o.status.converged or opts.max_iter <= PREDICTED_STEPS:
@@ -284,7 +287,7 @@ def _relax_from(model, scenes, starts, opts, progress, fallbacks=None):
     if not hot.size:
         return out
     first = ladder.relax_rods(model, np.stack([(fallbacks[b] if b in earlier else starts[b]).q for b in hot]),
-                              replace(at_full_load, max_iter=min(opts.max_iter, WARM_STEPS)), rods=hot,
+                              at_full_load.with_(max_iter=min(opts.max_iter, WARM_STEPS)), rods=hot,
                               progress=progress)
     again = [k for k, o in enumerate(first) if not o.status.converged and opts.max_iter > WARM_STEPS]
     for k, o in enumerate(first):

@@ -316,8 +316,8 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     # on arrays this small would cost more than the arithmetic.
     values, resid = spec.values.tolist(), spec.residuals.tolist()
     e_state = [_state_bound(v, r, gn) for v, r, gn in zip(values, resid, np.sqrt(np.einsum("bm,bm->b", g, g)).tolist())]
-    far = [b for b in range(B)
-           if not all(abs(v.real) - r > CLEAR * _tolerance(e_state[b], values[b], n) for v, r in zip(values[b], resid[b]))]
+    clear = [CLEAR * _tolerance(e, v, n) for e, v in zip(e_state, values)]
+    far = [b for b in range(B) if not all(abs(v.real) - r > clear[b] for v, r in zip(values[b], resid[b]))]
     if far:
         measured = _state_error(model, op, rods, w, spec.vectors, far)
         for b, e in zip(far, measured.tolist()):
