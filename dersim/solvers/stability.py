@@ -323,6 +323,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         for b, e in zip(far, measured.tolist()):
             e_state[b] = e
     small = m <= DENSE_DOF
+    # The low Ritz vectors in strains, every rod at once (a neighbour's Krylov start; read only).
+    low_modes = (spec.vectors[:, :KRYLOV_BLOCK] * w[:, None, :]).reshape(B, -1, n, 3)
+    state_steps = spec.state_steps.tolist()
     out = []
     for b in range(B):
         sym = bool(op.symmetric[b])
@@ -347,7 +350,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             if np.any(vecs):
                 out[-1].modes = (np.real(vecs[:, :KRYLOV_BLOCK]).T * w[b]).reshape(-1, n, 3)
             else:
-                out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
+                out[-1].modes = low_modes[b]
             continue
         # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open, or an iteration
         # that ended before the lowest Ritz value converged (a lower eigenvalue may not be found yet).
@@ -360,13 +363,13 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             sel = list(counts.below)
             mode = (_fixed_combination(np.real(spec.values[b, sel]), spec.vectors[b, sel].T) * w[b]).reshape(n, 3)
         word = "Lanczos" if sym else "Arnoldi"
-        method = (f"{'block ' if bs > 1 else ''}{word}, {spec.state_steps[b]} steps of {bs} on the scaled stiffness "
+        method = (f"{'block ' if bs > 1 else ''}{word}, {state_steps[b]} steps of {bs} on the scaled stiffness "
                   f"(Ritz residual {res[0]:.1e})")
         if not resolved:
             method += ("; not resolved: a Ritz value is within its residual of the neutral tolerance" if settled else
                        "; not resolved: the lowest Ritz value had not converged")
         out.append(_verdict(kind, unstable, counts.neutral, theta[0].real, method, False, mode, t, det_sign, resolved))
-        out[-1].modes = (spec.vectors[b, :KRYLOV_BLOCK] * w[b]).reshape(-1, n, 3)
+        out[-1].modes = low_modes[b]
     return out
 
 
