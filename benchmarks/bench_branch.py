@@ -348,7 +348,7 @@ def main():
         "# Continuation, measured",
         "",
         f"Written by `benchmarks/bench_branch.py` on {machine()}, NumPy {np.__version__}. Every branch is",
-        f"`dersim.branch.continuation(scene, param, to, n=N, ds_max=0.3, max_points=200)` with its other",
+        "`dersim.branch.continuation(scene, param, to, n=N, ds_max=0.3, max_points=200)` with its other",
         "defaults (`tol = 1e-9`, `locate_tol = 1e-8`, `ds = 0.05`), from the relaxation's stable state at the",
         "start; times from `perf_counter` around the call, after a warm-up that compiles the kernels.",
         "",

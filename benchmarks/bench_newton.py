@@ -188,7 +188,7 @@ NEWTON_PARTS = ("operator products", "linearisations", "operator set-up", "force
 
 
 def split_table(sc) -> list[str]:
-    lines = [f"| scene | N | Newton [ms] | " + " | ".join(NEWTON_PARTS) + " | the rest (Newton's Python) | "
+    lines = ["| scene | N | Newton [ms] | " + " | ".join(NEWTON_PARTS) + " | the rest (Newton's Python) | "
              "per product [us] |", "|---|---|---|" + "---|" * (len(NEWTON_PARTS) + 2)]
     for name, n in SPLIT:
         scene = sc[name]
@@ -220,8 +220,8 @@ def stages(r) -> str:
 
 
 def whole_runs(sc) -> tuple[list[str], list[float]]:
-    lines = [f"| scene | default: wall [ms] | its stages [ms] | newton: wall [ms] | its stages [ms] | "
-             f"newton / default | stable (default, newton) | Mbar (default, newton) |",
+    lines = ["| scene | default: wall [ms] | its stages [ms] | newton: wall [ms] | its stages [ms] | "
+             "newton / default | stable (default, newton) | Mbar (default, newton) |",
              "|---|---|---|---|---|---|---|---|"]
     ratios = []
     for name, scene in sc.items():
