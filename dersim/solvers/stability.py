@@ -23,14 +23,15 @@ the error of the computed eigenvalues (docs/stability.md, "The neutral tolerance
 
     tau = STATE_FACTOR * e_state + ROUND_FACTOR * eps (N + 1) max(1, |A|)
 
-``e_state`` is the effect of the state's error: the equilibrium ``q`` is exact only to its residual, and one Newton
-correction ``dq = K^-1 G`` (GMRES) moves it most of the way to the exact one, ``q*``; the quadratic
-form of the low Ritz vectors ``y`` changes between ``A(q)`` and ``A(q + dq)`` by about what the
-eigenvalues of ``A(q)`` are wrong by, ``e_state = max |y^T (A(q + dq) - A(q)) y|``. The second
-term is the operator's own round-off (a sum over ``N`` vertices). An eigenvalue below ``-tau`` is
-unstable, one within ``tau`` of zero neutral. Where every Ritz value is farther from zero than
-``CLEAR`` times the tolerance that the bound ``e_state <= STATE_BOUND |dy|`` gives, no tolerance up
-to that one changes a count, and the bound stands for the measurement.
+``e_state`` is the effect of the state's error: the equilibrium ``q`` is exact only to its
+residual, and one Newton correction ``dq = K^-1 G`` (GMRES) moves it most of the way to the exact
+one, ``q*``; the quadratic form of the low Ritz vectors ``y`` changes between ``A(q)`` and
+``A(q + dq)`` by about what the eigenvalues of ``A(q)`` are wrong by,
+``e_state = max |y^T (A(q + dq) - A(q)) y|``. The second term is the operator's own round-off (a
+sum over ``N`` vertices). An eigenvalue below ``-tau`` is unstable, one within ``tau`` of zero
+neutral. Where every Ritz value is farther from zero than ``CLEAR`` times the tolerance that the
+bound ``e_state <= STATE_BOUND |dy|`` gives, no tolerance up to that one changes a count, and the
+bound stands for the measurement.
 
 How the low end is found: block Arnoldi (block Lanczos where symmetric) on ``A``, every rod of a
 batch at once, ``KRYLOV_BLOCK`` start vectors (so that double eigenvalues, as an isotropic rod has,
