@@ -127,7 +127,7 @@ ACCURACY_NOTE = [
 ]
 
 
-def one_command(tmp, acc, workers, runs: int = 5) -> list[str]:
+def one_command(tmp, acc, workers, runs: int = 9) -> list[str]:
     """``dersim sweep --case all --accuracy acc --workers K`` as a user types it (a fresh process,
     start-up included), and its rows against the per-case runs above (same N, same chains)."""
     import subprocess
@@ -151,8 +151,8 @@ def one_command(tmp, acc, workers, runs: int = 5) -> list[str]:
         for r in rows:
             if r["case"] == name:
                 worst = max(worst, relative_change(float(r["Mbar"]), alone[(r["twist_deg"], r["psi0_deg"])]))
-    line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.1f} "
-            f"({min(walls):.1f}-{max(walls):.1f}) | "
+    line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.2f} "
+            f"({min(walls):.2f}-{max(walls):.2f}) | "
             f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
             f"{re.sub(r'in [^ ,]*[.]csv', 'in the --out file', done.stdout.strip().splitlines()[-1])} |")
     print(line, flush=True)
