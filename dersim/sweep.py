@@ -284,11 +284,17 @@ def predict(chain: list, psi0: float):
     nearest = chain[0][1]
     if len(chain) == 1:
         return nearest
-    w = lagrange_weights([c[0] for c in chain], psi0).tolist()
+    w = _weights(tuple(c[0] for c in chain), float(psi0))
     q = w[0] * nearest.state.q
     for wj, (_, r) in zip(w[1:], chain[1:]):
         q = q + wj * r.state.q
     return WarmStart(RodState(q), nearest)
+
+
+@functools.lru_cache(maxsize=256)
+def _weights(nodes: tuple, psi0: float) -> list:
+    """``lagrange_weights`` as a list, once per incidence and neighbours: a batch's lines share them."""
+    return lagrange_weights(nodes, psi0).tolist()
 
 
 def _extend(chain: list, psi0: float, result) -> None:
@@ -299,8 +305,8 @@ def _extend(chain: list, psi0: float, result) -> None:
         if q.shape != q1.shape:
             chain.clear()
         elif len(chain) >= 2:
-            step, before = np.linalg.norm(q - q1), np.linalg.norm(q1 - chain[1][1].state.q)
-            if step > PREDICTOR_JUMP * before:
+            d, d1 = (q - q1).ravel(), (q1 - chain[1][1].state.q).ravel()
+            if d @ d > PREDICTOR_JUMP**2 * (d1 @ d1):  # |step| > PREDICTOR_JUMP |the step before|
                 chain.clear()
     chain.insert(0, (psi0, result))
     del chain[PREDICTOR_POINTS:]
