@@ -26,7 +26,7 @@ import contextlib
 import functools
 import os
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -362,8 +362,8 @@ def _escape(model, olds, rods, opts):
     if neither settles, the first side gets the whole budget."""
     # A pushed state is loaded already: it relaxes at full load (a ramp from a fraction of the load
     # could take it back toward the branch it was pushed off).
-    opts = replace(opts, continuation=1)
-    budget = replace(opts, max_iter=min(opts.max_iter, 2 * WARM_STEPS))
+    opts = opts.with_(continuation=1)
+    budget = opts.with_(max_iter=min(opts.max_iter, 2 * WARM_STEPS))
     push = lambda sign, ks: np.stack([stability.kick(olds[k].state.q, olds[k].stability.mode, sign=sign)  # noqa: E731
                                       for k in ks])
     everyone = np.arange(len(olds))
