@@ -46,6 +46,7 @@ from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resol
 from dersim.solvers.ladder import nested
 from dersim.rod.state import RodState, lagrange_weights
 from dersim.solvers.solve import WarmStart, solve_batch
+from dersim.solvers.stability import VERDICT_RTOL
 from dersim.validate import check_finite, check_in, check_int
 
 COLUMNS = ["case", "twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta", "n", "method", "accuracy", "Mbar", "D",
@@ -221,8 +222,10 @@ def _solve_lines(options, points, n, method, tol, device, accuracy, keep, states
             initial = [predict(chains[key], p.get("psi0_deg", 0.0)) for key, p in batch]
         if method != "bvp" and len(scenes) not in models:
             models[len(scenes)] = lent.enter_context(RodModel.lent(scenes, n, device=device))
+        # A row carries the verdict (its state is stable: an unstable one is left for the stable
+        # state beside it), not the eigenvalue: the checks stop at VERDICT_RTOL.
         results = solve_batch(scenes, n, method=method, tol=tol, initial=initial, device=device,
-                              model=models.get(len(scenes)))
+                              model=models.get(len(scenes)), eigenvalue_rtol=VERDICT_RTOL)
         for (key, p), r in zip(batch, results):
             if r.converged:  # warm-start the next incidence from converged neighbours only
                 _extend(chains[key], p.get("psi0_deg", 0.0), r)
@@ -235,7 +238,8 @@ def _solve_lines(options, points, n, method, tol, device, accuracy, keep, states
             finer += [batch[i][1] for i in missed]
         others = [None] * len(scenes)
         if states and method != "bvp":
-            others = solve_batch(scenes, n, method=method, tol=tol, device=device, model=models.get(len(scenes)))
+            others = solve_batch(scenes, n, method=method, tol=tol, device=device, model=models.get(len(scenes)),
+                                 eigenvalue_rtol=VERDICT_RTOL)
         for (key, p), sc, r, other in zip(batch, scenes, results, others):
             solved[p] = [sc, r, other]
     if finer:
@@ -386,7 +390,7 @@ def _refine(scenes, results, n, accuracy, *, method, tol, device):
         missed = {}
         rows = list(asks)
         fine = solve_grouped([scenes[i] for i in rows], [asks[i] for i in rows], [last[i][1].state for i in rows],
-                             method, tol, device)
+                             method, tol, device, VERDICT_RTOL)
         for i, f in zip(rows, fine):
             if not f.converged:
                 again.append(i)
@@ -477,7 +481,8 @@ def _probe(options, points, accuracy, method, device) -> list[int]:
     with one_thread():
         if method == "bvp":
             return [solve_to_accuracy(sc, accuracy, method=method, device=device).n for sc in scenes]
-        return [r.n for r in solve_to_accuracy_batch(scenes, accuracy, method=method, device=device)]
+        return [r.n for r in solve_to_accuracy_batch(scenes, accuracy, method=method, device=device,
+                                                     eigenvalue_rtol=VERDICT_RTOL)]
 
 
 def _read_done(path: str) -> set:

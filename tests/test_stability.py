@@ -17,7 +17,7 @@ from dersim.cases import CASES
 from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.solvers import solve
-from dersim.solvers.stability import RITZ_RTOL, assess
+from dersim.solvers.stability import RITZ_RTOL, VERDICT_RTOL, assess
 
 N = 100
 ROD = RodParams(lam=0.25, eta=1.0)
@@ -199,3 +199,28 @@ def test_a_batch_state_that_converges_first_stops_and_keeps_its_own_ritz_pair():
         assert np.linalg.norm(Ay - theta * y) == pytest.approx(spec.residuals[b, 0], rel=1e-3, abs=1e-9)
         dense = assess(model, q[b:b + 1], rods=[b], dense=True)[0]
         assert theta == pytest.approx(dense.lowest_eigenvalue, rel=3 * RITZ_RTOL)
+
+
+def test_a_verdict_alone_counts_what_the_dense_spectrum_counts():
+    # A sweep keeps only the verdicts: its checks stop once the lowest Ritz value is known to
+    # VERDICT_RTOL of itself (about 8 steps for 11 on the cattail's sweep). The states: the
+    # straight column past its first and second Euler loads (symmetric, 1 and 2 unstable modes);
+    # the edge-on cattail leaf relaxed without a check, straight still (flow, 1 unstable mode); and
+    # stable bent states in flow. The Krylov counts are the dense ones, and the lowest eigenvalue is
+    # within 3 VERDICT_RTOL of the dense one (the residual bound for a normal operator, an estimate
+    # for a non-normal one, as at RITZ_RTOL).
+    column = [(Scene(ROD, loads=(LoadTipForce((0.0, 0.0, -P)),)), None) for P in (5.0, 15.0)]
+    flow = [(CASES["cattail"].scene(twist_deg=0.0, psi0_deg=90.0), "unchecked")]
+    flow += [(CASES["cattail"].scene(twist_deg=t, psi0_deg=p), "solved") for t, p in ((0.0, 90.0), (60.0, 105.0))]
+    flow.append((CASES["daffodil"].scene(twist_deg=210.0, psi0_deg=75.0), "solved"))
+    counts = []
+    for scene, how in column + flow:
+        q = (RodState.straight(scene, 64) if how is None else
+             solve(scene, 64, tol=1e-9, check_stability=how == "solved").state).q[None]
+        model = RodModel.build([scene], 64)
+        krylov = assess(model, q, dense=False, rtol=VERDICT_RTOL)[0]
+        dense = assess(model, q, dense=True)[0]
+        assert krylov.stable is dense.stable and krylov.unstable_modes == dense.unstable_modes
+        assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=3 * VERDICT_RTOL)
+        counts.append(dense.unstable_modes)
+    assert counts == [1, 2, 1, 0, 0, 0]

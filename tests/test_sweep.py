@@ -605,3 +605,27 @@ def test_the_default_chunk_size_and_rows_that_do_not_depend_on_it(tmp_path):
     for size, name in ((1, "one.csv"), (None, "auto.csv")):
         run_sweep(case, axes, n=24, method="dr", tol=1e-7, out=str(tmp_path / name), chunk_lines=size)
     assert _rows(tmp_path / "one.csv") == _rows(tmp_path / "auto.csv")
+
+
+def test_rows_do_not_depend_on_how_far_the_stability_checks_go(monkeypatch):
+    import dersim.sweep as sweep
+    from dersim.options import SceneOptions
+    from dersim.solvers.stability import RITZ_RTOL
+
+    # A sweep's checks stop at VERDICT_RTOL (its rows carry the verdict, not the eigenvalue). Where
+    # the verdicts are those of the checks at RITZ_RTOL the rows are the same to the bit: the
+    # relaxation never reads the eigenvalue, and an unstable state of N <= 400 is pushed along the
+    # mode of its assembled stiffness. The untwisted line starts on the straight edge-on leaf,
+    # which is unstable: its first row is an escape.
+    opts = SceneOptions(case="cattail")
+    pts = sweep.grid({"twist_deg": [0.0, 60.0], "psi0_deg": [90.0, 105.0, 120.0]})
+    kept = {"verdict": {}, "full": {}}
+    verdict = sweep.solve_chunk(opts, pts, 40, "dr", 1e-8, results=kept["verdict"])
+    monkeypatch.setattr(sweep, "VERDICT_RTOL", RITZ_RTOL)
+    full = sweep.solve_chunk(opts, pts, 40, "dr", 1e-8, results=kept["full"])
+    assert "unstable" in verdict[0]["reason"] and not any("unstable" in r["reason"] for r in verdict[1:])
+    assert verdict == full
+    # ... in fewer Krylov steps (each Krylov verdict names its steps: "Arnoldi, K steps of 1 ...").
+    steps = {k: sum(int(r.stability.method.split(" steps")[0].split()[-1]) for r in got.values()
+                    if not r.stability.exact) for k, got in kept.items()}
+    assert steps["verdict"] < steps["full"]

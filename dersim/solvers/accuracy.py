@@ -15,6 +15,7 @@ from dersim.scene import Scene
 from dersim.solvers.solve import solve_batch
 from dersim.rod.model import min_edges
 from dersim.solvers.ladder import nested
+from dersim.solvers.stability import RITZ_RTOL
 from dersim.validate import check_choice, check_in, check_int
 
 __all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "richardson", "ACCURACY_N0",
@@ -74,17 +75,18 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
 
 
 def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_max: int = ACCURACY_N_MAX,
-                            device=None) -> list[Result]:
+                            device=None, eigenvalue_rtol: float = RITZ_RTOL) -> list[Result]:
     """``solve_to_accuracy`` of each scene, the discrete rod only: each follows its own resolutions,
     and those at the same ``N`` in the same round are solved as one batch (a rod's solve does not
-    depend on the others of its batch, so each result is the one it would get alone)."""
+    depend on the others of its batch, so each result is the one it would get alone).
+    ``eigenvalue_rtol``: as ``solve_batch``'s (the stability checks on the way)."""
     accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
     check_choice("method", method, ("dr", "newton"))
     n_max = check_int("n_max", n_max, 8)
     tol = accuracy_tol(accuracy)
     scenes = list(scenes)
     n_prev = [nested(max(ACCURACY_N0, min_edges(sc))) for sc in scenes]
-    prev = solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device)
+    prev = solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device, eigenvalue_rtol)
     n = [2 * m for m in n_prev]
     tried = [[m] for m in n_prev]
     solves = [[r] for r in prev]
@@ -93,12 +95,12 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
     while active:
         cur = dict(zip(active, solve_grouped([scenes[i] for i in active], [n[i] for i in active],
                                               [prev[i] if prev[i].converged else None for i in active],
-                                              method, tol, device)))
+                                              method, tol, device, eigenvalue_rtol)))
         cold = [i for i in active if not cur[i].converged and prev[i].converged]
         for i in cold:
             solves[i].append(cur[i])  # the warm attempt's time and steps count too
         cur.update(zip(cold, solve_grouped([scenes[i] for i in cold], [n[i] for i in cold], [None] * len(cold),
-                                            method, tol, device)))
+                                            method, tol, device, eigenvalue_rtol)))
         going = []
         for i in active:
             c = cur[i]
@@ -128,7 +130,7 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
     return out
 
 
-def solve_grouped(scenes, ns, initial, method, tol, device) -> list[Result]:
+def solve_grouped(scenes, ns, initial, method, tol, device, eigenvalue_rtol=RITZ_RTOL) -> list[Result]:
     """Each scene solved at its own N (``ns``) from its own start (``initial``): those at the same N
     in one batch, in increasing N."""
     by_n: dict[int, list[int]] = {}
@@ -137,7 +139,7 @@ def solve_grouped(scenes, ns, initial, method, tol, device) -> list[Result]:
     out: list[Result | None] = [None] * len(scenes)
     for m, idx in sorted(by_n.items()):
         got = solve_batch([scenes[k] for k in idx], m, method=method, tol=tol, device=device,
-                          initial=[initial[k] for k in idx])
+                          initial=[initial[k] for k in idx], eigenvalue_rtol=eigenvalue_rtol)
         for k, r in zip(idx, got):
             out[k] = r
     return out

@@ -42,7 +42,7 @@ from dersim.solvers.relax import RelaxOptions
 from dersim.solvers.krylov import start_noise
 from dersim.solvers.newton import KRYLOV_MAX
 from dersim.solvers.stability import DENSE_DOF, KRYLOV_BLOCK, KRYLOV_STEPS
-from dersim.validate import check_choice, check_int, check_tol
+from dersim.validate import check_choice, check_in, check_int, check_tol
 
 __all__ = ["solve", "solve_batch", "WarmStart", "METHODS", "ESCAPE_TRIES"]
 
@@ -91,7 +91,8 @@ def _start_state(initial, n):
 
 def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
                 continuation: int = 1, initial=None, device=None, check_stability: bool = True, progress=None,
-                relax_options: RelaxOptions | None = None, model=None, threads: int = 1) -> list[Result]:
+                relax_options: RelaxOptions | None = None, model=None, threads: int = 1,
+                eigenvalue_rtol: float = stability.RITZ_RTOL) -> list[Result]:
     """The equilibria of several scenes, solved together (shared launches); see ``solve``.
 
     ``model``: a ``RodModel`` of one's own to solve on, moved to these scenes in place
@@ -100,6 +101,9 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     ``threads``: split the batch into this many parts solved in as many threads (``0``: one per
     core). A Warp launch runs on one CPU thread and releases the GIL, so two threads launching their
     own parts use two cores (measured in docs/solvers.md, "Both cores").
+    ``eigenvalue_rtol``: the share of itself the stability check finds the lowest eigenvalue to
+    (``stability.assess``'s ``rtol``); a caller that keeps only the verdicts (a sweep) passes
+    ``stability.VERDICT_RTOL``.
     """
     t_call = time.perf_counter()
     scenes = list(scenes)  # once: an iterator given here is read once
@@ -108,6 +112,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     tol = check_tol("tol", tol)
     n = check_int("n", n, 2)
     check_int("continuation", continuation, 1)
+    eigenvalue_rtol = check_in("eigenvalue_rtol", eigenvalue_rtol, 1e-8, 0.1, closed_high=True)
     if max_iter is not None:
         check_int("max_iter", max_iter, 1)
     for sc in scenes:
@@ -121,7 +126,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     if threads > 1 and len(scenes) >= 2 * THREAD_MIN_RODS and model is None:
         return _threaded(scenes, n, threads, method=method, tol=tol, max_iter=max_iter,
                          continuation=continuation, initial=initial, device=device, check_stability=check_stability,
-                         relax_options=relax_options)
+                         relax_options=relax_options, eigenvalue_rtol=eigenvalue_rtol)
     if not scenes:
         return []
     if method == "bvp":
@@ -142,7 +147,8 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
                           continuation=continuation, starts=[starts[k] for k in idx], hints=[hints[k] for k in idx],
                           fallbacks=[fallbacks[k] for k in idx],
                           device=device, model=own,
-                          check_stability=check_stability, progress=progress, relax_options=relax_options)
+                          check_stability=check_stability, progress=progress, relax_options=relax_options,
+                          eigenvalue_rtol=eigenvalue_rtol)
         for k, r in zip(idx, got):
             out[k] = r
     _close_the_books(out, time.perf_counter() - t_call)
@@ -202,7 +208,7 @@ def _relax_options(relax_options, tol, max_iter, continuation):
 
 
 def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints, device, check_stability,
-                progress, relax_options, model=None, fallbacks=None):
+                progress, relax_options, model=None, fallbacks=None, eigenvalue_rtol=stability.RITZ_RTOL):
     B = len(scenes)
     opts = _relax_options(relax_options, tol, max_iter, continuation)
     t_kernels = kernels.prepare(device)  # compiles on a fresh kernel cache (announced), else ~0
@@ -214,11 +220,11 @@ def _solve_rods(scenes, n, *, method, tol, max_iter, continuation, starts, hints
     with contextlib.nullcontext(model) if own else RodModel.lent(scenes, n, device=device) as model:
         return _solve_on(model, scenes, opts, time.perf_counter() - t0, t_kernels, method=method, tol=tol,
                          max_iter=max_iter, starts=starts, hints=hints, fallbacks=fallbacks,
-                         check_stability=check_stability, progress=progress)
+                         check_stability=check_stability, progress=progress, eigenvalue_rtol=eigenvalue_rtol)
 
 
 def _solve_on(model, scenes, opts, t_model, t_kernels, *, method, tol, max_iter, starts, hints, fallbacks,
-              check_stability, progress):
+              check_stability, progress, eigenvalue_rtol=stability.RITZ_RTOL):
     B = len(scenes)
     t0 = time.perf_counter()
     if method == "dr":
@@ -249,7 +255,7 @@ def _solve_on(model, scenes, opts, t_model, t_kernels, *, method, tol, max_iter,
             r.add_stage(method, own)
         r.add_stage("measure", t_measure / B)
     if check_stability:
-        results = _stabilise(model, results, opts)
+        results = _stabilise(model, results, opts, eigenvalue_rtol)
     return results
 
 
@@ -314,7 +320,7 @@ def _mode_hints(results, n):
     return np.stack(hints)[:, None]
 
 
-def _stabilise(model, results, opts):
+def _stabilise(model, results, opts, rtol=stability.RITZ_RTOL):
     """A verdict for every converged result; unstable ones are left along their unstable mode."""
     todo = np.array([b for b, r in enumerate(results) if r.converged], dtype=int)
     for attempt in range(ESCAPE_TRIES + 1):
@@ -322,7 +328,7 @@ def _stabilise(model, results, opts):
             break
         t0 = time.perf_counter()
         verdicts = stability.assess(model, np.stack([results[b].state.q for b in todo]), rods=todo,
-                                    start=_mode_hints([results[b] for b in todo], model.n))
+                                    start=_mode_hints([results[b] for b in todo], model.n), rtol=rtol)
         dt = (time.perf_counter() - t0) / len(todo)
         unstable = []
         for b, v in zip(todo, verdicts):

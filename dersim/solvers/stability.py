@@ -62,7 +62,7 @@ from dersim.solvers.lanczos import low_spectrum_kernel
 from dersim.solvers.stiffness import Stiffness
 
 __all__ = ["assess", "kick", "DENSE_DOF", "KRYLOV_STEPS", "KRYLOV_BLOCK", "STATE_FACTOR", "ROUND_FACTOR",
-           "ENERGY", "DIVERGENCE"]
+           "RITZ_RTOL", "VERDICT_RTOL", "ENERGY", "DIVERGENCE"]
 
 ENERGY = "energy"
 DIVERGENCE = "divergence"
@@ -81,6 +81,12 @@ WATCH = 0.1
 FIRST_CHECK = 8
 WARM_MIX = 0.3  # the share of a random vector in a warm Krylov start
 RITZ_RTOL = 1e-3
+# A check whose caller keeps only the verdict (a sweep's rows carry no eigenvalue) stops once the
+# lowest Ritz value is known to this share of itself: its sign is as certain (the counts still take
+# each Ritz value's residual against the neutral tolerance), the value good to about two digits.
+# Measured on Fig. 5's sweep: the same verdicts in every row, 8 Krylov steps a state for 11.5
+# (docs/stability.md, "A verdict alone").
+VERDICT_RTOL = 1e-2
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
 # scaled, |dy| <= |g| / |lambda_min|): the ratio e_state / |dy| measured on the ten scenes of
@@ -281,7 +287,7 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
 
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
            operator: Stiffness | None = None, start=None, exact_counts: bool = True,
-           thorough: bool = False) -> list[Stability]:
+           thorough: bool = False, rtol: float = RITZ_RTOL) -> list[Stability]:
     """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
     one row of ``q`` per rod.
 
@@ -291,7 +297,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     assembles near its events); ``thorough`` takes every Krylov step (no early stop) where the
     stiffness is not assembled. ``operator``: the stiffness already linearised at
     ``q`` (of those rods), to reuse; ``start (B, k, N, 3)``: modes to start the Krylov iteration
-    from (the low modes of a neighbouring state: a continuation's previous point).
+    from (the low modes of a neighbouring state: a continuation's previous point). ``rtol``: the
+    Krylov iteration's stopping rule, the lowest Ritz value (and each below ``WATCH``) known to this
+    share of itself (``RITZ_RTOL``; ``VERDICT_RTOL`` where only the verdict is kept).
     """
     q = np.asarray(q, dtype=float)
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
@@ -313,7 +321,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         first = np.where((size > 0)[:, None], warm / np.where(size > 0, size, 1.0)[:, None] + WARM_MIX * rand, rand)
         block = np.concatenate([first[:, None], block[:, 1:]], axis=1) if bs > 1 else first[:, None]
     spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
-                               rtol=0.0 if thorough else RITZ_RTOL, tol=0.0 if thorough else 1e-10, watch=WATCH,
+                               rtol=0.0 if thorough else rtol, tol=0.0 if thorough else 1e-10, watch=WATCH,
                                first=FIRST_CHECK, block=bs)
     # The verdicts in Python floats: a handful of Ritz values per rod, where numpy's call overhead
     # on arrays this small would cost more than the arithmetic.
@@ -357,7 +365,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             continue
         # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open, or an iteration
         # that ended before the lowest Ritz value converged (a lower eigenvalue may not be found yet).
-        settled = res[0] <= max(1e-10, RITZ_RTOL * abs(theta[0]))
+        settled = res[0] <= max(1e-10, rtol * abs(theta[0]))
         resolved = counts.undecided == 0 and settled
         unstable = counts.unstable
         det_sign = (-1) ** unstable if resolved else None
