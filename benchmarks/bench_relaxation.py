@@ -427,6 +427,53 @@ def time_table() -> list[str]:
     return lines
 
 
+def verdict_table() -> list[str]:
+    """A chunk of each Fig. 5 case (five twists x 13 incidences at N = 150) with the sweep's checks at
+    ``VERDICT_RTOL`` and at ``RITZ_RTOL``: Krylov steps, verdicts, rows, eigenvalues and the
+    stability stage per row (the two taking turns, best of three each)."""
+    import dersim.sweep as sweep
+    from dersim.options import SceneOptions
+    from dersim.solvers.stability import RITZ_RTOL, VERDICT_RTOL
+
+    pts = sweep.grid({"twist_deg": [0.0, 30.0, 60.0, 90.0, 120.0], "psi0_deg": [float(p) for p in range(0, 181, 15)]})
+    lines = [f"| case | Krylov steps per state, rtol {RITZ_RTOL:g} | at {VERDICT_RTOL:g} | unresolved at "
+             f"{RITZ_RTOL:g} | at {VERDICT_RTOL:g} | verdicts that differ where both resolved | rows that differ | "
+             f"largest relative change of the lowest eigenvalue | stability per row at {RITZ_RTOL:g} [ms] | "
+             f"at {VERDICT_RTOL:g} [ms] |", "|---|---|---|---|---|---|---|---|---|---|"]
+    kept = sweep.VERDICT_RTOL
+    try:
+        for case in ("flexible-ribbon", "eelgrass", "cattail", "weightless-rod", "daffodil"):
+            opts = SceneOptions(case=case)
+            got, best = {}, {}
+            for _ in range(3):
+                for rtol in (RITZ_RTOL, VERDICT_RTOL):
+                    sweep.VERDICT_RTOL = rtol
+                    keep = {}
+                    rows = sweep.solve_chunk(opts, pts, 150, "dr", TOL, results=keep)
+                    stab = sum(st.wall_time_s for r in keep.values() for st in r.stages if st.name == "stability")
+                    best[rtol] = min(best.get(rtol, float("inf")), stab / len(keep))
+                    got[rtol] = (rows, keep)
+            steps = {}
+            for rtol, (_, keep) in got.items():
+                found = [re.search(r"(\d+) steps", r.stability.method) for r in keep.values()]
+                steps[rtol] = np.mean([int(f.group(1)) for f in found if f])
+            (rows_a, a), (rows_b, b) = got[RITZ_RTOL], got[VERDICT_RTOL]
+            open_a, open_b = (sum(k[p].stability.stable is None for p in k) for k in (a, b))
+            verdicts = sum((a[p].stability.stable, a[p].stability.unstable_modes)
+                           != (b[p].stability.stable, b[p].stability.unstable_modes) for p in a
+                           if a[p].stability.stable is not None and b[p].stability.stable is not None)
+            rows = sum(x != y for x, y in zip(rows_a, rows_b))
+            change = max(abs(b[p].stability.lowest_eigenvalue - a[p].stability.lowest_eigenvalue)
+                         / abs(a[p].stability.lowest_eigenvalue) for p in a)
+            lines.append(f"| {case} | {steps[RITZ_RTOL]:.1f} | {steps[VERDICT_RTOL]:.1f} | {open_a} | {open_b} | "
+                         f"{verdicts} of {len(a)} | "
+                         f"{rows} | {change:.1e} | {1e3 * best[RITZ_RTOL]:.2f} | {1e3 * best[VERDICT_RTOL]:.2f} |")
+            print(lines[-1], flush=True)
+    finally:
+        sweep.VERDICT_RTOL = kept
+    return lines
+
+
 def first_check_table() -> list[str]:
     """The stability stage of a whole solve for ``stability.FIRST_CHECK`` = 4, 6, 8, 10 (the values
     taking turns, five rounds of three solves each: the median of each round's fastest)."""
@@ -585,6 +632,16 @@ def main():
             "thirteen incidences, each warm-started from its neighbours), its elapsed time per row and the stages",
             "summed over its rows (best of three).", ""],
          time_table()),
+        ("## A sweep's verdicts", [
+            "A sweep's rows carry the verdict of each state (an unstable one is left for the stable state",
+            "beside it), not its eigenvalues, so its checks stop once the lowest Ritz value is known to",
+            "`stability.VERDICT_RTOL` of itself, where a `solve()` goes on to `RITZ_RTOL` (the value to",
+            "three digits). A chunk of each Fig. 5 case (twists 0 to 120 deg by 30, psi0 0 to 180 deg by 15,",
+            "N = 150, warm starts along each line) both ways: the Krylov steps of the checks that stayed",
+            "Krylov, the verdicts left unresolved (a lowest Ritz value that had not reached the rule in",
+            "`KRYLOV_STEPS` steps), the verdicts and rows that differ, the lowest eigenvalue's largest",
+            "change, and the stability stage per row (best of three, the two taking turns).", ""],
+         verdict_table()),
         ("## The stability check's first check", [
             "The stability stage of a whole `solve()` (N edges, tol 1e-6) when the Krylov iteration first",
             "checks its Ritz values after 4, 6, 8 or 10 steps, then every second step",

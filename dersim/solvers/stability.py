@@ -84,8 +84,8 @@ RITZ_RTOL = 1e-3
 # A check whose caller keeps only the verdict (a sweep's rows carry no eigenvalue) stops once the
 # lowest Ritz value is known to this share of itself: its sign is as certain (the counts still take
 # each Ritz value's residual against the neutral tolerance), the value good to about two digits.
-# Measured on Fig. 5's sweep: the same verdicts in every row, 8 Krylov steps a state for 11.5
-# (docs/stability.md, "A verdict alone").
+# Measured on a chunk of each Fig. 5 case: the same verdicts wherever both rules resolve one, the
+# same rows, 8 to 11 Krylov steps a state for 11 to 13 (docs/solvers.md, "A sweep's verdicts").
 VERDICT_RTOL = 1e-2
 STATE_FACTOR = 10.0
 # The state's error moves the eigenvalues by e_state <= STATE_BOUND |dy| (dy the Newton correction,
