@@ -459,14 +459,14 @@ def verdict_table() -> list[str]:
                 steps[rtol] = np.mean([int(f.group(1)) for f in found if f])
             (rows_a, a), (rows_b, b) = got[RITZ_RTOL], got[VERDICT_RTOL]
             open_a, open_b = (sum(k[p].stability.stable is None for p in k) for k in (a, b))
+            both = [p for p in a if a[p].stability.stable is not None and b[p].stability.stable is not None]
             verdicts = sum((a[p].stability.stable, a[p].stability.unstable_modes)
-                           != (b[p].stability.stable, b[p].stability.unstable_modes) for p in a
-                           if a[p].stability.stable is not None and b[p].stability.stable is not None)
+                           != (b[p].stability.stable, b[p].stability.unstable_modes) for p in both)
             rows = sum(x != y for x, y in zip(rows_a, rows_b))
             change = max(abs(b[p].stability.lowest_eigenvalue - a[p].stability.lowest_eigenvalue)
                          / abs(a[p].stability.lowest_eigenvalue) for p in a)
             lines.append(f"| {case} | {steps[RITZ_RTOL]:.1f} | {steps[VERDICT_RTOL]:.1f} | {open_a} | {open_b} | "
-                         f"{verdicts} of {len(a)} | "
+                         f"{verdicts} of {len(both)} | "
                          f"{rows} | {change:.1e} | {1e3 * best[RITZ_RTOL]:.2f} | {1e3 * best[VERDICT_RTOL]:.2f} |")
             print(lines[-1], flush=True)
     finally:
