@@ -128,13 +128,17 @@ def dt_table(sc) -> list[str]:
             cells.append(f"{it}" + ("" if r.converged else " (cap)"))
         lines.append(f"| {name} | " + " | ".join(cells) + " |")
         print(lines[-1], flush=True)
-    same = sum(len(set(row.split(" | ")[1:])) == 1 for row in lines[2:])
+    rows = lines[2:]
+    same = sum(len(set(row.strip("| ").split(" | ")[1:])) == 1 for row in rows)
     lines += ["", (f"The steps are the same for every `dt_max` in all {same} scenes: the uphill test keeps the step "
-                   "below 1 throughout." if same == len(lines) - 3 else
-                   f"The steps are the same for every `dt_max` in {same} of the {len(lines) - 3} scenes.")]
+                   "below 1 throughout." if same == len(rows) else
+                   f"The steps are the same for every `dt_max` in {same} of the {len(rows)} scenes.")]
     return lines
 
 
+# Two solves of one scene whose root moments differ by this much (relative) or more reached two
+# equilibria (the tolerance's own reach is about 1e-4: the tables' smaller changes).
+ANOTHER = 1e-3
 FIRE_STARTS = ((0.5, 5), (1.0, 5), (0.5, 0), (1.0, 0), (1.5, 0))  # (dt0, n_delay); (1, 0) the default
 FIRE_CUTS = (0.5, 0.6, 0.7, 0.8, 0.9)  # f_dec, FIRE's cut of the step when the motion turns uphill
 LINE_TWISTS = (90.0, 450.0, 720.0)
@@ -143,6 +147,15 @@ LINE_N = 100
 
 def _line_scenes(case):
     return [CASES[case].scene(twist_deg=t, psi0_deg=15.0 * k) for t in LINE_TWISTS for k in range(13)]
+
+
+def _which(names, total: int) -> str:
+    """``"K of TOTAL"`` solves, and the scenes or cases they are of (a sweep line's solve is named
+    ``"CASE line T row K"``)."""
+    if not names:
+        return f"0 of {total}"
+    of = sorted({name.split(" line ")[0] for name in names})
+    return f"{len(names)} of {total} ({', '.join(of)})"
 
 
 def fire_start_table(sc) -> list[str]:
@@ -161,13 +174,14 @@ def fire_steps_table(sc, names, settings) -> list[str]:
     scene and extreme, and from the nearest neighbour's equilibrium along sweep lines of the five
     cases; the default marked."""
     lines = ["| " + " | ".join(names) + " | from the straight rod: steps, all scenes (largest) | the extremes (largest) | "
-             "from the neighbour, three lines of each case | largest relative change of Mbar |",
-             "|---|" + "---|" * len(names) + "---|---|---|---|"]
+             "from the neighbour, three lines of each case | largest relative change of Mbar | solves on another "
+             f"equilibrium (Mbar {ANOTHER:g} or more apart) |",
+             "|" + "---|" * (len(names) + 5)]
     first = {}
     default = RelaxOptions()
     for setting in settings:
         opts = RelaxOptions(**setting)
-        change = 0.0
+        change, other = 0.0, set()
         solved = []  # (name, steps from the straight rod or 0, result)
         for name, scene in list(sc.items()) + list(EXTREMES.items()):
             it, _, r = relax_once(scene, 100, opts, max_iter=20_000)
@@ -181,11 +195,14 @@ def fire_steps_table(sc, names, settings) -> list[str]:
                     r = solve(scs[13 * t + k], LINE_N, tol=TOL, initial=prev, check_stability=False, relax_options=opts)
                     if prev is not None:
                         warm += r.iterations
-                        solved.append((f"{case} {t} {k}", 0, r))
+                        solved.append((f"{case} line {t} row {k}", 0, r))
                     prev = r
         for name, _, r in solved:
             if name in first:
-                change = max(change, abs(r.root_bending_moment - first[name]) / max(abs(first[name]), 1e-12))
+                rel = abs(r.root_bending_moment - first[name]) / max(abs(first[name]), 1e-12)
+                change = max(change, rel)
+                if rel >= ANOTHER:
+                    other.add(name)
             else:
                 first[name] = r.root_bending_moment
         n_sc = len(sc)
@@ -195,7 +212,7 @@ def fire_steps_table(sc, names, settings) -> list[str]:
         cells = [f"{setting[k]:g}" for k in names]
         cells[-1] += mark
         lines.append(f"| {' | '.join(cells)} | {sum(scene_steps)} ({max(scene_steps)}) | "
-                     f"{sum(extreme_steps)} ({max(extreme_steps)}) | {warm} | {change:.1e} |")
+                     f"{sum(extreme_steps)} ({max(extreme_steps)}) | {warm} | {change:.1e} | {_which(other, len(solved))} |")
         print(lines[-1], flush=True)
     return lines
 
@@ -427,6 +444,9 @@ def time_table() -> list[str]:
     return lines
 
 
+VERDICT_ROUNDS = 5
+
+
 def verdict_table() -> list[str]:
     """A chunk of each Fig. 5 case (five twists x 13 incidences at N = 150) with the sweep's checks at
     ``VERDICT_RTOL`` and at ``RITZ_RTOL``: Krylov steps, verdicts, rows, eigenvalues and the
@@ -445,7 +465,7 @@ def verdict_table() -> list[str]:
         for case in ("flexible-ribbon", "eelgrass", "cattail", "weightless-rod", "daffodil"):
             opts = SceneOptions(case=case)
             got, best = {}, {}
-            for _ in range(3):
+            for _ in range(VERDICT_ROUNDS):
                 for rtol in (RITZ_RTOL, VERDICT_RTOL):
                     sweep.VERDICT_RTOL = rtol
                     keep = {}
@@ -591,10 +611,11 @@ def main():
             "`n_delay` (steps downhill before the step may grow): from the straight rod on the scenes above and the three",
             "extremes of the masses' table, and from the nearest neighbour's equilibrium along sweep lines",
             f"(each Table 2 case at tau0 = {', '.join(f'{t:g}' for t in LINE_TWISTS)} deg, psi0 = 0..180 by 15, N = {LINE_N}: the",
-            "steps of the 12 warm-started rows of each line, summed). The last column is the largest relative",
-            "change of the root moment from the first row's, over every one of those solves: the same",
-            "equilibria. The delay (steps downhill before the step may grow and FIRE's mixing weight alpha",
-            "may decay) is FIRE's guard against a start far from a minimum running uphill; here the uphill",
+            "steps of the 12 warm-started rows of each line, summed). The last columns are the largest relative",
+            "change of the root moment from the first row's over every one of those solves, and how many",
+            f"ended {ANOTHER:g} or more from it (and of which scenes or cases): those reached another equilibrium",
+            "of the same scene by another path. The delay (steps downhill before the step may grow and FIRE's",
+            "mixing weight alpha may decay) is FIRE's guard against a start far from a minimum running uphill; here the uphill",
             "test stops such a motion within one step, and the delay only held alpha high, steering the",
             "velocity toward the force; without it alpha decays from the first downhill step.", ""],
          fire_start_table(sc)),
@@ -640,7 +661,7 @@ def main():
             "N = 150, warm starts along each line) both ways: the Krylov steps of the checks that stayed",
             "Krylov, the verdicts left unresolved (a lowest Ritz value that had not reached the rule in",
             "`KRYLOV_STEPS` steps), the verdicts and rows that differ, the lowest eigenvalue's largest",
-            "change, and the stability stage per row (best of three, the two taking turns).", ""],
+            f"change, and the stability stage per row (best of {VERDICT_ROUNDS}, the two taking turns).", ""],
          verdict_table()),
         ("## The stability check's first check", [
             "The stability stage of a whole `solve()` (N edges, tol 1e-6) when the Krylov iteration first",

@@ -13,7 +13,7 @@ from dersim.buckling import GREENHILL, critical_weight, post_buckling, stiffness
 from dersim.params import RodParams
 from dersim.solvers.bvp import critical_weight_bvp
 
-GREENHILL_PUBLISHED = 7.837  # docs/physics.md, "Verification"
+GREENHILL_PUBLISHED = 7.837  # docs/physics.md, "Verification anchors"
 
 
 def _bvp(rod):

@@ -155,7 +155,8 @@ def test_upright_ribbon_root_reactions_satisfy_the_integral_identities(ribbon360
     root_moment = integrate(res, scene, lambda y, f, fa: np.cross(y[0:3].T, f))
     np.testing.assert_allclose(res.root_moment, root_moment, atol=1e-6)
     assert np.abs(res.root_moment - root_moment).max() < 1e-9  # what it actually reaches
-    # D = int f_aero . e_X ds (docs/physics.md, "Outputs"): the ODE's extra component against quadrature.
+    # D = int f_aero . e_X ds (docs/physics.md, "Dimensionless groups and outputs"): the ODE's extra
+    # component against quadrature.
     drag = integrate(res, scene, lambda y, f, fa: fa[:, 0])
     assert res.drag == pytest.approx(drag, rel=1e-10)
     # The clamp reaction's X part is the whole drag (the weight is along Z).

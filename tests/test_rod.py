@@ -138,8 +138,9 @@ def test_root_reactions_balance_the_loads():
 
 
 def test_mbar_is_the_root_moment_without_its_twisting_part_at_any_incidence():
-    # Mbar = hypot(m(0) . e_x(0), m(0) . e_y(0)) (docs/physics.md, "Outputs"); measure takes the
-    # horizontal part of m(0), which is the same because every clamp frame turns about e_Z.
+    # Mbar = hypot(m(0) . e_x(0), m(0) . e_y(0)) (docs/physics.md, "Dimensionless groups and
+    # outputs"); measure takes the horizontal part of m(0), which is the same because every clamp
+    # frame turns about e_Z.
     from dersim.measure import measure
     from dersim.results import bending_moment
 

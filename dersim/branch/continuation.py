@@ -54,7 +54,7 @@ GMRES_TOL = 1e-10
 GMRES_MAX = 120
 MAX_TURN_COS = math.cos(math.radians(25.0))  # the tangent may turn by at most this much per step
 GROW, SHRINK = 1.5, 0.5
-EASY, HARD = 3, 6  # corrector iterations below which the step grows, above which it shrinks
+EASY, HARD = 3, 6  # corrector iterations at or below which the step grows, at or above which it shrinks
 SPECTRUM_STEPS = 15
 # An event whose nearest eigenvalue is farther than this from zero is not smooth (a corner).
 CORNER_EIGENVALUE = 1e-3

@@ -15,7 +15,7 @@ class LoadTipMoment:
 
     Its vector stays fixed while the tip turns, so it is not the gradient of a potential in
     general (a fixed-axis moment is conservative only about a fixed axis): a scene with it has a
-    non-symmetric stiffness (docs/solvers.md, "Stability").
+    non-symmetric stiffness (docs/stability.md, "How stability is judged").
     """
 
     moment: tuple = (0.0, 0.0, 0.0)

@@ -61,7 +61,7 @@ def resolve_device(device=None):
 
     The CPU is the default even where a GPU exists: the kernels give each rod one thread, so one rod
     (or a few) runs faster on a CPU core than on one GPU thread; a batch of thousands of rods is what
-    fills a GPU (docs/solvers.md, "Devices"). ``--device cuda:0`` asks for it."""
+    fills a GPU (docs/solvers.md, "Both cores"; docs/benchmarks-device.md). ``--device cuda:0`` asks for it."""
     try:
         return wp.get_device(DEFAULT_DEVICE if device is None else device)
     except (RuntimeError, ValueError) as exc:
@@ -116,9 +116,9 @@ class RodArrays:
 # ---------------------------------------------------------------------------------------------
 
 # The largest turn one edge may carry: of the natural twist, of the natural curvature, and (reported,
-# not refused) of the deformed rod. Measured in docs/stability.md ("Resolution"): the errors of Mbar, D
-# and W_cr against the continuum grow like the square of the twist per edge, 0.2-0.9 % at 30 deg,
-# 1-2 % at 45 deg and 4-10 % at 90 deg; far beyond, the discrete rod's answer is aliasing.
+# not refused) of the deformed rod. Measured in docs/stability.md ("Resolution", at 30, 45 and 90 deg
+# per edge): the errors of Mbar, D and W_cr against the continuum grow like the square of the twist
+# per edge, below 1 % at 30 deg; far beyond, the discrete rod's answer is aliasing.
 MAX_TURN_PER_EDGE_DEG = 30.0
 
 

@@ -9,9 +9,10 @@ motion ``M q'' = G(q) - damping`` in pseudo-time until the residual vanishes:
 * Fictitious masses per degree of freedom (Underwood's mass scaling): that diagonal plus a
   Gershgorin bound of the loads' stiffness (``rod.model.load_stiffness_bound``) times
   ``RelaxOptions.mass_load``. The bound is safe but pessimistic: weighted by 1 it makes a step
-  ``dt = 1`` stable for every mode, but the steps taken grow with the load (to thousands on the
+  ``dt = 1`` stable for every mode, but the steps taken grow with the load (to hundreds on the
   scenes of docs/solvers.md); weighted by 0.001 FIRE's own step control keeps the motion stable and
-  every measured scene takes tens of steps (docs/solvers.md, "The loads' share in the masses").
+  the steps stay several times fewer (docs/solvers.md, "The loads' share in the masses", measures
+  both).
   Either way the mass-scaled condition number, and so the number of steps, does not grow with ``N``.
 * FIRE 2.0 as the damping (Bitzek et al., PRL 97, 170201, 2006; Guenole et al., Comput. Mater. Sci.
   173, 109584, 2020): the velocity is steered toward the force and zeroed, half a step back, when

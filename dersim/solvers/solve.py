@@ -4,8 +4,8 @@ Methods
 -------
 ``"dr"`` (default)
     Dynamic relaxation of the discrete rod in its own coordinates (``solvers.relax``): FIRE
-    pseudo-time steps on the vertex strains, the same number at any ``N`` (39-52 to 1e-6 for the
-    scenes of docs/solvers.md).
+    pseudo-time steps on the vertex strains, the same number at any ``N`` (docs/solvers.md, "Steps
+    and solver time against N").
 ``"newton"``
     Newton-Krylov on the same discrete equations (``solvers.newton``): GMRES on the exact
     stiffness, from a warm start or the straight rod at ``N``; it agrees with ``"dr"`` to the

@@ -34,9 +34,9 @@ bound ``e_state <= STATE_BOUND |dy|`` gives, no tolerance up to that one changes
 bound stands for the measurement.
 
 How the low end is found: block Arnoldi (block Lanczos where symmetric) on ``A``, every rod of a
-batch at once, ``KRYLOV_BLOCK`` start vectors (so that double eigenvalues, as an isotropic rod has,
-are resolved). Where its lowest Ritz value comes within its residual of ``tau`` and the rod has at
-most ``DENSE_DOF`` unknowns, ``A`` is assembled (``3N`` products) and every eigenvalue computed:
+batch at once, ``KRYLOV_BLOCK`` start vectors where a double eigenvalue can occur (a conservative
+isotropic rod: ``_block_size``), so that it is resolved, one otherwise. Where its lowest Ritz
+value comes within its residual of ``tau`` and the rod has at most ``DENSE_DOF`` unknowns, ``A`` is assembled (``3N`` products) and every eigenvalue computed:
 the counts are then exact. A non-symmetric ``A`` can have Ritz values below all its eigenvalues
 (measured: 0.94 for a terminal-moment arc whose lowest eigenvalue is 0.98), which the dense check
 also settles. Larger rods keep the Krylov counts (``exact = False``); a Ritz value whose sign its
