@@ -185,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
 # dersim.branch.params.PARAMETERS, written out so that building the parser imports no solver (a
 # test holds the two equal).
 BRANCH_PARAMETERS = ("W", "cauchy", "twist_deg", "psi0_deg", "lam", "eta", "tip_force_x", "tip_force_y",
-                     "tip_force_z", "moment_x", "moment_y", "moment_z")
+                     "tip_force_z", "moment_x", "moment_y", "moment_z", "profile_scale")
 
 
 def add_branch_arguments(p: argparse.ArgumentParser) -> None:

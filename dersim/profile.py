@@ -19,6 +19,13 @@ column          meaning
 ``kappa0_y``    natural curvature about ``e_y``
 ==============  =========================================================================
 
+``Profile.scaled(sigma)`` is the same profile with every column's departure from its default times
+``sigma`` (``default + sigma (value - default)``; the twist angle ``sigma`` times its own): 0 is the
+uniform rod, 1 the profile as given. It is the homotopy a continuation follows from the uniform rod
+to the organ (``dersim branch --param profile_scale``). The monotone cubics commute with it (their
+slopes are homogeneous of degree one in the data), so the scaled profile is the one its scaled
+stations give.
+
 A column is given at stations (``s`` strictly increasing from 0 to 1), or as a vectorised callable
 of ``s``. Between stations the values are interpolated by monotone piecewise cubics (PCHIP, Fritsch
 and Carlson 1980): between two stations the curve stays between their values, so a factor positive
@@ -71,11 +78,15 @@ class Profile:
     columns : tuple of (str, tuple of float or callable)
     source : str
         Where it came from (a file's path, or "stations" / "functions"), for reports.
+    scale : float
+        How much of each column's departure from its default the profile applies (``scaled``): 1 as
+        given, 0 the uniform rod.
     """
 
     s: tuple | None
     columns: tuple
     source: str = ""
+    scale: float = 1.0
 
     @classmethod
     def stations(cls, s, source: str = "stations", **columns) -> "Profile":
@@ -167,7 +178,56 @@ class Profile:
         kept = tuple((n, v) for n, v in self.columns if n not in names)
         if not kept:
             return None
-        return Profile(self.s, kept, self.source)
+        return Profile(self.s, kept, self.source, self.scale)
+
+    def scale_range(self) -> tuple[float, float]:
+        """The bounds ``(low, high)`` of the scales at which every rigidity and width stays positive
+        and the body-force factor non-negative (either may be infinite); they hold 0 and 1, and
+        ``scaled`` takes ``low < scale < high`` (and an end where only ``w`` meets zero there)."""
+        low, high = -np.inf, np.inf
+        grid = np.linspace(0.0, 1.0, CHECK_POINTS)
+        for name, values in self.columns:
+            if name not in POSITIVE_COLUMNS + NONNEGATIVE_COLUMNS:
+                continue
+            v = np.asarray(values, dtype=float) if self.s is not None else self._raw(name, grid)
+            d = DEFAULTS[name]
+            below, above = v[v < d] - d, v[v > d] - d  # default + sigma (v - d) must stay above 0
+            if below.size:
+                high = min(high, float(np.min(d / -below)))
+            if above.size:
+                low = max(low, float(np.max(-d / above)))
+        return low, high
+
+    def scaled(self, scale: float) -> "Profile":
+        """The profile with every column's departure from its default times ``scale`` (module
+        docstring); ``ValueError`` where a rigidity or a width would not stay positive."""
+        scale = float(scale)
+        if not np.isfinite(scale):
+            raise ValueError(f"profile_scale must be finite, got {scale!r}")
+        grid = np.linspace(0.0, 1.0, CHECK_POINTS)
+        inside = True
+        for name, values in self.columns:
+            if name in POSITIVE_COLUMNS + NONNEGATIVE_COLUMNS:
+                v = np.asarray(values, dtype=float) if self.s is not None else self._raw(name, grid)
+                v = DEFAULTS[name] + scale * (v - DEFAULTS[name])
+                inside = inside and bool(np.all(v > 0.0) if name in POSITIVE_COLUMNS else np.all(v >= 0.0))
+        if not inside:
+            low, high = self.scale_range()
+            raise ValueError(f"profile_scale must lie between {low:g} and {high:g} for this profile (beyond, a "
+                             f"rigidity or a width would not stay positive), got {scale:g}")
+        return Profile(self.s, self.columns, self.source, scale)
+
+    def _blend(self, name: str, raw):
+        if self.scale == 1.0:
+            return raw
+        d = DEFAULTS[name]
+        return d + self.scale * (raw - d)
+
+    def _raw(self, name: str, s) -> np.ndarray:
+        """Column ``name`` as given (unscaled) at ``s``."""
+        if self.s is None:
+            return np.broadcast_to(np.asarray(dict(self.columns)[name](s), dtype=float), np.shape(s)).copy()
+        return self._pchip(name)(np.clip(s, 0.0, 1.0))
 
     def has(self, name: str) -> bool:
         return any(n == name for n, _ in self.columns)
@@ -185,9 +245,7 @@ class Profile:
         s = np.asarray(s, dtype=float)
         if not self.has(name):
             return np.full(s.shape, DEFAULTS[name])
-        if self.s is None:
-            return np.broadcast_to(np.asarray(dict(self.columns)[name](s), dtype=float), s.shape).copy()
-        return self._pchip(name)(np.clip(s, 0.0, 1.0))
+        return self._blend(name, self._raw(name, s))
 
     def derivative(self, name: str, s) -> np.ndarray:
         """``d column / ds`` at ``s``: exact for stations, a central difference for a callable."""
@@ -197,7 +255,7 @@ class Profile:
         if self.s is None:
             a, b = np.clip(s - DIFF_STEP, 0.0, 1.0), np.clip(s + DIFF_STEP, 0.0, 1.0)
             return (self(name, b) - self(name, a)) / (b - a)
-        return self._pchip(name).derivative()(np.clip(s, 0.0, 1.0))
+        return self.scale * self._pchip(name).derivative()(np.clip(s, 0.0, 1.0))
 
     def mean(self, name: str, a, b) -> np.ndarray:
         """The mean of column ``name`` over each interval ``[a, b]``: exact for stations (the
@@ -210,7 +268,7 @@ class Profile:
             mid, half = 0.5 * (a + b), 0.5 * (b - a)
             return sum(0.5 * wk * self(name, mid + half * xk) for xk, wk in zip(x, wts))
         F = self._pchip(name).antiderivative()
-        return (F(b) - F(a)) / (b - a)
+        return self._blend(name, (F(b) - F(a)) / (b - a))
 
     def largest_rate(self, name: str) -> float:
         """The largest ``|d column / ds|`` over ``[0, 1]`` (sampled on a fine grid)."""
@@ -223,7 +281,7 @@ class Profile:
         if not self.has(name):
             return abs(DEFAULTS[name])
         if self.s is not None:
-            return float(np.max(np.abs(dict(self.columns)[name])))
+            return float(np.max(np.abs(self._blend(name, np.asarray(dict(self.columns)[name])))))
         return float(np.max(np.abs(self(name, np.linspace(0.0, 1.0, CHECK_POINTS)))))
 
     @property
@@ -232,9 +290,10 @@ class Profile:
         return np.zeros(0) if self.s is None else np.asarray(self.s[1:-1])
 
     def to_dict(self) -> dict:
+        scale = {} if self.scale == 1.0 else {"scale": self.scale}
         if self.s is None:
-            return {"source": self.source, "columns": [n for n, _ in self.columns], "given_as": "functions"}
-        return {"source": self.source, "s": list(self.s), **{n: list(v) for n, v in self.columns}}
+            return {"source": self.source, "columns": [n for n, _ in self.columns], "given_as": "functions", **scale}
+        return {"source": self.source, "s": list(self.s), **{n: list(v) for n, v in self.columns}, **scale}
 
     @property
     def total_twist_deg(self) -> float:
@@ -243,7 +302,8 @@ class Profile:
     def __repr__(self) -> str:
         cols = ", ".join(n for n, _ in self.columns)
         where = f"{len(self.s)} stations" if self.s is not None else "functions"
-        return f"Profile({cols}; {where}; {self.source})"
+        scale = "" if self.scale == 1.0 else f"; scale {self.scale:g}"
+        return f"Profile({cols}; {where}; {self.source}{scale})"
 
 
 

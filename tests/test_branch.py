@@ -16,10 +16,11 @@ import functools
 import numpy as np
 import pytest
 
-from dersim import LoadBody, LoadTipForce, RodParams, Scene
+from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, RodParams, Scene
 from dersim.branch import continuation
 from dersim.branch.switching import switch
 from dersim.buckling import greenhill_sequence
+from dersim.profile import Profile
 from dersim.solvers import solve
 
 ISOTROPIC = RodParams(lam=1.0, eta=0.667, section="circular")
@@ -101,6 +102,11 @@ def _bvp_from(scene, result):
 
 
 IMPERFECT = RodParams(lam=0.25, eta=1.0)
+# A tapered, twisted, curved ribbon: every kind of profile column (rigidities, width, weight, twist,
+# natural curvature).
+PROFILED = RodParams(lam=0.0022, eta=0.675, profile=Profile.stations(
+    [0.0, 0.4, 1.0], ei_y=[1.0, 0.6, 0.3], ei_x=[1.0, 0.7, 0.4], gj=[1.0, 0.8, 0.5], d=[1.0, 0.7, 0.3],
+    w=[1.0, 0.8, 0.5], twist_deg=[0.0, 120.0, 360.0], kappa0_y=[0.0, 0.5, 1.0]))
 
 
 def test_fold_converges_at_second_order_to_the_continuum_fold():
@@ -133,7 +139,8 @@ def test_fold_converges_at_second_order_to_the_continuum_fold():
 
 def test_parameter_derivatives_are_exact():
     # dF/dp of every parameter (analytic: unit loads, the rest twist, the rigidities, the clamp's
-    # turn) against central differences of G between models built at p +- e: they agree to the
+    # turn; the profile's scale by a difference exact for its quadratic G, on a profiled rod)
+    # against central differences of G between models built at p +- e: they agree to the
     # differences' own error (round-off ~1e-11 / e, truncation ~e^2 where G is not linear in p).
     from dersim import LoadTipMoment
     from dersim.branch.params import PARAMETERS, get_param, with_param
@@ -144,13 +151,55 @@ def test_parameter_derivatives_are_exact():
 
     base = CASES["cattail"].scene(twist_deg=120.0, psi0_deg=30.0)
     sc = Scene(base.rod, base.psi0_deg, base.loads + (LoadTipForce((0.1, 0.2, -0.3)), LoadTipMoment((0.1, 0.3, 0.2))))
+    profiled = Scene(PROFILED, base.psi0_deg, sc.loads)
     n = 20
     q = np.random.default_rng(1).normal(0.0, 1.0, (n, 3))
     for name in PARAMETERS:
-        pb = BranchProblem(sc, name, n)
-        p = get_param(sc, name)
+        scene = profiled if name == "profile_scale" else sc
+        pb = BranchProblem(scene, name, n)
+        p = get_param(scene, name)
         exact = pb.param_derivative(pb.to_scaled(q, p))
         e = 1e-5 * max(1.0, abs(p))
-        G = [Evaluator(RodModel.build([with_param(sc, name, p + s)], n))(q[None])[0].reshape(-1) for s in (e, -e)]
+        G = [Evaluator(RodModel.build([with_param(scene, name, p + s)], n))(q[None])[0].reshape(-1)
+             for s in (e, -e)]
         fd = (G[0] - G[1]) / (2 * e) * pb.unit / pb.sqrt_d
         assert np.abs(exact - fd).max() < 1e-6 * np.abs(fd).max(), name
+
+
+def test_a_profile_is_reached_from_the_uniform_rod_along_its_scale():
+    # profile_scale blends the uniform rod (0) into the profile (1). The rigidities, rest strains and
+    # loads' factors are each linear in it, so G at fixed strains is a quadratic in it: the quadratic
+    # through 0, 0.5 and 1 gives G at 0.3 to round-off (what makes the derivative's three-point
+    # difference exact). The branch from the uniform rod ends on the profiled rod's own equilibrium.
+    from dersim.branch.params import with_param
+    from dersim.rod.forces import Evaluator
+    from dersim.rod.model import RodModel
+
+    scene = Scene(PROFILED, 30.0, (LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon())))
+    n = 48
+    q = np.random.default_rng(2).normal(0.0, 1.0, (n, 3))
+    G = {s: Evaluator(RodModel.build([with_param(scene, "profile_scale", s)], n))(q[None])[0].reshape(-1)
+         for s in (0.0, 0.5, 1.0, 0.3)}
+    lagrange = 0.28 * G[0.0] + 0.84 * G[0.5] - 0.12 * G[1.0]  # the weights of 0, 0.5, 1 at 0.3
+    assert np.abs(lagrange - G[0.3]).max() < 1e-13 * np.abs(G[0.3]).max()
+    b = continuation(scene, "profile_scale", 1.0, start=0.0, n=n)
+    assert b.points[0].value == 0.0 and b.points[-1].value == pytest.approx(1.0, abs=1e-12)
+    uniform = solve(with_param(scene, "profile_scale", 0.0), n, tol=1e-10)
+    organ = solve(scene, n, tol=1e-10)
+    assert b.points[0].Mbar == pytest.approx(uniform.root_bending_moment, rel=1e-8)
+    assert b.points[-1].Mbar == pytest.approx(organ.root_bending_moment, rel=1e-8)
+    assert abs(organ.root_bending_moment - uniform.root_bending_moment) > 0.1  # the profile matters
+
+
+def test_a_profile_scale_out_of_its_range_or_without_a_profile_is_refused():
+    from dersim.branch.params import get_param, with_param
+
+    scene = Scene(PROFILED, 0.0, (LoadBody.weight(-1.0),))
+    low, high = PROFILED.profile.scale_range()
+    assert low == -np.inf and high == pytest.approx(1.0 / 0.7)  # ei_y's and d's 0.3 end first: 1 / (1 - 0.3)
+    with pytest.raises(ValueError, match="profile_scale must lie between"):
+        with_param(scene, "profile_scale", 1.5)
+    with pytest.raises(ValueError, match="needs a rod with a profile"):
+        get_param(Scene(RodParams(), 0.0, ()), "profile_scale")
+    with pytest.raises(ValueError, match="outside what the rod resolves"):
+        continuation(scene, "profile_scale", 2.0, n=24)

@@ -66,7 +66,8 @@ def test_bad_branch_requests_get_one_line_and_exit_code_2(capsys):
     cases = [(["--param", "Q", "--to", "1"], "--param"),
              (["--param", "W", "--to", "-1.93"], "range is empty"),
              (["--param", "twist_deg", "--to", "3000", "--n", "50"], "use n >= 100"),
-             (["--param", "W", "--to", "-5", "--locus", "twist_deg"], "--locus-to")]
+             (["--param", "W", "--to", "-5", "--locus", "twist_deg"], "--locus-to"),
+             (["--param", "profile_scale", "--to", "0"], "needs a rod with a profile")]
     for args, words in cases:
         with pytest.raises(SystemExit) if "Q" in args else _nothing():
             rc = main(["branch", *args])

@@ -239,3 +239,34 @@ def test_cli_profile_solve_reports_it(tmp_path, capsys):
     assert out["scene"]["rod"]["profile"]["d"] == [1.0, 0.7, 0.3]
     assert main(["solve", "--profile", str(path), "--twist-deg", "100"]) == 2
     assert "conflicts" in capsys.readouterr().err
+
+
+def test_a_scaled_profile_is_the_profile_of_its_scaled_stations():
+    # Profile.scaled(sigma): default + sigma (value - default). PCHIP's slopes are homogeneous of
+    # degree one in the data and it commutes with adding a constant, so the scaled interpolant is
+    # the interpolant of the scaled stations: values, slopes and cell means agree to round-off.
+    # Scale 0 is the uniform rod, and the rod's twist follows the scaled twist column.
+    from dersim.profile import DEFAULTS
+
+    s = [0.0, 0.3, 0.7, 1.0]
+    cols = dict(ei_y=[1.0, 0.5, 0.3, 0.2], d=[1.0, 1.2, 0.6, 0.4], w=[1.0, 0.9, 0.5, 0.0],
+                twist_deg=[0.0, 40.0, 250.0, 360.0], kappa0_y=[0.0, 0.4, -0.2, 0.8])
+    prof = Profile.stations(s, **cols)
+    x = np.linspace(0.0, 1.0, 41)
+    for sigma in (0.5, -0.4, 0.9):
+        scaled = prof.scaled(sigma)
+        direct = Profile.stations(s, **{k: [DEFAULTS[k] + sigma * (v - DEFAULTS[k]) for v in vals]
+                                        for k, vals in cols.items()})
+        for name in cols:  # round-off: relative to the largest value
+            for f in (lambda p: p(name, x), lambda p: p.derivative(name, x), lambda p: p.mean(name, x[:-1], x[1:])):
+                ref = f(direct)
+                assert np.abs(f(scaled) - ref).max() < 1e-13 * max(1.0, np.abs(ref).max()), (sigma, name)
+        assert RodParams(profile=scaled).twist_deg == pytest.approx(360.0 * sigma)
+    flat = prof.scaled(0.0)
+    for name, default in (("ei_y", 1.0), ("d", 1.0), ("w", 1.0), ("twist_deg", 0.0), ("kappa0_y", 0.0)):
+        assert np.all(flat(name, x) == default)
+    assert prof.scaled(1.0) == prof and prof.scaled(0.5).to_dict()["scale"] == 0.5
+    # w's 0 at s = 1 would go negative above scale 1; d's 1.2 takes d to 0 at scale -5.
+    assert prof.scale_range() == (pytest.approx(-5.0), 1.0)
+    with pytest.raises(ValueError, match="profile_scale must lie between -5 and 1"):
+        prof.scaled(1.01)

@@ -403,8 +403,8 @@ def continuation(scene: Scene, param: str, to: float, *, start: float | None = N
     ----------
     scene : Scene
     param : str
-        ``W``, ``cauchy``, ``twist_deg``, ``psi0_deg``, ``lam``, ``eta``, ``tip_force_x|y|z`` or
-        ``moment_x|y|z`` (``branch.params``).
+        ``W``, ``cauchy``, ``twist_deg``, ``psi0_deg``, ``lam``, ``eta``, ``tip_force_x|y|z``,
+        ``moment_x|y|z`` or, for a rod with a profile, ``profile_scale`` (``branch.params``).
     to : float
         Where the branch should end. The continuation stops there, or when the branch turns back
         at a fold and leaves the range, or after ``max_points``.

@@ -36,6 +36,9 @@ __all__ = ["BranchProblem"]
 # Step of the central differences in a parameter where one is still taken (the two-parameter
 # locus's derivatives of sigma): relative, error O(P_STEP^2).
 P_STEP = 1e-6
+# Step in the profile's scale of its derivative's differences: G is a quadratic in the scale, so any
+# step is exact but for round-off (eps |G| / step).
+SCALE_STEP = 1e-3
 
 
 class BranchProblem:
@@ -130,7 +133,9 @@ class BranchProblem:
         a load parameter's derivative is ``G`` of the unit load alone on a rod without elastic
         stiffness (``_unit_model``); the natural twist enters ``q0`` only,
         ``dG_tw/dtau0 = l GJ``; ``lam`` and ``eta`` enter the rigidities, ``(EI)_x = f/lam``,
-        ``GJ = f/eta``; ``psi0`` turns the clamp (``Stiffness.clamp_turn``).
+        ``GJ = f/eta``; ``psi0`` turns the clamp (``Stiffness.clamp_turn``). The profile's scale
+        enters the rigidities, the rest strains and the loads' factors, each linearly, so ``G`` is a
+        quadratic in it: a three-point difference (``_scale_derivative``) is exact but for round-off.
         """
         q, p = self.from_scaled(x)
         self.set(p)
@@ -144,9 +149,34 @@ class BranchProblem:
         elif self.param in ("lam", "eta"):
             k = 0 if self.param == "lam" else 2
             out[:, k] = (l[:, 0] * m.stiffness[0, :, k] / p) * (q[:, k] - m.rest[0, :, k])
+        elif self.param == "profile_scale":
+            out = self._scale_derivative(q, p)
         else:
             out = Evaluator.of(self._unit_model())(q[None])[0][0]
         return out.reshape(-1) * self.unit / self.sqrt_d
+
+    def _scale_derivative(self, q: np.ndarray, p: float) -> np.ndarray:
+        """``dG/dp`` in the profile's scale at strains ``q``: the central difference of step
+        ``SCALE_STEP``, or the one-sided three-point one where ``p +- SCALE_STEP`` leaves the scales
+        the profile allows; exact for the quadratic ``G`` (``param_derivative``)."""
+        h = SCALE_STEP
+        low, high = self.base.rod.profile.scale_range()
+        if low < p - h and p + h < high:
+            stencil = ((h, 0.5 / h), (-h, -0.5 / h))
+        elif low < p - 2 * h:
+            stencil = ((0.0, 1.5 / h), (-h, -2.0 / h), (-2 * h, 0.5 / h))
+        else:
+            stencil = ((0.0, -1.5 / h), (h, 2.0 / h), (2 * h, -0.5 / h))
+        models = self.__dict__.setdefault("_scale_models", {})
+        out = np.zeros((self.n, 3))
+        for k, (offset, weight) in enumerate(stencil):
+            scene = self.scene_at(p + offset)
+            if k not in models:
+                models[k] = RodModel.build([scene], self.n, device=self.model.device)
+            else:
+                models[k].set_scene(0, scene)
+            out += weight * Evaluator.of(models[k])(q[None])[0][0]
+        return out
 
     def _unit_model(self):
         """A rod with the scene's clamp and profile, the unit load of the parameter alone, and no
