@@ -7,8 +7,9 @@ Per unit length, using only the local frame ``(e_x, e_y, e_z)`` and the flow ``U
     psi  = atan2(-c21, c11)
 
 with ``c_iJ = e_i . e_J``. The drag is written as ``C_Y C_D sqrt(1 - c31^2) (e_X - c31 e_z)``,
-which has no division; the lift's division is guarded: when ``1 - c32^2`` vanishes the lift
-is set to zero (docs/physics.md, "Loads"). The paper's Eqs. (29)-(30) drop a square root in the
+which has no division; the lift's division is guarded: where ``1 - c32^2`` vanishes the lift's
+direction is undefined (its size is not zero: the law is singular there) and the lift is set to
+zero (docs/physics.md, "Loads"). The paper's Eqs. (29)-(30) drop a square root in the
 lift factor; this follows the vector form (docs/physics.md, "Misprints in the source paper").
 """
 
