@@ -261,7 +261,7 @@ class BlockKrylov:
             vecs = np.swapaxes(Y.real, 1, 2) @ basis[:, :self.done * self.block]  # the basis is real
         else:
             vecs = np.empty((self.C, vals.shape[1], 3 * self.n))
-            for k in np.unique(self.state_steps):
+            for k in sorted(set(self.state_steps.tolist())):  # np.unique's first call imports numpy.ma: 18 ms
                 group = np.nonzero(self.state_steps == k)[0]
                 Yg = np.stack([Y[c].real for c in group])
                 vecs[group] = np.swapaxes(Yg, 1, 2) @ basis[group, :k * self.block]
