@@ -254,6 +254,11 @@ def add_scene_arguments(p: argparse.ArgumentParser, axes: bool = False) -> None:
     p.add_argument("--lift", choices=["physical", "paper"], default="physical",
                    help="sign of the ribbon's lift: physical (the default; docs/physics.md, Loads) or the paper's "
                         "convention, reversed, under which its Fig. 3 statements about the untwisted ribbon hold")
+    p.add_argument("--lift-axis", choices=["paper", "flow-normal"], default="paper",
+                   help="direction of the ribbon's lift: paper (the default: the section's projection of e_Y, "
+                        "undefined for an edge along e_Y) or flow-normal (e_z x e_n: perpendicular to the normal flow "
+                        "in the section, whichever way the tangent points; the same as paper for an edge pointing up "
+                        "in a plane with e_Z and e_X or e_Y; docs/physics.md, Loads)")
     add_profile_argument(p)
 
 

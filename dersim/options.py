@@ -37,8 +37,8 @@ AXES = ("twist_deg", "psi0_deg", "cauchy", "W", "lam", "eta")
 class SceneOptions:
     """A case (a name, a ``Case``, or ``None``) and the options given over it (``None``: not given).
 
-    ``lift`` is ``"physical"`` (the default) or ``"paper"`` (docs/physics.md, "Loads"); ``profile``
-    a ``Profile`` or ``None``.
+    ``lift`` is ``"physical"`` (the default) or ``"paper"``, ``lift_axis`` ``"paper"`` (the default)
+    or ``"flow-normal"`` (docs/physics.md, "Loads"); ``profile`` a ``Profile`` or ``None``.
     """
 
     case: str | Case | None = None
@@ -53,6 +53,7 @@ class SceneOptions:
     moment: tuple | None = None
     tip_force: tuple | None = None
     lift: str = "physical"
+    lift_axis: str = "paper"
     profile: Profile | None = None
 
     @classmethod
@@ -60,6 +61,7 @@ class SceneOptions:
         """From an ``argparse`` namespace with the scene options (``cli.add_scene_arguments``)."""
         values = {f.name: getattr(args, f.name, None) for f in dataclasses.fields(cls)}
         values["lift"] = values["lift"] or "physical"
+        values["lift_axis"] = values["lift_axis"] or "paper"
         profile_path = values["profile"]
         values["profile"] = Profile.read_csv(profile_path) if profile_path is not None else None
         for vec in ("body_force", "moment", "tip_force"):
@@ -116,7 +118,7 @@ class SceneOptions:
         if any(v != 0.0 for v in body):
             out.append(LoadBody(tuple(body)))
         if cauchy > 0:
-            out.append(LoadAero(cauchy, AeroLaw.for_section(rod.section, self.lift)))
+            out.append(LoadAero(cauchy, AeroLaw.for_section(rod.section, self.lift, self.lift_axis)))
         if self.moment is not None:
             out.append(LoadTipMoment(tuple(self.moment)))
         if self.tip_force is not None:
@@ -128,7 +130,7 @@ class SceneOptions:
         out = {}
         for f in dataclasses.fields(self):
             v = getattr(self, f.name)
-            if v is None:
+            if v is None or (f.name == "lift_axis" and v == "paper"):  # the default, as files before it say
                 continue
             if f.name == "case":
                 v = self.label

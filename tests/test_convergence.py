@@ -53,3 +53,22 @@ def test_horizontal_circular_cantilever_c3_converges_to_bvp():
     e = errors(scene)
     assert order(e["Mbar"]) > 1.8 and order(e["tip"]) > 1.8
     assert e["tip"][-1] < 1e-4
+
+
+def test_the_flow_normal_lift_axis_converges_to_the_bvp_with_it():
+    # The twisted ribbon at psi0 = 45 deg leans along and across the flow (c31 c32 != 0), where the
+    # flow-normal lift axis differs from the paper's: by 0.24 % in Mbar here, far above the discrete
+    # rod's error at N = 100. The kernels and the BVP's numpy law (LoadAero.per_length) are written
+    # apart, so the discrete rod converging at second order to this BVP checks both.
+    def scene(axis):
+        return Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), 45.0,
+                     (LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon(lift_axis=axis))))
+
+    e = errors(scene("flow-normal"))
+    assert order(e["tip"]) > 1.8 and e["Mbar"][-1] < 1e-4
+    # D's integrand has corners of |cos psi|: at this incidence its error falls unevenly (order 1.2
+    # over these N, with the paper's axis as with this one); it meets the 1e-3 acceptance level.
+    assert e["D"][-1] < 1e-3
+    ref = solve_bvp(scene("flow-normal"), tol=1e-8)
+    paper = solve(scene("paper"), 100, tol=1e-9)
+    assert abs(paper.root_bending_moment / ref.root_bending_moment - 1) > 10 * e["Mbar"][-1]

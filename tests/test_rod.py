@@ -312,3 +312,46 @@ def test_the_summary_kernel_matches_numpy_on_the_sweeps_own_geometry():
     strain = np.max(np.abs(np.linalg.norm(np.diff(x, axis=1), axis=2) * n - 1.0), axis=1)
     np.testing.assert_allclose(summary[:, 3], strain, rtol=0, atol=1e-14)
     assert np.all(summary[:, 1] > 1.0)  # the random strains turn the rod: the maxima are not trivial
+
+
+def test_the_flow_normal_lift_is_regular_across_e_y_and_perpendicular_to_the_normal_flow():
+    # An edge passing through e_Y (tilted by +-1e-6 toward e_Z; its lift's size there, C_Y C_L, is
+    # not zero): the paper's lift axis (the section's projection of e_Y) turns by half a turn
+    # across it, the flow-normal axis (e_z x e_n) does not. Both lifts have the size
+    # C_Y C_L (1 - c31^2) everywhere, and the flow-normal one is perpendicular to the edge and to
+    # the normal flow.
+    from dersim.loads.aero import AeroLaw, LoadAero
+
+    def frame(t):
+        t = t / np.linalg.norm(t)
+        d1 = np.cross(t, [0.3, 0.2, 1.0])
+        d1 /= np.linalg.norm(d1)
+        return t, d1, np.cross(t, d1)
+
+    def lift(axis, t):
+        load = LoadAero(10.0, AeroLaw.ribbon(lift_axis=axis))
+        t, d1, d2 = frame(np.asarray(t, dtype=float))
+        drag_only = LoadAero(10.0, AeroLaw(1.37, 0.05, 0.0, lift_axis=axis))
+        return load.per_length(t, d1, d2) - drag_only.per_length(t, d1, d2), t
+
+    e = 1e-6
+    (pa, _), (pb, _) = lift("paper", [0.0, 1.0, e]), lift("paper", [0.0, 1.0, -e])
+    (na, _), (nb, _) = lift("flow-normal", [0.0, 1.0, e]), lift("flow-normal", [0.0, 1.0, -e])
+    assert np.linalg.norm(na) > 1.0 and np.linalg.norm(na - nb) < 1e-5 * np.linalg.norm(na)
+    assert np.linalg.norm(pa + pb) < 1e-5 * np.linalg.norm(pa)  # the paper's axis flips
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        t0 = rng.normal(size=3)
+        (p, t), (f, _) = lift("paper", t0), lift("flow-normal", t0)
+        assert np.linalg.norm(f) == pytest.approx(np.linalg.norm(p), rel=1e-12)
+        normal_flow = np.array([1.0, 0.0, 0.0]) - t[0] * t
+        assert abs(f @ t) < 1e-12 * np.linalg.norm(f) and abs(f @ normal_flow) < 1e-12 * np.linalg.norm(f)
+    # The same section described with its tangent the other way (t, e_x, e_y -> -t, e_x, -e_y: psi
+    # changes sign, so C_L does): the flow-normal lift is the same force, the paper's is reversed.
+    t, d1, d2 = frame(np.array([0.4, -0.3, 0.8]))
+    for axis, sign in (("flow-normal", 1.0), ("paper", -1.0)):
+        load = LoadAero(10.0, AeroLaw.ribbon(lift_axis=axis))
+        drag = LoadAero(10.0, AeroLaw(1.37, 0.05, 0.0, lift_axis=axis))
+        one = load.per_length(t, d1, d2) - drag.per_length(t, d1, d2)
+        other = load.per_length(-t, d1, -d2) - drag.per_length(-t, d1, -d2)
+        assert np.linalg.norm(other - sign * one) < 1e-12 * np.linalg.norm(one)

@@ -28,6 +28,10 @@ SCENES = {
     "ribbon in flow with weight and tip moment": Scene(
         RodParams(lam=0.05, eta=0.7, twist_deg=300), 30.0,
         (LoadBody.weight(-1.5), LoadAero(10.0, AeroLaw.ribbon()), LoadTipMoment((0.2, 1.0, 0.1)))),
+    "ribbon in flow, the flow-normal lift axis": Scene(
+        RodParams(lam=0.05, eta=0.7, twist_deg=300), 30.0,
+        (LoadBody.weight(-1.5), LoadAero(10.0, AeroLaw.ribbon(lift_axis="flow-normal")),
+         LoadTipMoment((0.2, 1.0, 0.1)))),
     "circular rod in flow": Scene(
         RodParams(lam=1.0, eta=1.2, twist_deg=100, section="circular"), 60.0, (LoadAero(20.0, AeroLaw.circular()),)),
 }

@@ -6,6 +6,17 @@ Per unit length, using only the local frame ``(e_x, e_y, e_z)`` and the flow ``U
     lift = C_Y C_L(psi) (1 - c31^2) e_l,    e_l = (e_Y - c32 e_z) / sqrt(1 - c32^2)
     psi  = atan2(-c21, c11)
 
+``e_l`` is the paper's lift axis (``lift_axis="paper"``, the default): the section's projection of
+``e_Y``. It is perpendicular to the normal flow ``e_n`` only where ``c31 c32 = 0``, undefined where
+an edge lies along ``e_Y``, and it does not turn with the tangent: the same section described with
+its tangent the other way (``psi``, so ``C_L``, changes sign) gets the opposite lift.
+``lift_axis="flow-normal"`` takes ``e_l = e_z x e_n`` instead: perpendicular to the normal flow in
+the section's plane, regular wherever the edge is not along the flow, and the same force whichever
+way the tangent points: ``lift = C_Y C_L(psi) sqrt(1 - c31^2) (e_z x e_X)``. The two agree where
+``c31 c32 = 0`` and ``c33 > 0`` (every planar state of the paper's upright and hanging plants), are
+opposite where ``c31 c32 = 0`` and ``c33 < 0`` (an edge pointing below the horizontal), and differ
+in between (docs/physics.md, "Loads").
+
 with ``c_iJ = e_i . e_J``. The drag is written as ``C_Y C_D sqrt(1 - c31^2) (e_X - c31 e_z)``,
 which has no division; the lift's division is guarded: where ``1 - c32^2`` vanishes the lift's
 direction is undefined (its size is not zero: the law is singular there) and the lift is set to
@@ -30,6 +41,7 @@ TABLE_SIZE = 4096
 
 
 LIFT_SIGNS = {"physical": 1.0, "paper": -1.0}
+LIFT_AXES = ("paper", "flow-normal")  # the section's projection of e_Y, or e_z x e_n
 
 
 def lift_sign(lift: str) -> float:
@@ -58,18 +70,23 @@ class AeroLaw:
     cl_sin2: float = 0.80
     cd: Callable | None = None
     cl: Callable | None = None
+    lift_axis: str = "paper"
+
+    def __post_init__(self):
+        if self.lift_axis not in LIFT_AXES:
+            raise ValueError(f"lift_axis must be one of {list(LIFT_AXES)}, got {self.lift_axis!r}")
 
     @classmethod
-    def ribbon(cls, lift: str = "physical") -> "AeroLaw":
-        return cls(1.37, 0.05, 0.80 * lift_sign(lift))
+    def ribbon(cls, lift: str = "physical", lift_axis: str = "paper") -> "AeroLaw":
+        return cls(1.37, 0.05, 0.80 * lift_sign(lift), lift_axis=lift_axis)
 
     @classmethod
     def circular(cls) -> "AeroLaw":
         return cls(0.0, 0.95, 0.0)
 
     @classmethod
-    def for_section(cls, section: Section, lift: str = "physical") -> "AeroLaw":
-        return cls.ribbon(lift) if Section.parse(section) is Section.RIBBON else cls.circular()
+    def for_section(cls, section: Section, lift: str = "physical", lift_axis: str = "paper") -> "AeroLaw":
+        return cls.ribbon(lift, lift_axis) if Section.parse(section) is Section.RIBBON else cls.circular()
 
     @property
     def lift(self) -> str:
@@ -77,8 +94,8 @@ class AeroLaw:
         return "paper" if self.cl_sin2 < 0.0 else "physical"
 
     @classmethod
-    def custom(cls, cd: Callable, cl: Callable) -> "AeroLaw":
-        law = cls(0.0, 0.0, 0.0, cd, cl)
+    def custom(cls, cd: Callable, cl: Callable, lift_axis: str = "paper") -> "AeroLaw":
+        law = cls(0.0, 0.0, 0.0, cd, cl, lift_axis)
         law.table()  # fails here, with the reason, if the functions are unusable
         return law
 
@@ -106,9 +123,10 @@ class AeroLaw:
         return abs(self.cl_sin2)
 
     def to_dict(self) -> dict:
+        axis = {} if self.lift_axis == "paper" else {"lift_axis": self.lift_axis}
         if self.is_table:
-            return {"law": "custom (tabulated)", "table_size": TABLE_SIZE}
-        return {"cd_cos": self.cd_cos, "cd_const": self.cd_const, "cl_sin2": self.cl_sin2}
+            return {"law": "custom (tabulated)", "table_size": TABLE_SIZE, **axis}
+        return {"cd_cos": self.cd_cos, "cd_const": self.cd_const, "cl_sin2": self.cl_sin2, **axis}
 
     def table(self) -> tuple[np.ndarray, np.ndarray]:
         """``C_D`` and ``C_L`` sampled at ``psi_k = 2 pi k / TABLE_SIZE``."""
@@ -168,6 +186,8 @@ class LoadAero:
         ex = np.array([1.0, 0.0, 0.0])
         ey = np.array([0.0, 1.0, 0.0])
         drag = (self.cauchy * cd * np.sqrt(s31))[..., None] * (ex - c31[..., None] * t)
+        if self.law.lift_axis == "flow-normal":
+            return drag + (self.cauchy * cl * np.sqrt(s31))[..., None] * np.cross(t, ex)
         ok = s32 > LIFT_GUARD
         lift_factor = np.where(ok, self.cauchy * cl * s31 / np.sqrt(np.where(ok, s32, 1.0)), 0.0)
         lift = lift_factor[..., None] * (ey - c32[..., None] * t)
@@ -176,6 +196,12 @@ class LoadAero:
 
 # --- kernel side -------------------------------------------------------------------------------
 import warp as wp  # noqa: E402
+
+# The law's ``mode`` in the kernels: bits for a tabulated law and for the flow-normal lift axis.
+MODE_TABLE = 1
+MODE_FLOW_NORMAL = 2
+_MODE_TABLE = wp.constant(MODE_TABLE)
+_MODE_FLOW_NORMAL = wp.constant(MODE_FLOW_NORMAL)
 
 
 @wp.func
@@ -193,9 +219,10 @@ def aero_coefficient_table(table: wp.array(dtype=wp.float64), psi: wp.float64):
 
 @wp.func
 def aero_force(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.float64,
-               cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, use_table: int,
+               cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, mode: int,
                table_cd: wp.array(dtype=wp.float64), table_cl: wp.array(dtype=wp.float64)):
-    """Drag plus lift per unit length on an edge with tangent ``t`` and directors ``d1, d2``.
+    """Drag plus lift per unit length on an edge with tangent ``t`` and directors ``d1, d2``
+    (``mode``: ``MODE_TABLE`` for a tabulated law, ``MODE_FLOW_NORMAL`` for that lift axis).
 
     The analytic law needs no angle: with ``r = sqrt(c11^2 + c21^2)``, ``|cos psi| = |c11| / r`` and
     ``sin 2 psi = -2 c11 c21 / r^2``. Where ``r = 0`` the edge points along the flow and
@@ -212,7 +239,7 @@ def aero_force(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.float64,
         return zero
     cd = wp.float64(0.0)
     cl = wp.float64(0.0)
-    if use_table != 0:
+    if (mode & _MODE_TABLE) != 0:
         psi = wp.atan2(-c21, c11)
         cd = aero_coefficient_table(table_cd, psi)
         cl = aero_coefficient_table(table_cl, psi)
@@ -222,7 +249,10 @@ def aero_force(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.float64,
     s32 = wp.max(wp.float64(1.0) - c32 * c32, wp.float64(0.0))
     ex = wp.vec3d(wp.float64(1.0), wp.float64(0.0), wp.float64(0.0))
     ey = wp.vec3d(wp.float64(0.0), wp.float64(1.0), wp.float64(0.0))
-    f = (ex - t * c31) * (cauchy * cd * wp.sqrt(s31))
-    if s32 > wp.float64(LIFT_GUARD):
+    sq31 = wp.sqrt(s31)
+    f = (ex - t * c31) * (cauchy * cd * sq31)
+    if (mode & _MODE_FLOW_NORMAL) != 0:
+        f = f + wp.cross(t, ex) * (cauchy * cl * sq31)
+    elif s32 > wp.float64(LIFT_GUARD):
         f = f + (ey - t * c32) * (cauchy * cl * s31 / wp.sqrt(s32))
     return f

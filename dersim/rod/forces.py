@@ -39,8 +39,9 @@ import warp as wp
 from dersim.loads.aero import aero_force
 from dersim.rod.buffers import HostArray, launch_first, record
 from dersim.rod.kinematics import vertex_turn
-from dersim.rod.model import (AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, RodArrays, RodLoads,
-                              vertex_length)
+from dersim.loads.aero import MODE_FLOW_NORMAL, MODE_TABLE
+from dersim.rod.model import (AERO_TABLE, HAS_AERO, HAS_BODY, HAS_TIP_FORCE, HAS_TIP_MOMENT, LIFT_FLOW_NORMAL,
+                              RodArrays, RodLoads, vertex_length)
 
 wp.set_module_options({"enable_backward": False})
 
@@ -51,6 +52,9 @@ _HAS_AERO = wp.constant(HAS_AERO)
 _HAS_TIP_FORCE = wp.constant(HAS_TIP_FORCE)
 _HAS_TIP_MOMENT = wp.constant(HAS_TIP_MOMENT)
 _AERO_TABLE = wp.constant(AERO_TABLE)
+_LIFT_FLOW_NORMAL = wp.constant(LIFT_FLOW_NORMAL)
+_MODE_TABLE = wp.constant(MODE_TABLE)
+_MODE_FLOW_NORMAL = wp.constant(MODE_FLOW_NORMAL)
 _EPS = wp.constant(wp.float64(2.220446049250313e-16))
 FLOOR_FACTOR = 4.0
 _FLOOR_FACTOR = wp.constant(wp.float64(FLOOR_FACTOR))
@@ -81,18 +85,22 @@ def work_arrays(count: int, n: int, device) -> RodWork:
 
 
 @wp.func
-def _uses_table(L: RodLoads):
-    """1 where the rod's drag law is tabulated (``AeroLaw.custom``), else 0."""
+def law_mode(L: RodLoads):
+    """The rod's flow law as ``aero_force``'s ``mode``: a tabulated law (``AeroLaw.custom``), the
+    flow-normal lift axis."""
+    mode = int(0)
     if (L.flags & _AERO_TABLE) != 0:
-        return 1
-    return 0
+        mode = mode | _MODE_TABLE
+    if (L.flags & _LIFT_FLOW_NORMAL) != 0:
+        mode = mode | _MODE_FLOW_NORMAL
+    return mode
 
 
 @wp.func
-def _edge_flow(ar: RodArrays, L: RodLoads, use_table: int, width: wp.float64, t: wp.vec3d, d1: wp.vec3d,
+def _edge_flow(ar: RodArrays, L: RodLoads, mode: int, width: wp.float64, t: wp.vec3d, d1: wp.vec3d,
                d2: wp.vec3d):
     """The flow's load per unit length on an edge of width factor ``width`` and frame ``d1, d2, t``."""
-    return aero_force(t, d1, d2, L.cauchy * width, L.cd_cos, L.cd_const, L.cl_sin2, use_table, ar.table_cd,
+    return aero_force(t, d1, d2, L.cauchy * width, L.cd_cos, L.cd_const, L.cl_sin2, mode, ar.table_cd,
                       ar.table_cl)
 
 
@@ -113,7 +121,7 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
     nb = c * (n + 1)
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
     half = wp.float64(0.5)
-    use_table = _uses_table(L)
+    mode = law_mode(L)
     e1 = L.clamp_d1
     e2 = L.clamp_d2
     et = L.clamp_t
@@ -137,7 +145,7 @@ def rod_forces(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), w: 
         if (L.flags & _HAS_BODY) != 0:
             f = f + L.body * (h * factor[1])
         if (L.flags & _HAS_AERO) != 0:
-            f = f + _edge_flow(ar, L, use_table, factor[0], et, e1, e2) * h
+            f = f + _edge_flow(ar, L, mode, factor[0], et, e1, e2) * h
         w.fe[cb + i] = f * load_factor
         if frames != 0:
             pos = pos + et * h
@@ -200,7 +208,7 @@ def _summary_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.
     h = ar.h
     L = ar.loads[rod]
     use_aero = (L.flags & _HAS_AERO) != 0
-    use_table = _uses_table(L)
+    mode = law_mode(L)
     drag = wp.float64(0.0)
     half_max = wp.float64(0.0)
     curv = wp.float64(0.0)
@@ -217,7 +225,7 @@ def _summary_kernel(ar: RodArrays, rod_of: wp.array(dtype=int), load_factor: wp.
         seg = w.x[c * (n + 1) + i + 1] - w.x[c * (n + 1) + i]
         strain = wp.max(strain, wp.abs(wp.length(seg) / h - wp.float64(1.0)))
         if use_aero:
-            drag = drag + _edge_flow(ar, L, use_table, ar.edge_factor[rod * n + i][0], w.t[k], w.d1[k], w.d2[k])[0]
+            drag = drag + _edge_flow(ar, L, mode, ar.edge_factor[rod * n + i][0], w.t[k], w.d1[k], w.d2[k])[0]
     turn = wp.float64(2.0) * wp.atan(half_max) * wp.float64(57.29577951308232)
     summary[c] = wp.vec4d(drag * h * load_factor[c], turn, curv, strain)
 

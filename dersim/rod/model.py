@@ -46,6 +46,7 @@ HAS_AERO = 2
 HAS_TIP_FORCE = 4
 HAS_TIP_MOMENT = 8
 AERO_TABLE = 16
+LIFT_FLOW_NORMAL = 32  # the lift along e_z x e_n (loads.aero.AeroLaw.lift_axis)
 
 # The aerodynamic load turns with the section: its change per radian of the edge's rotation is
 # bounded by this multiple of its largest magnitude (drag ~ (1 - c31^2) |cos psi|, lift ~ sin 2 psi:
@@ -272,6 +273,8 @@ class _LoadsWriter:
                 r["cd_cos"], r["cd_const"], r["cl_sin2"] = aero.law.cd_cos, aero.law.cd_const, aero.law.cl_sin2
                 if aero.law.is_table:
                     flags |= AERO_TABLE
+                if aero.law.lift_axis == "flow-normal":
+                    flags |= LIFT_FLOW_NORMAL
             tip_f = scene.load(LoadTipForce)
             if tip_f is not None:
                 r["tip_force"] = tip_f.force

@@ -45,9 +45,9 @@ from __future__ import annotations
 
 import warp as wp
 
-from dersim.loads.aero import LIFT_GUARD, aero_coefficient_table
-from dersim.rod.forces import RodWork, rod_forces
-from dersim.rod.model import AERO_TABLE, HAS_AERO, RodArrays, vertex_length
+from dersim.loads.aero import LIFT_GUARD, MODE_FLOW_NORMAL, MODE_TABLE, aero_coefficient_table
+from dersim.rod.forces import RodWork, law_mode, rod_forces
+from dersim.rod.model import HAS_AERO, RodArrays, vertex_length
 
 wp.set_module_options({"enable_backward": False})
 
@@ -55,7 +55,8 @@ __all__ = ["RodLinear", "linear_arrays", "turn_derivatives", "aero_tangent", "ae
            "rod_linearize", "rod_jvp", "rod_vjp", "KINK"]
 
 _HAS_AERO = wp.constant(HAS_AERO)
-_AERO_TABLE = wp.constant(AERO_TABLE)
+_MODE_TABLE = wp.constant(MODE_TABLE)
+_MODE_FLOW_NORMAL = wp.constant(MODE_FLOW_NORMAL)
 # |cos psi| has a corner at psi = 90 deg (an edge-on section): within KINK of it (relative) the drag
 # law's derivative in c11 is taken as the mean of its two one-sided values, 0, as a central
 # difference across the corner gives.
@@ -144,7 +145,7 @@ def _table_slope(table: wp.array(dtype=wp.float64), psi: wp.float64):
 
 @wp.func
 def aero_tangent(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, dt: wp.vec3d, dd1: wp.vec3d, dd2: wp.vec3d,
-                 cauchy: wp.float64, cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, use_table: int,
+                 cauchy: wp.float64, cd_cos: wp.float64, cd_const: wp.float64, cl_sin2: wp.float64, mode: int,
                  table_cd: wp.array(dtype=wp.float64), table_cl: wp.array(dtype=wp.float64)):
     """The change of ``aero.aero_force`` when the section's ``t, e_x, e_y`` change by ``dt, dd1, dd2``."""
     zero = wp.vec3d(wp.float64(0.0), wp.float64(0.0), wp.float64(0.0))
@@ -165,7 +166,7 @@ def aero_tangent(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, dt: wp.vec3d, dd1: wp.
     cl = wp.float64(0.0)
     dcd = wp.float64(0.0)
     dcl = wp.float64(0.0)
-    if use_table != 0:
+    if (mode & _MODE_TABLE) != 0:
         psi = wp.atan2(-c21, c11)
         dpsi = (c21 * dc11 - c11 * dc21) / rr
         cd = aero_coefficient_table(table_cd, psi)
@@ -190,7 +191,9 @@ def aero_tangent(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, dt: wp.vec3d, dd1: wp.
     dsq31 = -c31 * dc31 / sq31
     out = (dt * (-c31) - t * dc31) * (cauchy * cd * sq31) + (ex - t * c31) * (cauchy * (dcd * sq31 + cd * dsq31))
     s32 = wp.max(one - c32 * c32, wp.float64(0.0))
-    if s32 > wp.float64(LIFT_GUARD):
+    if (mode & _MODE_FLOW_NORMAL) != 0:
+        out = out + wp.cross(dt, ex) * (cauchy * cl * sq31) + wp.cross(t, ex) * (cauchy * (dcl * sq31 + cl * dsq31))
+    elif s32 > wp.float64(LIFT_GUARD):
         r32 = one / wp.sqrt(s32)
         fac = s31 * r32
         dfac = wp.float64(-2.0) * c31 * dc31 * r32 + s31 * c32 * dc32 * r32 * r32 * r32
@@ -200,7 +203,7 @@ def aero_tangent(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, dt: wp.vec3d, dd1: wp.
 
 @wp.func
 def aero_rotation_jacobian(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.float64, cd_cos: wp.float64,
-                           cd_const: wp.float64, cl_sin2: wp.float64, use_table: int,
+                           cd_const: wp.float64, cl_sin2: wp.float64, mode: int,
                            table_cd: wp.array(dtype=wp.float64), table_cl: wp.array(dtype=wp.float64)):
     """``A`` with ``d aero_force = A Theta`` when the section turns by the small rotation ``Theta``."""
     z = wp.float64(0.0)
@@ -209,11 +212,11 @@ def aero_rotation_jacobian(t: wp.vec3d, d1: wp.vec3d, d2: wp.vec3d, cauchy: wp.f
     ey = wp.vec3d(z, o, z)
     ez = wp.vec3d(z, z, o)
     a = aero_tangent(t, d1, d2, wp.cross(ex, t), wp.cross(ex, d1), wp.cross(ex, d2), cauchy, cd_cos, cd_const, cl_sin2,
-                     use_table, table_cd, table_cl)
+                     mode, table_cd, table_cl)
     b = aero_tangent(t, d1, d2, wp.cross(ey, t), wp.cross(ey, d1), wp.cross(ey, d2), cauchy, cd_cos, cd_const, cl_sin2,
-                     use_table, table_cd, table_cl)
+                     mode, table_cd, table_cl)
     c = aero_tangent(t, d1, d2, wp.cross(ez, t), wp.cross(ez, d1), wp.cross(ez, d2), cauchy, cd_cos, cd_const, cl_sin2,
-                     use_table, table_cd, table_cl)
+                     mode, table_cd, table_cl)
     return wp.matrix_from_cols(a, b, c)
 
 
@@ -229,9 +232,7 @@ def rod_linearize(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), 
     L = ar.loads[rod]
     vb = rod * n
     cb = c * n
-    use_table = int(0)
-    if (L.flags & _AERO_TABLE) != 0:
-        use_table = 1
+    mode = law_mode(L)
     e1 = L.clamp_d1
     e2 = L.clamp_d2
     et = L.clamp_t
@@ -251,7 +252,7 @@ def rod_linearize(ar: RodArrays, rod: int, c: int, q: wp.array(dtype=wp.vec3d), 
         A = wp.mat33d()
         if (L.flags & _HAS_AERO) != 0:
             factor = ar.edge_factor[vb + i]
-            A = aero_rotation_jacobian(et, e1, e2, L.cauchy * factor[0], L.cd_cos, L.cd_const, L.cl_sin2, use_table,
+            A = aero_rotation_jacobian(et, e1, e2, L.cauchy * factor[0], L.cd_cos, L.cd_const, L.cl_sin2, mode,
                                        ar.table_cd, ar.table_cl) * (h * load_factor)
         lin.aero[cb + i] = A
     return r, fl, S, M
