@@ -185,11 +185,7 @@ class Profile:
         and the body-force factor non-negative (either may be infinite); they hold 0 and 1, and
         ``scaled`` takes ``low < scale < high`` (and an end where only ``w`` meets zero there)."""
         low, high = -np.inf, np.inf
-        grid = np.linspace(0.0, 1.0, CHECK_POINTS)
-        for name, values in self.columns:
-            if name not in POSITIVE_COLUMNS + NONNEGATIVE_COLUMNS:
-                continue
-            v = np.asarray(values, dtype=float) if self.s is not None else self._raw(name, grid)
+        for name, v in self._bounded_columns():
             d = DEFAULTS[name]
             below, above = v[v < d] - d, v[v > d] - d  # default + sigma (v - d) must stay above 0
             if below.size:
@@ -198,19 +194,24 @@ class Profile:
                 low = max(low, float(np.max(-d / above)))
         return low, high
 
+    def _bounded_columns(self):
+        """``(name, values)`` of the columns with a sign to keep (rigidities and widths positive, ``w``
+        non-negative), unscaled: at the stations (PCHIP stays between them), or sampled for a callable."""
+        grid = np.linspace(0.0, 1.0, CHECK_POINTS)
+        for name, values in self.columns:
+            if name in POSITIVE_COLUMNS + NONNEGATIVE_COLUMNS:
+                yield name, np.asarray(values, dtype=float) if self.s is not None else self._raw(name, grid)
+
     def scaled(self, scale: float) -> "Profile":
         """The profile with every column's departure from its default times ``scale`` (module
         docstring); ``ValueError`` where a rigidity or a width would not stay positive."""
         scale = float(scale)
         if not np.isfinite(scale):
             raise ValueError(f"profile_scale must be finite, got {scale!r}")
-        grid = np.linspace(0.0, 1.0, CHECK_POINTS)
         inside = True
-        for name, values in self.columns:
-            if name in POSITIVE_COLUMNS + NONNEGATIVE_COLUMNS:
-                v = np.asarray(values, dtype=float) if self.s is not None else self._raw(name, grid)
-                v = DEFAULTS[name] + scale * (v - DEFAULTS[name])
-                inside = inside and bool(np.all(v > 0.0) if name in POSITIVE_COLUMNS else np.all(v >= 0.0))
+        for name, v in self._bounded_columns():
+            v = DEFAULTS[name] + scale * (v - DEFAULTS[name])
+            inside = inside and bool(np.all(v > 0.0) if name in POSITIVE_COLUMNS else np.all(v >= 0.0))
         if not inside:
             low, high = self.scale_range()
             raise ValueError(f"profile_scale must lie between {low:g} and {high:g} for this profile (beyond, a "

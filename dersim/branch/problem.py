@@ -160,7 +160,9 @@ class BranchProblem:
         ``SCALE_STEP``, or the one-sided three-point one where ``p +- SCALE_STEP`` leaves the scales
         the profile allows; exact for the quadratic ``G`` (``param_derivative``)."""
         h = SCALE_STEP
-        low, high = self.base.rod.profile.scale_range()
+        if "_scale_range" not in self.__dict__:  # the base profile's: fixed along the branch
+            self._scale_range = self.base.rod.profile.scale_range()
+        low, high = self._scale_range
         if low < p - h and p + h < high:
             stencil = ((h, 0.5 / h), (-h, -0.5 / h))
         elif low < p - 2 * h:

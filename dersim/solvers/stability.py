@@ -36,11 +36,12 @@ bound stands for the measurement.
 How the low end is found: block Arnoldi (block Lanczos where symmetric) on ``A``, every rod of a
 batch at once, ``KRYLOV_BLOCK`` start vectors where a double eigenvalue can occur (a conservative
 isotropic rod: ``_block_size``), so that it is resolved, one otherwise. Where its lowest Ritz
-value comes within its residual of ``tau`` and the rod has at most ``DENSE_DOF`` unknowns, ``A`` is assembled (``3N`` products) and every eigenvalue computed:
-the counts are then exact. A non-symmetric ``A`` can have Ritz values below all its eigenvalues
-(measured: 0.94 for a terminal-moment arc whose lowest eigenvalue is 0.98), which the dense check
-also settles. Larger rods keep the Krylov counts (``exact = False``); a Ritz value whose sign its
-residual leaves open makes the verdict unresolved (``stable = None``).
+value comes within its residual of ``tau`` and the rod has at most ``DENSE_DOF`` unknowns, ``A``
+is assembled (``3N`` products) and every eigenvalue computed: the counts are then exact. A
+non-symmetric ``A`` can have Ritz values below all its eigenvalues (measured: 0.94 for a
+terminal-moment arc whose lowest eigenvalue is 0.98), which the dense check also settles. Larger
+rods keep the Krylov counts (``exact = False``); a Ritz value whose sign its residual leaves open
+makes the verdict unresolved (``stable = None``).
 
 ``kick`` pushes an unstable equilibrium along its unstable mode (never along a neutral one); the
 relaxation from there settles on a stable state the way damped motion would (docs/physics.md,
