@@ -649,14 +649,26 @@ def _results(chunks, run, executor, workers, scheduler, pool=None):
                 pending = pending[1:]
                 yield rows
         except BrokenProcessPool:
+            _close(pool, finished=False)
             restarts += 1
             if restarts > POOL_RESTARTS:
                 raise RuntimeError(f"sweep workers died {restarts} times; the rows finished so far are kept") from None
             print(f"[sweep] a worker process died; starting the pool again for the {len(pending)} unfinished "
                   "chunk(s)", file=sys.stderr)
-        finally:
-            pool.shutdown(wait=False, cancel_futures=True)
-            pool = None
+        except BaseException:
+            _close(pool, finished=False)
+            raise
+        else:
+            _close(pool, finished=True)
+        pool = None
+
+
+def _close(pool, finished: bool) -> None:
+    """Shut ``pool`` down: after its last chunk, waiting for its workers to exit (they are idle; a
+    pool left to the interpreter's exit can race it, which then prints a traceback: CPython's
+    ``shutdown(wait=False)`` issue 83279); otherwise (an error, an interruption) at once, its
+    unstarted chunks cancelled."""
+    pool.shutdown(wait=finished, cancel_futures=not finished)
 
 
 def parse_scheduler(text: str):
@@ -820,9 +832,10 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
                                     accuracy=accuracy, states=bool(states))
             written = _write_rows(out, _results(chunks, run, executor, workers, scheduler, pool=pool), done, progress)
-        finally:
+        except BaseException:
             if pool is not None:
-                pool.shutdown(wait=False, cancel_futures=True)
+                _close(pool, finished=False)
+            raise
         n_out = ns[0] if not many else {label: v for label, v in zip(labels, ns)}
         return {"points": len(points) * len(cases), "skipped": len(points) * len(cases) - len(todo),
                 "written": written, "n": n_out}

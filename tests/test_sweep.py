@@ -150,6 +150,25 @@ def test_a_forked_worker_does_not_keep_the_lock(tmp_path):
         os.waitpid(child, 0)
 
 
+def test_a_pool_sweep_returns_with_its_workers_gone(tmp_path):
+    """A sweep on a pool waits for its idle workers to exit before it returns. A pool left to the
+    interpreter's exit races the exit's own clean-up (CPython's ``shutdown(wait=False)`` issue
+    83279), which then prints a traceback after the sweep's last line."""
+    import concurrent.futures.process as cfp
+    import multiprocessing
+    import threading
+
+    from dersim.cases import get_case
+    from dersim.sweep import run_sweep
+
+    out = str(tmp_path / "pool.csv")
+    counts = run_sweep(get_case("weightless-rod"), {"twist_deg": [0.0, 90.0], "psi0_deg": [0.0, 45.0]}, n=16,
+                       method="dr", tol=1e-6, out=out, workers=2)
+    assert counts["written"] == 4
+    assert multiprocessing.active_children() == []
+    assert not [t for t in threading.enumerate() if isinstance(t, cfp._ExecutorManagerThread) and t.is_alive()]
+
+
 def test_sweep_kill_and_resume_equals_uninterrupted(tmp_path):
     full = tmp_path / "full.csv"
     out = _sweep(full)
