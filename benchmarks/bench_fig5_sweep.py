@@ -127,21 +127,48 @@ ACCURACY_NOTE = [
 ]
 
 
+# How Python treats dersim's own bytecode in each timed command: cached (Python's default: the first
+# run writes it, the others read it) and compiled from the sources in every process (what
+# PYTHONDONTWRITEBYTECODE=1 does to an editable install, whose sources have no bytecode otherwise).
+BYTECODE = {"cached": {"PYTHONDONTWRITEBYTECODE": None, "PYTHONPYCACHEPREFIX": "pycache"},
+            "compiled in every run": {"PYTHONDONTWRITEBYTECODE": "1", "PYTHONPYCACHEPREFIX": None}}
+
+
+def _environment(tmp, changes: dict) -> dict:
+    import os
+
+    env = dict(os.environ)
+    for key, value in changes.items():
+        env.pop(key, None)
+        if value is not None:
+            env[key] = str(Path(tmp) / value) if key == "PYTHONPYCACHEPREFIX" else value
+    return env
+
+
 def one_command(tmp, acc, workers, runs: int = 9) -> list[str]:
     """``dersim sweep --case all --accuracy acc --workers K`` as a user types it (a fresh process,
-    start-up included), and its rows against the per-case runs above (same N, same chains)."""
+    start-up included), with dersim's bytecode cached and compiled in every process (``BYTECODE``,
+    taking turns; one untimed run first writes the cache), and its rows against the per-case runs
+    above (same N, same chains)."""
+    import os
     import subprocess
     import sys
 
     exe = str(Path(sys.executable).with_name("dersim"))
-    walls = []
+    envs = {name: _environment(tmp, changes) for name, changes in BYTECODE.items()}
+
+    def command(out, env):
+        return subprocess.run([exe, "sweep", "--case", "all", "--accuracy", f"{acc:g}", "--workers", str(workers),
+                               "--out", out], capture_output=True, text=True, env=env)
+
+    command(str(Path(tmp) / "all-cache.csv"), envs["cached"])
+    walls = {name: [] for name in envs}
     for run in range(runs):  # the machine is shared: the median of a few whole commands
-        out = str(Path(tmp) / f"all{run}.csv")
-        t0 = time.perf_counter()
-        done = subprocess.run([exe, "sweep", "--case", "all", "--accuracy", f"{acc:g}", "--workers", str(workers),
-                               "--out", out], capture_output=True, text=True)
-        walls.append(time.perf_counter() - t0)
-    wall = statistics.median(walls)
+        for name, env in envs.items():
+            out = str(Path(tmp) / f"all{run}-{len(walls[name])}-{name.split()[0]}.csv")
+            t0 = time.perf_counter()
+            done = command(out, env)
+            walls[name].append(time.perf_counter() - t0)
     with open(out) as fh:
         rows = list(csv.DictReader(fh))
     worst = 0.0
@@ -151,13 +178,19 @@ def one_command(tmp, acc, workers, runs: int = 9) -> list[str]:
         for r in rows:
             if r["case"] == name:
                 worst = max(worst, relative_change(float(r["Mbar"]), alone[(r["twist_deg"], r["psi0_deg"])]))
-    line = (f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {len(rows)} | {wall:.2f} "
-            f"({min(walls):.2f}-{max(walls):.2f}) | "
-            f"{1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
-            f"{re.sub(r'in [^ ,]*[.]csv', 'in the --out file', done.stdout.strip().splitlines()[-1])} |")
-    print(line, flush=True)
-    return [f"| command | equilibria | wall, start-up included, median of {runs} (range) [s] | ms per equilibrium | largest relative "
-            "difference in Mbar from the per-case runs | it said |", "|---|---|---|---|---|---|", line]
+    said = re.sub(r'in [^ ,]*[.]csv', 'in the --out file', done.stdout.strip().splitlines()[-1])
+    here = "compiled in every run" if os.environ.get("PYTHONDONTWRITEBYTECODE") else "cached"
+    lines = [f"| command | dersim's bytecode | equilibria | wall, start-up included, median of {runs} (range) [s] | "
+             "ms per equilibrium | largest relative difference in Mbar from the per-case runs | it said |",
+             "|---|---|---|---|---|---|---|"]
+    for name, w in walls.items():
+        wall = statistics.median(w)
+        mark = " (this machine's environment)" if name == here else ""
+        lines.append(f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {name}{mark} | {len(rows)} | "
+                     f"{wall:.2f} ({min(w):.2f}-{max(w):.2f}) | {1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
+                     f"{said} |")
+        print(lines[-1], flush=True)
+    return lines
 
 
 CHUNK_SIZES = (5, 9, 13, 25)
@@ -203,7 +236,10 @@ def main(argv=None):
             sections += [f"### All five cases in one command (`accuracy = {acc:g}`)", "",
                          "The whole figure as one `dersim sweep` (the accuracy probes of every case in its",
                          "process, one pool for the chunks of every case), timed as a process from the shell, its",
-                         "rows compared with the per-case runs above.", "", *one_command(tmp, acc, args.workers), ""]
+                         "rows compared with the per-case runs above. Python caches a module's bytecode by default",
+                         "(the first run writes it); with `PYTHONDONTWRITEBYTECODE=1` every process compiles",
+                         "dersim's sources again (an editable install has no other bytecode). The two take turns.",
+                         "", *one_command(tmp, acc, args.workers), ""]
             sections += ["### Chunk size", "",
                          "The cattail's sweep (325 equilibria) in this process with each number of lines per chunk",
                          "(`--chunk-lines`): a chunk's lines are one batch, one rod per line in every launch. The",

@@ -510,12 +510,19 @@ def cmd_sweep(args) -> int:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
     total = math.prod(len(v) for v in axes.values()) * len(cases)
     label = ", ".join(c.label for c in cases)
-    with tqdm(total=total, desc=f"sweep {label}", unit="eq", disable=None) as bar:
-        n = SWEEP_N if args.n is None and args.accuracy is None else args.n
-        counts = run_sweep(options, axes, n=n, accuracy=args.accuracy, method=args.method, tol=args.tol,
-                           out=args.out, chunk_lines=args.chunk_lines,
-                           workers=args.workers if args.workers > 1 else None, scheduler=args.scheduler,
-                           device=args.device, progress=bar.update, states=args.states)
+    try:
+        with tqdm(total=total, desc=f"sweep {label}", unit="eq", disable=None) as bar:
+            n = SWEEP_N if args.n is None and args.accuracy is None else args.n
+            counts = run_sweep(options, axes, n=n, accuracy=args.accuracy, method=args.method, tol=args.tol,
+                               out=args.out, chunk_lines=args.chunk_lines,
+                               workers=args.workers if args.workers > 1 else None, scheduler=args.scheduler,
+                               device=args.device, progress=bar.update, states=args.states)
+    except KeyboardInterrupt:
+        from dersim.sweep import rows_on_disk
+
+        print(f"dersim: interrupted; {rows_on_disk(args.out)} of the {total} rows are in {args.out}: the same "
+              "command again resumes the sweep", file=sys.stderr)
+        return INTERRUPTED
     n_used = counts["n"]
     if isinstance(n_used, dict):
         n_used = ", ".join(f"{k} {v}" for k, v in n_used.items())
@@ -611,6 +618,9 @@ def cmd_plot(args) -> int:
     return 0
 
 
+INTERRUPTED = 130  # the exit code of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+
+
 @functools.cache  # registered once per process, however often main runs
 def _freeze_at_exit() -> None:
     """Let the process end without walking every object in the interpreter's last garbage
@@ -635,6 +645,9 @@ def main(argv=None) -> int:
     except (OSError, RuntimeError) as exc:  # a run that could not finish (a full disk, dying workers)
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 1
+    except KeyboardInterrupt:  # Ctrl-C: what a command writes as it goes (a sweep's rows, a branch's points) is kept
+        print("dersim: interrupted", file=sys.stderr)
+        return INTERRUPTED
 
 
 if __name__ == "__main__":

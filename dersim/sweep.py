@@ -26,6 +26,7 @@ import itertools
 import json
 import math
 import os
+import signal
 import sys
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
@@ -506,6 +507,14 @@ def _read_done(path: str) -> set:
     return {row_key(row) for row in reader}
 
 
+def rows_on_disk(path: str) -> int:
+    """How many complete rows ``path`` holds (0 where it does not exist or is not a sweep's file)."""
+    try:
+        return len(_read_done(path))
+    except (OSError, ValueError):
+        return 0
+
+
 def lock_path(out: str) -> str:
     """The file whose lock says that a sweep is writing ``out``: beside it."""
     return out + ".lock"
@@ -641,7 +650,7 @@ def _results(chunks, run, executor, workers, scheduler, pool=None):
     pending = list(chunks)
     restarts = 0
     while pending:
-        pool = pool if pool is not None else ProcessPoolExecutor(workers)
+        pool = pool if pool is not None else worker_pool(workers)
         futures = [pool.submit(run, ch) for ch in pending]
         try:
             for k, f in enumerate(futures):
@@ -663,11 +672,29 @@ def _results(chunks, run, executor, workers, scheduler, pool=None):
         pool = None
 
 
+def worker_pool(workers: int) -> ProcessPoolExecutor:
+    """A pool of ``workers`` processes for a sweep's chunks. The workers ignore SIGINT: a Ctrl-C
+    (which a terminal sends to every process of the group) is the sweep's to handle, which stops
+    them (``_close``) and keeps the rows written."""
+    return ProcessPoolExecutor(workers, initializer=_ignore_interrupts)
+
+
+def _ignore_interrupts() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _close(pool, finished: bool) -> None:
     """Shut ``pool`` down: after its last chunk, waiting for its workers to exit (they are idle; a
     pool left to the interpreter's exit can race it, which then prints a traceback: CPython's
     ``shutdown(wait=False)`` issue 83279); otherwise (an error, an interruption) at once, its
-    unstarted chunks cancelled."""
+    unstarted chunks cancelled and its workers stopped mid-chunk (their rows are not written)."""
+    if not finished:
+        stop = getattr(pool, "terminate_workers", None)  # Python 3.14
+        if stop is not None:
+            stop()
+        else:
+            for process in list((getattr(pool, "_processes", None) or {}).values()):
+                process.terminate()
     pool.shutdown(wait=finished, cancel_futures=not finished)
 
 
@@ -816,7 +843,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         pool = None
         if workers and executor is None and scheduler is None and todo:
             kernels.prepare(device)  # loaded before the fork: every worker inherits them
-            pool = ProcessPoolExecutor(workers)
+            pool = worker_pool(workers)
         try:
             ns = [n] * len(cases)
             if accuracy is not None and todo:
@@ -916,5 +943,5 @@ def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy, states=F
     return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy, states=states)
 
 
-__all__ = ["run_sweep", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+__all__ = ["run_sweep", "rows_on_disk", "worker_pool", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
            "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

@@ -348,6 +348,15 @@ def _children(pid):
         return []
 
 
+def _state(pid):
+    """A process's state letter (``R``, ``S``, ``Z`` ...) from ``/proc``; ``""`` once it is gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0]
+    except OSError:
+        return ""
+
+
 def test_a_worker_killed_mid_run_loses_nothing_and_repeats_nothing(tmp_path):
     # --workers 2: one worker process is killed while chunks are in flight. The pool breaks; the
     # sweep starts it again with the chunks not yet written, and every row is there exactly once,
@@ -375,6 +384,40 @@ def test_a_worker_killed_mid_run_loses_nothing_and_repeats_nothing(tmp_path):
                           capture_output=True, timeout=600).returncode == 0
     key = lambda r: (float(r["twist_deg"]), float(r["psi0_deg"]))  # noqa: E731
     assert sorted(rows, key=key) == sorted(_rows(reference), key=key)
+
+
+def test_ctrl_c_stops_the_sweep_in_one_line_and_the_same_command_resumes_it(tmp_path):
+    # Ctrl-C from a terminal reaches every process of the group: the sweep and its pool's workers.
+    # The sweep stops its workers, says how many rows are on disk (exit code 130, no traceback), and
+    # the same command again finishes with every row once, as an uninterrupted run gives them.
+    out = tmp_path / "interrupted.csv"
+    command = [sys.executable, "-m", "dersim.cli", *BIG, "--out", str(out), "--workers", "2"]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 300
+    workers = []
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and len(out.read_text().splitlines()) >= 2 and len(workers := _children(proc.pid)) >= 2:
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+        time.sleep(0.01)
+    stdout, stderr = proc.communicate(timeout=60)
+    assert len(workers) >= 2
+    for pid in workers:  # stopped, not left running their chunks
+        assert not os.path.exists(f"/proc/{pid}") or _state(pid) == "Z", pid
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    kept = len(_rows(out))
+    said = [line for line in stderr.splitlines() if line.startswith("dersim:")]
+    assert said == [f"dersim: interrupted; {kept} of the 240 rows are in {out}: the same command again resumes the sweep"]
+    assert 0 < kept < 240
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert f"{240 - kept} rows written, {kept} already in" in again.stdout
+    reference = tmp_path / "reference.csv"
+    assert subprocess.run([sys.executable, "-m", "dersim.cli", *BIG, "--out", str(reference)],
+                          capture_output=True, timeout=600).returncode == 0
+    key = lambda r: (float(r["twist_deg"]), float(r["psi0_deg"]))  # noqa: E731
+    assert sorted(_rows(out), key=key) == sorted(_rows(reference), key=key)
 
 
 def test_a_full_disk_stops_the_sweep_with_its_rows_kept(tmp_path, monkeypatch):
