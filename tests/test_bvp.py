@@ -276,6 +276,27 @@ def test_failure_is_reported_with_scipys_message():
     assert len(res.bvp.steps) == 1
 
 
+def test_a_load_step_newton_cannot_take_fails_quietly_and_says_where():
+    # The daffodil at tau0 = 270, psi0 = 45 deg from the unloaded rod: the full load and half of it
+    # are too far for Newton, whose iterates overflow on the way (scipy's status 1 and 2), and the
+    # ramp's mesh outgrows max_nodes before the full load. The result says so, with the load
+    # factors; numpy's overflow warnings on the rejected iterates are not shown.
+    import warnings
+
+    from dersim.cases import CASES
+    from dersim.options import SceneOptions
+    from dersim.sweep import SweepPoint, scene_for
+
+    scene = scene_for(SceneOptions(case=CASES["daffodil"]), SweepPoint.of(twist_deg=270.0, psi0_deg=45.0))
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        res = solve_bvp(scene, tol=1e-8, max_nodes=700)
+    assert [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)] == []
+    assert res.converged is False and "last converged load factor" in res.reason
+    assert [s["status"] for s in res.bvp.steps][:3] == [1, 1, 0]
+    assert np.all(np.isfinite(res.positions))
+
+
 def test_bad_arguments_raise():
     scene = Scene(RodParams(), 0.0, ())
     with pytest.raises(ValueError, match="n_mesh"):

@@ -450,10 +450,16 @@ def _solve_at_load(model: _RodBVP, guess_s, guess_y, guess_yp, tol: float, max_n
     iterations = 0
     previous = np.inf
     for _ in range(MAX_REFINEMENTS):
-        sol = scipy.integrate.solve_bvp(
-            model.rhs, model.bc, x, y, fun_jac=model.jac, bc_jac=model.bc_jac,
-            tol=tol, max_nodes=min(x.size, int(max_nodes)),
-        )
+        # A load step too large for Newton sends its iterates far off, where the rod's functions
+        # overflow: scipy then fails the solve (status 1 or 2) and the continuation shortens the
+        # step, so numpy's warnings on the way say nothing the result does not.
+        with np.errstate(over="ignore", invalid="ignore", divide="ignore"):
+            sol = scipy.integrate.solve_bvp(
+                model.rhs, model.bc, x, y, fun_jac=model.jac, bc_jac=model.bc_jac,
+                tol=tol, max_nodes=min(x.size, int(max_nodes)),
+            )
+        if sol.status == 0 and not np.all(np.isfinite(sol.y)):
+            sol.status, sol.message = 2, "the Newton iterate is not finite"
         iterations += int(sol.niter)
         if sol.status != 1:
             return sol, iterations, corners
