@@ -82,3 +82,15 @@ def test_deformed_rod_beyond_the_resolution_says_so():
     assert any("under-resolved" in note and "n >= 39" in note for note in r.notes)
     fine = solve(scene, 39, check_stability=False)
     assert fine.max_turn_deg <= 30.0 and not fine.notes
+
+
+def test_a_custom_law_that_divides_by_zero_is_refused_without_numpys_warning():
+    import warnings
+
+    from dersim import AeroLaw
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with pytest.raises(ValueError, match="finite for every psi"):
+            AeroLaw.custom(lambda p: 1.0 / (p - p), lambda p: 0 * p)
+    assert [str(w.message) for w in caught] == []

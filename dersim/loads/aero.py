@@ -131,7 +131,8 @@ class AeroLaw:
     def table(self) -> tuple[np.ndarray, np.ndarray]:
         """``C_D`` and ``C_L`` sampled at ``psi_k = 2 pi k / TABLE_SIZE``."""
         psi = 2.0 * np.pi * np.arange(TABLE_SIZE) / TABLE_SIZE
-        cd, cl = self.coefficients(psi)
+        with np.errstate(all="ignore"):  # a value that is not finite is refused below, with the reason
+            cd, cl = self.coefficients(psi)
         cd, cl = np.array(cd, dtype=float), np.array(cl, dtype=float)
         if cd.shape != psi.shape or cl.shape != psi.shape:
             raise ValueError("C_D and C_L functions must return one value per psi (vectorised)")
