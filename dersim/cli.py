@@ -397,10 +397,16 @@ def cmd_compare(args) -> int:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
     rod = solve(scene, args.n, method=args.method, tol=args.tol)
     ref = solve(scene, args.n, method="bvp", tol=args.tol)
+    ref, own = _reference_of(scene, rod, ref, args.tol)
     out = {"scene": scene.to_dict(),
            "rod": {"method": rod.method, "n": rod.n, "converged": rod.converged, "reason": rod.reason,
                    "wall_time_s": rod.wall_time_s, "stable": rod.stable},
-           "bvp": {"converged": ref.converged, "reason": ref.reason, "mesh_nodes": ref.n, "wall_time_s": ref.wall_time_s}}
+           "bvp": {"converged": ref.converged, "reason": ref.reason, "mesh_nodes": ref.n, "wall_time_s": ref.wall_time_s,
+                   "seeded_from_rod": own is not None}}
+    if own is not None:
+        out["bvp"]["own_ramp"] = {"converged": own.converged, "reason": own.reason,
+                                  "root_bending_moment": own.root_bending_moment if own.converged else None,
+                                  "tip": own.tip.tolist() if own.converged else None, "wall_time_s": own.wall_time_s}
     if ref.converged:
         kx, ky, _ = strains_at(ref, rod.s)
         kt_ref = np.hypot(kx, ky)
@@ -419,6 +425,8 @@ def cmd_compare(args) -> int:
         print(f"rod ({rod.method}, N = {rod.n}): {'converged' if rod.converged else 'NOT converged'}, {rod.wall_time_s:.3f} s")
         print(f"bvp ({ref.n} mesh nodes): {'converged' if ref.converged else 'NOT converged: ' + ref.reason}, "
               f"{ref.wall_time_s:.3f} s")
+        if own is not None:
+            print(_own_ramp_note(rod, own))
         if "differences" in out:
             d = out["differences"]
             print(f"{'':22s}{'rod':>16s}{'bvp':>16s}{'difference':>14s}")
@@ -428,6 +436,47 @@ def cmd_compare(args) -> int:
             print(f"{'tip':22s} |r - r_bvp| = {d['tip'][2]:.2e}")
             print(f"{'k_t(s)':22s} max |k_t - k_t,bvp| = {d['kappa_t_max_abs']:.2e}")
     return 0 if rod.converged and ref.converged else 1
+
+
+# Tips this far apart (in rod lengths) may be two equilibria, not one with a discretisation error
+# (second order in 1/N: 3e-3 at N = 40 on the column past its buckling load of tests/test_cli.py).
+# It is a cue to look, not the verdict: the BVP solved again from the rod's state decides.
+OTHER_EQUILIBRIUM_TIP = 1e-2
+
+
+def _reference_of(scene, rod, ref, tol):
+    """The BVP equilibrium to hold the rod to, and the BVP's own result where that is not it.
+
+    The BVP reaches its equilibrium by a load ramp from the unloaded rod, the relaxation by its own
+    path (and past an unstable state to the stable one beside it), so where a plant has several
+    equilibria the two can end on different ones (an upright column past its buckling load: the
+    ramp stays straight, the rod bends). Where the ramp fails or ends more than
+    ``OTHER_EQUILIBRIUM_TIP`` from the rod's tip, the BVP is solved again from the rod's state; if
+    that converges to another equilibrium than the ramp's, it is the reference, and the ramp's
+    result is returned beside it."""
+    from dersim.solvers.bvp import solve_bvp
+    from dersim.solvers.solve import BVP_TOL_MAX
+
+    if not rod.converged or (ref.converged and _tip_distance(rod, ref) <= OTHER_EQUILIBRIUM_TIP):
+        return ref, None
+    seeded = solve_bvp(scene, tol=min(tol, BVP_TOL_MAX), initial=rod)
+    if seeded.converged and (not ref.converged or _tip_distance(seeded, ref) > OTHER_EQUILIBRIUM_TIP):
+        return seeded, ref
+    return ref, None
+
+
+def _tip_distance(a, b) -> float:
+    import numpy as np
+
+    return float(np.linalg.norm(np.asarray(a.tip) - np.asarray(b.tip)))
+
+
+def _own_ramp_note(rod, own) -> str:
+    if not own.converged:
+        return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod did not converge "
+                f"({own.reason})")
+    return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod reached another equilibrium, "
+            f"tip {_tip_distance(rod, own):.2e} from the rod's, Mbar {own.root_bending_moment:.8f}")
 
 
 def cmd_buckling(args) -> int:

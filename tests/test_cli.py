@@ -107,6 +107,23 @@ def test_compare_command():
     m_rod, m_bvp, diff = data["differences"]["root_bending_moment"]
     # Second order: the N = 40 rod is within ~1e-3 of the continuum (docs/convergence.md).
     assert abs(diff) < 2e-3 * m_bvp
+    assert data["bvp"]["seeded_from_rod"] is False  # one equilibrium: the BVP's own ramp reaches it
+
+
+def test_compare_holds_the_rod_to_the_bvp_equilibrium_it_is_on():
+    # An upright untwisted ribbon at W = -12, past its self-weight buckling load (Greenhill's 7.837,
+    # `dersim buckling`): the BVP's load ramp from the unloaded rod stays on the straight state (Mbar = 0 by symmetry),
+    # the relaxation leaves it for the bent stable one. The BVP solved from the rod's state is the
+    # bent equilibrium, and the rod is within its second-order error of it, as on one equilibrium.
+    out = run("compare", "--W", "-12", "--cauchy", "0", "--twist-deg", "0", "--n", "40", "--json")
+    assert out.returncode == 0, out.stderr
+    data = json.loads(out.stdout)
+    assert data["bvp"]["seeded_from_rod"] is True
+    assert data["bvp"]["own_ramp"]["converged"] is True and data["bvp"]["own_ramp"]["root_bending_moment"] == 0.0
+    m_rod, m_bvp, diff = data["differences"]["root_bending_moment"]
+    assert m_bvp > 4.0 and abs(diff) < 2e-3 * m_bvp
+    text = run("compare", "--W", "-12", "--cauchy", "0", "--twist-deg", "0", "--n", "40")
+    assert "its own load ramp from the unloaded rod reached another equilibrium" in text.stdout
 
 
 def test_explicit_load_options_replace_the_default_loads():
