@@ -297,6 +297,27 @@ def test_a_load_step_newton_cannot_take_fails_quietly_and_says_where():
     assert np.all(np.isfinite(res.positions))
 
 
+def test_the_load_ramps_meshes_do_not_grow_from_step_to_step():
+    # The same daffodil point: each accepted step's mesh is refined where its first Newton solves
+    # failed and ends far below its tolerance there; its start for the next step is coarsened back
+    # (bvp._coarsened). So the accepted steps' meshes stay at the first one's size, and within
+    # max_nodes = 1500 the ramp gets to 0.95 of the load, next to the fold of the ramp near 0.96
+    # (carried on unchanged, the meshes doubled from step to step and the ramp stopped at 0.75).
+    import warnings
+
+    from dersim.cases import CASES
+    from dersim.options import SceneOptions
+    from dersim.sweep import SweepPoint, scene_for
+
+    scene = scene_for(SceneOptions(case=CASES["daffodil"]), SweepPoint.of(twist_deg=270.0, psi0_deg=45.0))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = solve_bvp(scene, tol=1e-8, max_nodes=1500)
+    accepted = [s["nodes"] for s in res.bvp.steps if s["status"] == 0]
+    assert len(accepted) >= 5 and max(accepted[1:]) <= accepted[0]
+    assert res.bvp.load_factor >= 0.95 and not res.converged
+
+
 def test_bad_arguments_raise():
     scene = Scene(RodParams(), 0.0, ())
     with pytest.raises(ValueError, match="n_mesh"):

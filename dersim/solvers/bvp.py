@@ -418,6 +418,37 @@ def _refine(x: np.ndarray, rms: np.ndarray, tol: float) -> np.ndarray:
     return np.sort(np.concatenate(new))
 
 
+# An accepted step's pair of intervals whose residuals are both below its tolerance over this is
+# merged for the next step's start: the collocation's residual grows about h^4 (16x) when h doubles.
+COARSEN_MARGIN = 32.0
+
+
+def _coarsened(sol, model: "_RodBVP", tol: float, n_mesh: int):
+    """An accepted intermediate step's solution on a coarser mesh, the next step's start.
+
+    A step's mesh is refined where its first Newton solves did not converge (a load step far from
+    the start), and its residual then ends far below the tolerance there; carried on unchanged, the
+    ramp's meshes only grow (to tens of thousands of nodes near a fold of the ramp). Here each pair
+    of adjacent intervals with both residuals below ``tol / COARSEN_MARGIN`` loses its middle node,
+    unless the merged interval would be longer than the initial mesh's ``1 / (n_mesh - 1)`` or the
+    node is a profile's station; the values are the solution's own at the nodes kept."""
+    x, r = sol.x, sol.rms_residuals
+    h_max = 1.0 / (n_mesh - 1) * (1.0 + 1e-9)
+    stations = np.zeros(0) if model.uniform else model.rod.profile.breaks
+    keep = [0]
+    i = 0
+    while i < x.size - 1:
+        if (i + 2 < x.size and r[i] < tol / COARSEN_MARGIN and r[i + 1] < tol / COARSEN_MARGIN
+                and x[i + 2] - x[i] <= h_max and not np.any(np.abs(stations - x[i + 1]) <= 1e-9)):
+            keep.append(i + 2)
+            i += 2
+        else:
+            keep.append(i + 1)
+            i += 1
+    keep = np.asarray(keep)
+    return x[keep], sol.y[:, keep], sol.yp[:, keep]
+
+
 # The refinement loop gives up after this many Newton solves at one load factor.
 MAX_REFINEMENTS = 40
 
@@ -597,7 +628,7 @@ def _continuation(scene, n_mesh, tol, max_nodes, step, max_step, initial) -> _Co
                           residual=float(np.max(sol.rms_residuals))))
         if sol.status == 0:
             factor = target
-            accepted = (sol.x, sol.y, sol.yp)
+            accepted = (sol.x, sol.y, sol.yp) if factor == 1.0 else _coarsened(sol, model, step_tol, n_mesh)
             if factor == 1.0:
                 converged = True
                 break
