@@ -301,7 +301,7 @@ def test_the_load_ramps_meshes_do_not_grow_from_step_to_step():
     # The same daffodil point: each accepted step's mesh is refined where its first Newton solves
     # failed and ends far below its tolerance there; its start for the next step is coarsened back
     # (bvp._coarsened). So the accepted steps' meshes stay at the first one's size, and within
-    # max_nodes = 1500 the ramp gets to 0.95 of the load, next to the fold of the ramp near 0.96
+    # max_nodes = 1500 the ramp gets to 0.95 of the load, next to where it stalls (near 0.96)
     # (carried on unchanged, the meshes doubled from step to step and the ramp stopped at 0.75).
     import warnings
 
