@@ -357,8 +357,9 @@ EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_UNSTABLE, EXIT_UNRESOLVED = 0,
 
 
 def exit_code(result) -> int:
-    """0 converged and stable (or the BVP, which has no verdict); 1 not converged; 3 converged but
-    still unstable after the pushes along its unstable modes; 4 converged, stability unresolved."""
+    """0 converged and stable (or without a verdict: ``check_stability=False``, a BVP state the
+    discrete rod could not follow); 1 not converged; 3 converged but still unstable after the
+    pushes along its unstable modes (a BVP equilibrium: unstable); 4 converged, stability unresolved."""
     if not result.converged:
         return EXIT_NOT_CONVERGED
     if result.stability is not None and result.stability.stable is False:
@@ -402,9 +403,9 @@ def cmd_compare(args) -> int:
            "rod": {"method": rod.method, "n": rod.n, "converged": rod.converged, "reason": rod.reason,
                    "wall_time_s": rod.wall_time_s, "stable": rod.stable},
            "bvp": {"converged": ref.converged, "reason": ref.reason, "mesh_nodes": ref.n, "wall_time_s": ref.wall_time_s,
-                   "seeded_from_rod": own is not None}}
+                   "stable": ref.stable, "seeded_from_rod": own is not None}}
     if own is not None:
-        out["bvp"]["own_ramp"] = {"converged": own.converged, "reason": own.reason,
+        out["bvp"]["own_ramp"] = {"converged": own.converged, "reason": own.reason, "stable": own.stable,
                                   "root_bending_moment": own.root_bending_moment if own.converged else None,
                                   "tip": own.tip.tolist() if own.converged else None, "wall_time_s": own.wall_time_s}
     if ref.converged:
@@ -438,12 +439,6 @@ def cmd_compare(args) -> int:
     return 0 if rod.converged and ref.converged else 1
 
 
-# Tips this far apart (in rod lengths) may be two equilibria, not one with a discretisation error
-# (second order in 1/N: 3e-3 at N = 40 on the column past its buckling load of tests/test_cli.py).
-# It is a cue to look, not the verdict: the BVP solved again from the rod's state decides.
-OTHER_EQUILIBRIUM_TIP = 1e-2
-
-
 def _reference_of(scene, rod, ref, tol):
     """The BVP equilibrium to hold the rod to, and the BVP's own result where that is not it.
 
@@ -451,16 +446,18 @@ def _reference_of(scene, rod, ref, tol):
     path (and past an unstable state to the stable one beside it), so where a plant has several
     equilibria the two can end on different ones (an upright column past its buckling load: the
     ramp stays straight, the rod bends). Where the ramp fails or ends more than
-    ``OTHER_EQUILIBRIUM_TIP`` from the rod's tip, the BVP is solved again from the rod's state; if
-    that converges to another equilibrium than the ramp's, it is the reference, and the ramp's
-    result is returned beside it."""
+    ``solve.OTHER_EQUILIBRIUM_TIP`` from the rod's tip (a cue to look, not the verdict), the BVP is
+    solved again from the rod's state; if that converges to another equilibrium than the ramp's, it
+    is the reference (with its stability, ``solve.bvp_stability``), and the ramp's result is
+    returned beside it."""
     from dersim.solvers.bvp import solve_bvp
-    from dersim.solvers.solve import BVP_TOL_MAX
+    from dersim.solvers.solve import BVP_TOL_MAX, OTHER_EQUILIBRIUM_TIP, bvp_stability
 
     if not rod.converged or (ref.converged and _tip_distance(rod, ref) <= OTHER_EQUILIBRIUM_TIP):
         return ref, None
     seeded = solve_bvp(scene, tol=min(tol, BVP_TOL_MAX), initial=rod)
     if seeded.converged and (not ref.converged or _tip_distance(seeded, ref) > OTHER_EQUILIBRIUM_TIP):
+        bvp_stability(seeded, rod.n)
         return seeded, ref
     return ref, None
 
@@ -475,8 +472,9 @@ def _own_ramp_note(rod, own) -> str:
     if not own.converged:
         return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod did not converge "
                 f"({own.reason})")
-    return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod reached another equilibrium, "
-            f"tip {_tip_distance(rod, own):.2e} from the rod's, Mbar {own.root_bending_moment:.8f}")
+    verdict = {True: "stable", False: "unstable"}.get(own.stable, "stability not checked")
+    return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod reached another equilibrium "
+            f"({verdict}), tip {_tip_distance(rod, own):.2e} from the rod's, Mbar {own.root_bending_moment:.8f}")
 
 
 def cmd_buckling(args) -> int:

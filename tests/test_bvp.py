@@ -417,3 +417,27 @@ def test_nonlinear_solver_sees_the_pole_at_the_buckling_load():
         inv.append(eps / np.hypot(res.tip[0], res.tip[1]))
     pole = W[0] - inv[0] * (W[1] - W[0]) / (inv[1] - inv[0])
     assert pole == pytest.approx(w_cr, rel=1e-4)
+
+
+def test_a_bvp_equilibrium_has_the_discrete_rods_stability_verdict():
+    # An upright untwisted ribbon past its self-weight buckling load (W = -12 > Greenhill's 7.837):
+    # the BVP stays on the straight state, which the discrete rod at the same N has unstable with
+    # one mode, with the very eigenvalue the relaxation saw there before it left it (the same
+    # straight state: to round-off). A stable state (the default scene) gets the verdict of the
+    # relaxation's own equilibrium beside it: the lowest eigenvalue to the Krylov iteration's
+    # RITZ_RTOL = 1e-3 of itself in each of the two checks (they agree to 3e-6 here).
+    from dersim.solvers import solve
+
+    column = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=0.0), 0.0, (LoadBody.weight(-12.0),))
+    bvp = solve(column, 40, method="bvp")
+    dr = solve(column, 40)
+    assert bvp.converged and bvp.stable is False and bvp.stability.unstable_modes == 1
+    assert "UNSTABLE (1 unstable modes of the discrete rod at N = 40)" in bvp.reason
+    assert bvp.stability.lowest_eigenvalue == pytest.approx(dr.unstable_equilibrium["lowest_stiffness_eigenvalue"],
+                                                             rel=1e-9)
+    default = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), 0.0,
+                    (LoadBody.weight(-1.93), LoadAero(30.0, AeroLaw.ribbon())))
+    bvp, dr = solve(default, 60, method="bvp"), solve(default, 60)
+    assert bvp.stable is True and dr.stable is True
+    assert bvp.stability.lowest_eigenvalue == pytest.approx(dr.stability.lowest_eigenvalue, rel=2e-3)
+    assert solve(default, 60, method="bvp", check_stability=False).stability is None

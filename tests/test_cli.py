@@ -122,8 +122,12 @@ def test_compare_holds_the_rod_to_the_bvp_equilibrium_it_is_on():
     assert data["bvp"]["own_ramp"]["converged"] is True and data["bvp"]["own_ramp"]["root_bending_moment"] == 0.0
     m_rod, m_bvp, diff = data["differences"]["root_bending_moment"]
     assert m_bvp > 4.0 and abs(diff) < 2e-3 * m_bvp
+    assert data["bvp"]["own_ramp"]["stable"] is False and data["bvp"]["stable"] is True
     text = run("compare", "--W", "-12", "--cauchy", "0", "--twist-deg", "0", "--n", "40")
-    assert "its own load ramp from the unloaded rod reached another equilibrium" in text.stdout
+    assert "its own load ramp from the unloaded rod reached another equilibrium (unstable)" in text.stdout
+    # The BVP alone stays on the straight state, and says it is unstable: exit code 3.
+    alone = run("solve", "--method", "bvp", "--W", "-12", "--cauchy", "0", "--twist-deg", "0", "--n", "40")
+    assert alone.returncode == 3 and "UNSTABLE (1 unstable mode)" in alone.stdout, alone.stdout
 
 
 def test_explicit_load_options_replace_the_default_loads():

@@ -12,6 +12,8 @@ Methods
     tolerances.
 ``"bvp"``
     The continuum Kirchhoff rod with ``scipy.integrate.solve_bvp`` (``solvers.bvp``), the reference.
+    Its equilibrium gets the verdict of the discrete rod at ``N`` beside it (``bvp_stability``);
+    an unstable one is reported, not replaced.
 
 Every discrete equilibrium gets a stability verdict (``solvers.stability``); an unstable one (the
 straight upright rod past its buckling weight) is left along its unstable mode by the relaxation,
@@ -130,7 +132,8 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     if not scenes:
         return []
     if method == "bvp":
-        return _solve_bvp(scenes, tol, initial, progress)
+        return _solve_bvp(scenes, tol, initial, progress, n=n, device=device, check_stability=check_stability,
+                          rtol=eigenvalue_rtol)
     check_size(method, n, len(scenes), check_stability=check_stability)
     starts = [_start_state(init, n) for init in initial]
     fallbacks = [_start_state(init.neighbour, n) if isinstance(init, WarmStart) else None for init in initial]
@@ -402,16 +405,60 @@ def _escaped(old: Result, r: Result, seconds: float) -> Result:
     return r
 
 
-def _solve_bvp(scenes, tol, initial, progress):
+def _solve_bvp(scenes, tol, initial, progress, *, n, device, check_stability, rtol):
     from dersim.solvers.bvp import solve_bvp  # scipy.integrate: 0.3 s of start-up for the BVP alone
 
     out = []
     for k, sc in enumerate(scenes):
         init = initial[k] if isinstance(initial[k], Result) and initial[k].method == "bvp" else None
-        out.append(solve_bvp(sc, tol=min(tol, BVP_TOL_MAX), initial=init))
+        res = solve_bvp(sc, tol=min(tol, BVP_TOL_MAX), initial=init)
+        if check_stability and res.converged:
+            bvp_stability(res, n, device=device, rtol=rtol)
+        out.append(res)
         if progress is not None:
             progress(k + 1, len(scenes))
     return out
+
+
+# Tips this far apart (in rod lengths) may be two equilibria, not one with a discretisation error
+# (second order in 1/N: 3e-3 at N = 40 on the column past its buckling load of tests/test_cli.py).
+OTHER_EQUILIBRIUM_TIP = 1e-2
+
+
+def bvp_stability(res: Result, n: int, *, device=None, rtol: float = stability.RITZ_RTOL) -> None:
+    """Give a converged BVP result its stability, as the discrete rod of ``n`` edges has it: the rod is
+    relaxed from the BVP's strains (sampled at its vertices) to its own equilibrium beside them, and
+    that equilibrium is checked (``stability.assess``: the same verdict, and the same meaning, as a
+    ``dr`` solve's). A relaxation that ends elsewhere (more than ``OTHER_EQUILIBRIUM_TIP`` from the
+    BVP's tip: it left an unstable state) or does not converge leaves the verdict out, with a note.
+    The discrete spectrum converges to the continuum's at second order in 1/N; the neutral tolerance
+    covers the discrete state's error only, so near a buckling load the verdict is the discrete
+    rod's at ``n``, which a finer ``n`` settles."""
+    from dersim.rod.model import check_resolution, vertex_arclength
+    from dersim.solvers.bvp import strains_at
+
+    t0 = time.perf_counter()
+    try:
+        check_resolution(res.scene, n)
+    except ValueError as exc:
+        res.notes.append(f"stability not checked: {exc}")
+        return
+    q = np.stack(strains_at(res, vertex_arclength(n)), axis=1)
+    rod = solve_batch([res.scene], n, method="dr", initial=[RodState(q)], device=device, check_stability=False)[0]
+    apart = float(np.linalg.norm(rod.tip - res.tip))
+    if not rod.converged or apart > OTHER_EQUILIBRIUM_TIP:
+        res.notes.append(f"stability not checked: the discrete rod at N = {n} relaxed from this state "
+                         f"{'did not converge' if not rod.converged else f'ended {apart:.2e} from its tip'}")
+        res.add_stage("stability", time.perf_counter() - t0)
+        return
+    with RodModel.lent([res.scene], n, device=device) as model:
+        verdict = stability.assess(model, rod.state.q[None], rtol=rtol)[0]
+    res.stability = verdict
+    res.notes.append(f"stability: that of the discrete rod at N = {n} at its equilibrium beside this one "
+                     f"(tips {apart:.1e} apart)")
+    if verdict.stable is False:
+        res.reason += f"; UNSTABLE ({verdict.unstable_modes} unstable modes of the discrete rod at N = {n})"
+    res.add_stage("stability", time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -471,7 +518,8 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     ----------
     scene : Scene
     n : int
-        Edges of the discrete rod (``"dr"``, ``"newton"``); ignored by ``"bvp"``.
+        Edges of the discrete rod (``"dr"``, ``"newton"``); for ``"bvp"``, those of the discrete
+        rod that gives its equilibrium a stability verdict (``bvp_stability``).
     method : {"dr", "newton", "bvp"}
         See the module docstring.
     tol : float
@@ -490,7 +538,8 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         Warp device (``"cpu"``, ``"cuda:0"``); the CPU when ``None`` (``rod.model.resolve_device``).
     check_stability : bool
         Give the equilibrium a stability verdict (``Result.stability``); an unstable one is
-        replaced by the stable state the relaxation reaches from it along its unstable mode.
+        replaced by the stable state the relaxation reaches from it along its unstable mode (the
+        BVP's is reported unstable).
     relax_options : RelaxOptions, optional
         The relaxation's constants (FIRE's, the masses'), for studies.
     """
