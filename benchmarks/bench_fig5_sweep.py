@@ -163,32 +163,36 @@ def one_command(tmp, acc, workers, runs: int = 9) -> list[str]:
 
     command(str(Path(tmp) / "all-cache.csv"), envs["cached"])
     walls = {name: [] for name in envs}
+    outs, said = {}, {}
     for run in range(runs):  # the machine is shared: the median of a few whole commands
         for name, env in envs.items():
-            out = str(Path(tmp) / f"all{run}-{len(walls[name])}-{name.split()[0]}.csv")
+            outs[name] = str(Path(tmp) / f"all{run}-{name.split()[0]}.csv")
             t0 = time.perf_counter()
-            done = command(out, env)
+            done = command(outs[name], env)
             walls[name].append(time.perf_counter() - t0)
-    with open(out) as fh:
-        rows = list(csv.DictReader(fh))
-    worst = 0.0
-    for name in CASES:
-        with open(Path(tmp) / f"{name}-acc{acc:g}.csv") as fh:
-            alone = {(r["twist_deg"], r["psi0_deg"]): float(r["Mbar"]) for r in csv.DictReader(fh)}
-        for r in rows:
-            if r["case"] == name:
-                worst = max(worst, relative_change(float(r["Mbar"]), alone[(r["twist_deg"], r["psi0_deg"])]))
-    said = re.sub(r'in [^ ,]*[.]csv', 'in the --out file', done.stdout.strip().splitlines()[-1])
+            said[name] = re.sub(r'in [^ ,]*[.]csv', 'in the --out file', done.stdout.strip().splitlines()[-1])
+    alone = {}
+    for case in CASES:
+        with open(Path(tmp) / f"{case}-acc{acc:g}.csv") as fh:
+            alone.update({(case, r["twist_deg"], r["psi0_deg"]): float(r["Mbar"]) for r in csv.DictReader(fh)})
+
+    def compared(path):
+        """The last run's rows of one setting, and their largest difference in Mbar from the per-case runs."""
+        with open(path) as fh:
+            rows = list(csv.DictReader(fh))
+        return rows, max(relative_change(float(r["Mbar"]), alone[(r["case"], r["twist_deg"], r["psi0_deg"])])
+                         for r in rows)
     here = "compiled in every run" if os.environ.get("PYTHONDONTWRITEBYTECODE") else "cached"
     lines = [f"| command | dersim's bytecode | equilibria | wall, start-up included, median of {runs} (range) [s] | "
              "ms per equilibrium | largest relative difference in Mbar from the per-case runs | it said |",
              "|---|---|---|---|---|---|---|"]
     for name, w in walls.items():
         wall = statistics.median(w)
+        rows, worst = compared(outs[name])
         mark = " (this machine's environment)" if name == here else ""
         lines.append(f"| `dersim sweep --case all --accuracy {acc:g} --workers {workers}` | {name}{mark} | {len(rows)} | "
                      f"{wall:.2f} ({min(w):.2f}-{max(w):.2f}) | {1e3 * wall / max(len(rows), 1):.1f} | {worst:.1e} | "
-                     f"{said} |")
+                     f"{said[name]} |")
         print(lines[-1], flush=True)
     return lines
 

@@ -101,7 +101,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve = sub.add_parser("solve", help="relax one scene to its static equilibrium")
     add_scene_arguments(solve)
     solve.add_argument("--method", choices=["dr", "newton", "bvp"], default="dr", help=METHOD_HELP)
-    solve.add_argument("--n", type=_int_at_least("--n", 2), default=50, help="edges of the discrete rod (default 50)")
+    solve.add_argument("--n", type=_int_at_least("--n", 2), default=50,
+                       help="edges of the discrete rod (default 50); with --method bvp, of the rod that gives its stability")
     solve.add_argument("--accuracy", type=_finite("--accuracy"), default=None,
                        help="relative error wanted in Mbar and D, in [1e-7, 1): picks N (or the BVP's tolerance) "
                             "from a Richardson estimate; overrides --n and --tol")
@@ -357,14 +358,16 @@ EXIT_OK, EXIT_NOT_CONVERGED, EXIT_BAD_INPUT, EXIT_UNSTABLE, EXIT_UNRESOLVED = 0,
 
 
 def exit_code(result) -> int:
-    """0 converged and stable (or without a verdict: ``check_stability=False``, a BVP state the
-    discrete rod could not follow); 1 not converged; 3 converged but still unstable after the
-    pushes along its unstable modes (a BVP equilibrium: unstable); 4 converged, stability unresolved."""
+    """0 converged and stable (or not checked: ``check_stability=False``); 1 not converged; 3
+    converged but still unstable after the pushes along its unstable modes (a BVP equilibrium:
+    unstable); 4 converged, stability unresolved (a BVP equilibrium: also without a verdict)."""
     if not result.converged:
         return EXIT_NOT_CONVERGED
     if result.stability is not None and result.stability.stable is False:
         return EXIT_UNSTABLE
     if result.stability is not None and result.stability.stable is None:
+        return EXIT_UNRESOLVED
+    if result.method == "bvp" and result.stability is None:  # the discrete rod could not follow it (a note says why)
         return EXIT_UNRESOLVED
     return EXIT_OK
 
@@ -398,12 +401,14 @@ def cmd_compare(args) -> int:
         raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
     rod = solve(scene, args.n, method=args.method, tol=args.tol)
     ref = solve(scene, args.n, method="bvp", tol=args.tol)
-    ref, own = _reference_of(scene, rod, ref, args.tol)
+    ref, own, caution = _reference_of(scene, rod, ref, args.tol)
     out = {"scene": scene.to_dict(),
            "rod": {"method": rod.method, "n": rod.n, "converged": rod.converged, "reason": rod.reason,
                    "wall_time_s": rod.wall_time_s, "stable": rod.stable},
            "bvp": {"converged": ref.converged, "reason": ref.reason, "mesh_nodes": ref.n, "wall_time_s": ref.wall_time_s,
                    "stable": ref.stable, "seeded_from_rod": own is not None}}
+    if caution:
+        out["caution"] = caution
     if own is not None:
         out["bvp"]["own_ramp"] = {"converged": own.converged, "reason": own.reason, "stable": own.stable,
                                   "root_bending_moment": own.root_bending_moment if own.converged else None,
@@ -428,6 +433,8 @@ def cmd_compare(args) -> int:
               f"{ref.wall_time_s:.3f} s")
         if own is not None:
             print(_own_ramp_note(rod, own))
+        if caution:
+            print(f"  caution: {caution}")
         if "differences" in out:
             d = out["differences"]
             print(f"{'':22s}{'rod':>16s}{'bvp':>16s}{'difference':>14s}")
@@ -446,20 +453,27 @@ def _reference_of(scene, rod, ref, tol):
     path (and past an unstable state to the stable one beside it), so where a plant has several
     equilibria the two can end on different ones (an upright column past its buckling load: the
     ramp stays straight, the rod bends). Where the ramp fails or ends more than
-    ``solve.OTHER_EQUILIBRIUM_TIP`` from the rod's tip (a cue to look, not the verdict), the BVP is
+    ``solve.other_equilibrium_tip(N)`` from the rod's tip (a cue to look, not the verdict), the BVP is
     solved again from the rod's state; if that converges to another equilibrium than the ramp's, it
     is the reference (with its stability, ``solve.bvp_stability``), and the ramp's result is
-    returned beside it."""
+    returned beside it. Returns ``(reference, the ramp's result or None, caution)``: the caution
+    says when the tips stay that far apart and solving from the rod's state did not help."""
     from dersim.solvers.bvp import solve_bvp
-    from dersim.solvers.solve import BVP_TOL_MAX, OTHER_EQUILIBRIUM_TIP, bvp_stability
+    from dersim.solvers.solve import BVP_TOL_MAX, bvp_stability, other_equilibrium_tip
 
-    if not rod.converged or (ref.converged and _tip_distance(rod, ref) <= OTHER_EQUILIBRIUM_TIP):
-        return ref, None
+    apart = other_equilibrium_tip(rod.n)
+    if not rod.converged or (ref.converged and _tip_distance(rod, ref) <= apart):
+        return ref, None, ""
     seeded = solve_bvp(scene, tol=min(tol, BVP_TOL_MAX), initial=rod)
-    if seeded.converged and (not ref.converged or _tip_distance(seeded, ref) > OTHER_EQUILIBRIUM_TIP):
+    if seeded.converged and (not ref.converged or _tip_distance(seeded, ref) > apart):
         bvp_stability(seeded, rod.n)
-        return seeded, ref
-    return ref, None
+        return seeded, ref, ""
+    if not ref.converged:
+        return ref, None, ""
+    why = "did not converge" if not seeded.converged else "came back to the ramp's equilibrium"
+    return ref, None, (f"the rod's tip is {_tip_distance(rod, ref):.2e} from the bvp's, more than a discretisation "
+                       f"error at N = {rod.n} ({apart:.0e}); the bvp solved again from the rod's state {why}: the two "
+                       "may be different equilibria")
 
 
 def _tip_distance(a, b) -> float:
@@ -470,11 +484,12 @@ def _tip_distance(a, b) -> float:
 
 def _own_ramp_note(rod, own) -> str:
     if not own.converged:
-        return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod did not converge "
-                f"({own.reason})")
+        return (f"  the bvp above was solved from the rod's state: the bvp's load ramp from the unloaded rod did "
+                f"not converge ({own.reason})")
     verdict = {True: "stable", False: "unstable"}.get(own.stable, "stability not checked")
-    return (f"  the bvp from the rod's state: its own load ramp from the unloaded rod reached another equilibrium "
-            f"({verdict}), tip {_tip_distance(rod, own):.2e} from the rod's, Mbar {own.root_bending_moment:.8f}")
+    return (f"  the bvp above was solved from the rod's state: the bvp's load ramp from the unloaded rod reached "
+            f"another equilibrium ({verdict}), tip {_tip_distance(rod, own):.2e} from the rod's, Mbar "
+            f"{own.root_bending_moment:.8f}")
 
 
 def cmd_buckling(args) -> int:

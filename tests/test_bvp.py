@@ -293,7 +293,7 @@ def test_a_load_step_newton_cannot_take_fails_quietly_and_says_where():
         res = solve_bvp(scene, tol=1e-8, max_nodes=700)
     assert [str(w.message) for w in caught if issubclass(w.category, RuntimeWarning)] == []
     assert res.converged is False and "last converged load factor" in res.reason
-    assert [s["status"] for s in res.bvp.steps][:3] == [1, 1, 0]
+    assert [s["status"] != 0 for s in res.bvp.steps][:3] == [True, True, False]
     assert np.all(np.isfinite(res.positions))
 
 
@@ -432,7 +432,7 @@ def test_a_bvp_equilibrium_has_the_discrete_rods_stability_verdict():
     bvp = solve(column, 40, method="bvp")
     dr = solve(column, 40)
     assert bvp.converged and bvp.stable is False and bvp.stability.unstable_modes == 1
-    assert "UNSTABLE (1 unstable modes of the discrete rod at N = 40)" in bvp.reason
+    assert "UNSTABLE: the discrete rod at N = 40 has 1 unstable mode there" in bvp.reason
     assert bvp.stability.lowest_eigenvalue == pytest.approx(dr.unstable_equilibrium["lowest_stiffness_eigenvalue"],
                                                              rel=1e-9)
     default = Scene(RodParams(lam=0.0022, eta=0.675, twist_deg=360.0), 0.0,

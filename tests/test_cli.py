@@ -124,10 +124,15 @@ def test_compare_holds_the_rod_to_the_bvp_equilibrium_it_is_on():
     assert m_bvp > 4.0 and abs(diff) < 2e-3 * m_bvp
     assert data["bvp"]["own_ramp"]["stable"] is False and data["bvp"]["stable"] is True
     text = run("compare", "--W", "-12", "--cauchy", "0", "--twist-deg", "0", "--n", "40")
-    assert "its own load ramp from the unloaded rod reached another equilibrium (unstable)" in text.stdout
+    assert "the bvp's load ramp from the unloaded rod reached another equilibrium (unstable)" in text.stdout
     # The BVP alone stays on the straight state, and says it is unstable: exit code 3.
     alone = run("solve", "--method", "bvp", "--W", "-12", "--cauchy", "0", "--twist-deg", "0", "--n", "40")
-    assert alone.returncode == 3 and "UNSTABLE (1 unstable mode)" in alone.stdout, alone.stdout
+    assert alone.returncode == 3 and "UNSTABLE: the discrete rod at N = 40 has 1 unstable mode there" in alone.stdout, \
+        alone.stdout
+    # A BVP state the discrete rod cannot give a verdict on (N = 10 does not resolve 1800 deg of
+    # twist) says so, with exit code 4 (unresolved), not 0 (stable).
+    coarse = run("solve", "--method", "bvp", "--twist-deg", "1800", "--n", "10")
+    assert coarse.returncode == 4 and "stability not checked: n = 10" in coarse.stdout, coarse.stdout
 
 
 def test_explicit_load_options_replace_the_default_loads():

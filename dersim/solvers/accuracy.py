@@ -22,6 +22,7 @@ __all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "r
            "ACCURACY_MARGIN", "ACCURACY_SAFETY", "ACCURACY_N_MAX", "accuracy_tol", "solve_grouped"]
 
 ACCURACY_N0 = 24  # the first pair of resolutions is (N0, 2 N0)
+BVP_VERDICT_N = 96  # the discrete rod that gives a BVP solved to an accuracy its stability (bvp_stability)
 ACCURACY_MARGIN = 2.0  # the estimate must be below accuracy / MARGIN: it is itself only ~30 % accurate
 ACCURACY_SAFETY = 1.2  # the next resolution aims 1.2^2 below that
 ACCURACY_N_MAX = 4096  # the finest rod the knob tries
@@ -70,7 +71,12 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
     accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
     check_choice("method", method, ("dr", "newton", "bvp"))
     if method == "bvp":
-        return _bvp_to_accuracy(scene, accuracy)
+        from dersim.solvers.solve import bvp_stability
+
+        res = _bvp_to_accuracy(scene, accuracy)
+        if res.converged:
+            bvp_stability(res, nested(max(BVP_VERDICT_N, min_edges(scene))), device=device)
+        return res
     return solve_to_accuracy_batch([scene], accuracy, method=method, n_max=n_max, device=device)[0]
 
 

@@ -419,7 +419,8 @@ def _refine(x: np.ndarray, rms: np.ndarray, tol: float) -> np.ndarray:
 
 
 # An accepted step's pair of intervals whose residuals are both below its tolerance over this is
-# merged for the next step's start: the collocation's residual grows about h^4 (16x) when h doubles.
+# merged for the next step's start: the collocation's rms residual grows about h^3 (8x, measured)
+# when h doubles, so a merged pair starts below a quarter of the tolerance.
 COARSEN_MARGIN = 32.0
 
 
@@ -489,8 +490,11 @@ def _solve_at_load(model: _RodBVP, guess_s, guess_y, guess_yp, tol: float, max_n
                 model.rhs, model.bc, x, y, fun_jac=model.jac, bc_jac=model.bc_jac,
                 tol=tol, max_nodes=min(x.size, int(max_nodes)),
             )
-        if sol.status == 0 and not np.all(np.isfinite(sol.y)):
+        if not (np.all(np.isfinite(sol.y)) and np.all(np.isfinite(sol.rms_residuals))):
+            # Refining cannot help a Newton solve that ran off: a smaller load step can.
             sol.status, sol.message = 2, "the Newton iterate is not finite"
+            iterations += int(sol.niter)
+            return sol, iterations, corners
         iterations += int(sol.niter)
         if sol.status != 1:
             return sol, iterations, corners

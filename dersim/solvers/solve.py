@@ -420,17 +420,27 @@ def _solve_bvp(scenes, tol, initial, progress, *, n, device, check_stability, rt
     return out
 
 
-# Tips this far apart (in rod lengths) may be two equilibria, not one with a discretisation error
-# (second order in 1/N: 3e-3 at N = 40 on the column past its buckling load of tests/test_cli.py).
+# Tips this far apart (in rod lengths) may be two equilibria, not one with a discretisation error,
+# which is second order in 1/N: measured 2.7 / N^2 on the default scene (1.9e-2 at N = 12) and
+# 5.4 / N^2 on the column past its buckling load of tests/test_cli.py (3.4e-3 at N = 40); the bound
+# is the larger of OTHER_EQUILIBRIUM_TIP and OTHER_EQUILIBRIUM_N2 / N^2, a few times the gap measured.
 OTHER_EQUILIBRIUM_TIP = 1e-2
+OTHER_EQUILIBRIUM_N2 = 20.0
+
+
+def other_equilibrium_tip(n: int) -> float:
+    """The distance between a discrete rod's tip at ``n`` edges and the continuum's past which the two
+    may be different equilibria (``OTHER_EQUILIBRIUM_TIP``)."""
+    return max(OTHER_EQUILIBRIUM_TIP, OTHER_EQUILIBRIUM_N2 / n**2)
 
 
 def bvp_stability(res: Result, n: int, *, device=None, rtol: float = stability.RITZ_RTOL) -> None:
     """Give a converged BVP result its stability, as the discrete rod of ``n`` edges has it: the rod is
     relaxed from the BVP's strains (sampled at its vertices) to its own equilibrium beside them, and
     that equilibrium is checked (``stability.assess``: the same verdict, and the same meaning, as a
-    ``dr`` solve's). A relaxation that ends elsewhere (more than ``OTHER_EQUILIBRIUM_TIP`` from the
-    BVP's tip: it left an unstable state) or does not converge leaves the verdict out, with a note.
+    ``dr`` solve's). A relaxation that ends elsewhere (farther from the BVP's tip than
+    ``other_equilibrium_tip(n)``: it left an unstable state) or does not converge, and an ``n`` the
+    rod cannot resolve or the machine cannot hold, leave the verdict out, with a note.
     The discrete spectrum converges to the continuum's at second order in 1/N; the neutral tolerance
     covers the discrete state's error only, so near a buckling load the verdict is the discrete
     rod's at ``n``, which a finer ``n`` settles."""
@@ -440,13 +450,14 @@ def bvp_stability(res: Result, n: int, *, device=None, rtol: float = stability.R
     t0 = time.perf_counter()
     try:
         check_resolution(res.scene, n)
+        check_size("dr", n, 1)
     except ValueError as exc:
         res.notes.append(f"stability not checked: {exc}")
         return
     q = np.stack(strains_at(res, vertex_arclength(n)), axis=1)
     rod = solve_batch([res.scene], n, method="dr", initial=[RodState(q)], device=device, check_stability=False)[0]
     apart = float(np.linalg.norm(rod.tip - res.tip))
-    if not rod.converged or apart > OTHER_EQUILIBRIUM_TIP:
+    if not rod.converged or apart > other_equilibrium_tip(n):
         res.notes.append(f"stability not checked: the discrete rod at N = {n} relaxed from this state "
                          f"{'did not converge' if not rod.converged else f'ended {apart:.2e} from its tip'}")
         res.add_stage("stability", time.perf_counter() - t0)
@@ -457,7 +468,8 @@ def bvp_stability(res: Result, n: int, *, device=None, rtol: float = stability.R
     res.notes.append(f"stability: that of the discrete rod at N = {n} at its equilibrium beside this one "
                      f"(tips {apart:.1e} apart)")
     if verdict.stable is False:
-        res.reason += f"; UNSTABLE ({verdict.unstable_modes} unstable modes of the discrete rod at N = {n})"
+        modes = f"{verdict.unstable_modes} unstable mode{'s' if verdict.unstable_modes != 1 else ''}"
+        res.reason += f"; UNSTABLE: the discrete rod at N = {n} has {modes} there"
     res.add_stage("stability", time.perf_counter() - t0)
 
 
@@ -538,8 +550,8 @@ def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
         Warp device (``"cpu"``, ``"cuda:0"``); the CPU when ``None`` (``rod.model.resolve_device``).
     check_stability : bool
         Give the equilibrium a stability verdict (``Result.stability``); an unstable one is
-        replaced by the stable state the relaxation reaches from it along its unstable mode (the
-        BVP's is reported unstable).
+        replaced by the stable state the relaxation reaches from it along its unstable mode (a BVP
+        equilibrium gets the discrete rod's verdict, ``bvp_stability``, and is never replaced).
     relax_options : RelaxOptions, optional
         The relaxation's constants (FIRE's, the masses'), for studies.
     """
