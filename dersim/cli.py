@@ -459,36 +459,32 @@ def _reference_of(scene, rod, ref, tol):
     returned beside it. Returns ``(reference, the ramp's result or None, caution)``: the caution
     says when the tips stay that far apart and solving from the rod's state did not help."""
     from dersim.solvers.bvp import solve_bvp
-    from dersim.solvers.solve import BVP_TOL_MAX, bvp_stability, other_equilibrium_tip
+    from dersim.solvers.solve import BVP_TOL_MAX, bvp_stability, other_equilibrium_tip, tip_distance
 
     apart = other_equilibrium_tip(rod.n)
-    if not rod.converged or (ref.converged and _tip_distance(rod, ref) <= apart):
+    if not rod.converged or (ref.converged and tip_distance(rod, ref) <= apart):
         return ref, None, ""
     seeded = solve_bvp(scene, tol=min(tol, BVP_TOL_MAX), initial=rod)
-    if seeded.converged and (not ref.converged or _tip_distance(seeded, ref) > apart):
+    if seeded.converged and (not ref.converged or tip_distance(seeded, ref) > apart):
         bvp_stability(seeded, rod.n)
         return seeded, ref, ""
     if not ref.converged:
         return ref, None, ""
     why = "did not converge" if not seeded.converged else "came back to the ramp's equilibrium"
-    return ref, None, (f"the rod's tip is {_tip_distance(rod, ref):.2e} from the bvp's, more than a discretisation "
+    return ref, None, (f"the rod's tip is {tip_distance(rod, ref):.2e} from the bvp's, more than a discretisation "
                        f"error at N = {rod.n} ({apart:.0e}); the bvp solved again from the rod's state {why}: the two "
                        "may be different equilibria")
 
 
-def _tip_distance(a, b) -> float:
-    import numpy as np
-
-    return float(np.linalg.norm(np.asarray(a.tip) - np.asarray(b.tip)))
-
-
 def _own_ramp_note(rod, own) -> str:
+    from dersim.solvers.solve import tip_distance
+
     if not own.converged:
         return (f"  the bvp above was solved from the rod's state: the bvp's load ramp from the unloaded rod did "
                 f"not converge ({own.reason})")
     verdict = {True: "stable", False: "unstable"}.get(own.stable, "stability not checked")
     return (f"  the bvp above was solved from the rod's state: the bvp's load ramp from the unloaded rod reached "
-            f"another equilibrium ({verdict}), tip {_tip_distance(rod, own):.2e} from the rod's, Mbar "
+            f"another equilibrium ({verdict}), tip {tip_distance(rod, own):.2e} from the rod's, Mbar "
             f"{own.root_bending_moment:.8f}")
 
 

@@ -490,12 +490,11 @@ def _solve_at_load(model: _RodBVP, guess_s, guess_y, guess_yp, tol: float, max_n
                 model.rhs, model.bc, x, y, fun_jac=model.jac, bc_jac=model.bc_jac,
                 tol=tol, max_nodes=min(x.size, int(max_nodes)),
             )
+        iterations += int(sol.niter)
         if not (np.all(np.isfinite(sol.y)) and np.all(np.isfinite(sol.rms_residuals))):
             # Refining cannot help a Newton solve that ran off: a smaller load step can.
             sol.status, sol.message = 2, "the Newton iterate is not finite"
-            iterations += int(sol.niter)
             return sol, iterations, corners
-        iterations += int(sol.niter)
         if sol.status != 1:
             return sol, iterations, corners
         worst = float(np.max(sol.rms_residuals))

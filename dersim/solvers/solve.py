@@ -428,6 +428,11 @@ OTHER_EQUILIBRIUM_TIP = 1e-2
 OTHER_EQUILIBRIUM_N2 = 20.0
 
 
+def tip_distance(a: Result, b: Result) -> float:
+    """How far apart two results' tips are, in rod lengths."""
+    return float(np.linalg.norm(np.asarray(a.tip) - np.asarray(b.tip)))
+
+
 def other_equilibrium_tip(n: int) -> float:
     """The distance between a discrete rod's tip at ``n`` edges and the continuum's past which the two
     may be different equilibria (``OTHER_EQUILIBRIUM_TIP``)."""
@@ -456,7 +461,7 @@ def bvp_stability(res: Result, n: int, *, device=None, rtol: float = stability.R
         return
     q = np.stack(strains_at(res, vertex_arclength(n)), axis=1)
     rod = solve_batch([res.scene], n, method="dr", initial=[RodState(q)], device=device, check_stability=False)[0]
-    apart = float(np.linalg.norm(rod.tip - res.tip))
+    apart = tip_distance(rod, res)
     if not rod.converged or apart > other_equilibrium_tip(n):
         res.notes.append(f"stability not checked: the discrete rod at N = {n} relaxed from this state "
                          f"{'did not converge' if not rod.converged else f'ended {apart:.2e} from its tip'}")
