@@ -2,7 +2,7 @@
 
 Run: ``.venv/bin/python benchmarks/bench_startup.py``. Times whole processes (medians of
 ``REPEAT`` runs, interleaved so that the machine's noise falls on all of them alike): ``python -c
-"import warp"``, ``python -c "import dersim"``, ``dersim --help`` and a small solve
+"import warp"``, ``python -c "import dersim"``, a scene's import, ``dersim --help`` and a small solve
 (``dersim solve --n 20``, kernels already compiled in Warp's cache), and their ratios to the first;
 then one process that loads the kernels, ended by the interpreter, by ``gc.freeze`` at exit (what
 ``dersim.cli`` does) and by ``os._exit``. Writes ``docs/startup.md``.
@@ -23,6 +23,7 @@ BIN = Path(sys.executable).parent
 COMMANDS = {
     'python -c "import warp"': [sys.executable, "-c", "import warp"],
     'python -c "import dersim"': [sys.executable, "-c", "import dersim"],
+    'python -c "from dersim import Scene"': [sys.executable, "-c", "from dersim import Scene"],
     "dersim --help": [str(BIN / "dersim"), "--help"],
     "dersim solve --n 20": [str(BIN / "dersim"), "solve", "--n", "20"],
 }
@@ -83,9 +84,12 @@ def main():
         "# Start-up",
         "",
         f"Written by `benchmarks/bench_startup.py` on {machine()}: whole processes, medians of {REPEAT} runs",
-        "each, interleaved. `import dersim` imports Warp (its kernels are compiled on first use and cached),",
-        "numpy and the package's own modules; scipy, PyVista and meshio load only when a command needs",
-        "them (the solvers, a render, a VTK file).",
+        "each, interleaved. `import dersim` loads its public names on first use and does not import Warp:",
+        "the first module that computes with it does (`dersim._warp`, which also quiets it), so the CLI",
+        "parses its arguments, answers `--help` and refuses a bad flag without it. A scene (`from dersim",
+        "import Scene`) brings Warp and numpy in: its flow law has a kernel side. scipy, PyVista and",
+        "meshio load only when a command needs them (the solvers, a render, a VTK file). Warp's kernels",
+        "are compiled on first use and cached.",
         "",
         *lines,
         "",

@@ -1,28 +1,46 @@
-"""dersim: discrete elastic rods for chiral plants under wind, water and gravity."""
+"""dersim: discrete elastic rods for chiral plants under wind, water and gravity.
 
-import os as _os
-import sys as _sys
-from importlib.metadata import PackageNotFoundError as _NotInstalled
-from importlib.metadata import version as _version
+The public names below are loaded on first use (PEP 562): ``import dersim`` costs a few
+milliseconds, and Warp (``dersim._warp``) is imported by the first module that computes with it."""
 
-import warp as _wp
+import importlib as _importlib
 
-try:  # one source of the version: pyproject.toml, through the installed package's metadata
-    __version__ = _version("dersim")
-except _NotInstalled:  # a source tree on sys.path, never installed
-    __version__ = "0+unknown"
+# Where each public name lives.
+_PUBLIC = {
+    "RodParams": "dersim.params", "Section": "dersim.params",
+    "AeroLaw": "dersim.loads", "LoadAero": "dersim.loads", "LoadBody": "dersim.loads",
+    "LoadTipForce": "dersim.loads", "LoadTipMoment": "dersim.loads",
+    "Scene": "dersim.scene",
+    "CASES": "dersim.cases", "SPECIMENS": "dersim.cases", "Case": "dersim.cases",
+    "dimensionless": "dersim.cases", "get_case": "dersim.cases",
+    "CUDA_DRIVER_MISSING": "dersim._warp", "drop_harmless_warp_lines": "dersim._warp",
+}
 
-_VERBOSE = _os.environ.get("DERSIM_WARP_VERBOSE", "") in ("1", "true", "yes")
+__all__ = [
+    "CASES", "SPECIMENS", "Case", "RodParams", "Scene", "Section", "dimensionless", "get_case",
+    "AeroLaw", "LoadAero", "LoadBody", "LoadTipForce", "LoadTipMoment",
+]
 
-# Warp's banner and module-load lines go to stdout, where they would mix with results (and
-# break ``--json``); DERSIM_WARP_VERBOSE=1 brings them back.
-if not _VERBOSE:
-    _wp.config.log_level = _wp.LOG_WARNING
 
-# What Warp's native library prints while it starts on a machine without the NVIDIA driver. It is
-# harmless where no CUDA device is asked for, and one that is asked for is refused anyway
-# ("Invalid device identifier: cuda:0").
-CUDA_DRIVER_MISSING = "Warp CUDA warning: Could not find or load the NVIDIA CUDA driver"
+def __getattr__(name):
+    if name == "__version__":
+        # One source of the version: pyproject.toml, through the installed package's metadata.
+        from importlib.metadata import PackageNotFoundError, version
+
+        try:
+            value = version("dersim")
+        except PackageNotFoundError:  # a source tree on sys.path, never installed
+            value = "0+unknown"
+    elif name in _PUBLIC:
+        value = getattr(_importlib.import_module(_PUBLIC[name]), name)
+    else:
+        raise AttributeError(f"module 'dersim' has no attribute {name!r}")
+    globals()[name] = value
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(_PUBLIC) | {"__version__"})
 
 
 def library_loads(names) -> bool:
@@ -37,57 +55,3 @@ def library_loads(names) -> bool:
         except OSError:
             continue
     return False
-
-
-def _cuda_driver_loadable() -> bool:
-    """Whether Warp will find a CUDA driver: its own search (``libcuda.so``, ``libcuda.so.1``;
-    ``nvcuda.dll``)."""
-    names = {"linux": ("libcuda.so", "libcuda.so.1"), "win32": ("nvcuda.dll",)}.get(_sys.platform)
-    return True if names is None else library_loads(names)  # None: macOS, where Warp has no CUDA and says nothing
-
-
-def drop_harmless_warp_lines(text: str) -> str:
-    """``text`` (what Warp printed to stderr while starting) without the missing-driver line."""
-    return "".join(line for line in text.splitlines(keepends=True) if not line.startswith(CUDA_DRIVER_MISSING))
-
-
-def _init_warp_quietly() -> None:
-    """Start Warp with its native stderr captured, and pass on everything but the missing-driver line.
-
-    Warp's C library writes that line with ``fprintf(stderr)`` when it starts, which no Warp setting
-    turns off, so dersim starts Warp itself (about 50 ms that the first solve would pay anyway),
-    only where the driver is missing: with a driver Warp says nothing and starts on first use."""
-    import tempfile
-
-    try:
-        saved = _os.dup(2)
-    except OSError:  # no stderr to redirect
-        _wp.init()
-        return
-    with tempfile.TemporaryFile() as capture:
-        try:
-            _sys.stderr.flush()
-            _os.dup2(capture.fileno(), 2)
-            _wp.init()
-        finally:
-            _os.dup2(saved, 2)
-            _os.close(saved)
-        capture.seek(0)
-        rest = drop_harmless_warp_lines(capture.read().decode(errors="replace"))
-    if rest:
-        _sys.stderr.write(rest)
-        _sys.stderr.flush()
-
-
-if not _VERBOSE and not _cuda_driver_loadable():
-    _init_warp_quietly()
-
-from dersim.params import RodParams, Section  # noqa: E402
-from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment  # noqa: E402
-from dersim.scene import Scene  # noqa: E402
-from dersim.cases import CASES, SPECIMENS, Case, dimensionless, get_case  # noqa: E402
-
-__all__ = [
-    "CASES", "SPECIMENS", "Case", "RodParams", "Scene", "Section", "dimensionless", "get_case",
-    "AeroLaw", "LoadAero", "LoadBody", "LoadTipForce", "LoadTipMoment",
-]

@@ -677,6 +677,18 @@ def cmd_plot(args) -> int:
 
 
 INTERRUPTED = 130  # the exit code of a command stopped by Ctrl-C (128 + SIGINT, as a shell reports it)
+BROKEN_PIPE = 141  # the exit code of a command whose reader closed its stdout (128 + SIGPIPE)
+
+
+def _drop_stdout() -> None:
+    """Point stdout at ``/dev/null``, so that the interpreter's last flush at exit does not fail
+    again on the closed pipe (the Python documentation's recipe, "Note on SIGPIPE")."""
+    import os
+
+    try:
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    except (OSError, ValueError):  # no stdout descriptor to point elsewhere
+        pass
 
 
 @functools.cache  # registered once per process, however often main runs
@@ -696,10 +708,15 @@ def main(argv=None) -> int:
     try:
         commands = {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep,
                     "branch": cmd_branch, "plot": cmd_plot}
-        return commands[args.command](args)
+        code = commands[args.command](args)
+        sys.stdout.flush()  # here, where a closed pipe is caught, not in the interpreter's exit
+        return code
     except ValueError as exc:  # bad input
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # the reader went away (``dersim solve | head -3``): nothing is left to say
+        _drop_stdout()
+        return BROKEN_PIPE
     except (OSError, RuntimeError) as exc:  # a run that could not finish (a full disk, dying workers)
         print(f"dersim: error: {exc}", file=sys.stderr)
         return 1

@@ -2,6 +2,7 @@
 
 import json
 import math
+import signal
 import subprocess
 import sys
 
@@ -226,3 +227,38 @@ def test_the_reported_version_is_the_package_version():
     out = run("solve", "--n", "12", "--json")
     assert out.returncode == 0, out.stderr
     assert json.loads(out.stdout)["versions"]["dersim"] == dersim.__version__
+
+
+def test_ctrl_c_while_warp_imports_says_one_line():
+    # ``import dersim`` does not import Warp (about a second); the command imports it inside its own
+    # error handling, so Ctrl-C at that moment gives the one line and exit code 130, no traceback.
+    # ``-X importtime`` reports each module as its import ends: the signal goes as soon as a module of
+    # Warp's is done, while Warp itself is still importing.
+    proc = subprocess.Popen([sys.executable, "-X", "importtime", "-m", "dersim.cli", "solve", "--n", "12"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    seen = []
+    for line in proc.stderr:
+        seen.append(line)
+        if "warp._src" in line:
+            proc.send_signal(signal.SIGINT)
+            break
+    stdout, rest = proc.communicate(timeout=120)
+    said = [line for line in (seen + rest.splitlines(keepends=True)) if not line.startswith("import time:")]
+    assert any("warp._src" in line for line in seen), "".join(seen[-5:])
+    assert proc.returncode == 130, "".join(said)
+    assert [line.strip() for line in said] == ["dersim: interrupted"]
+    assert stdout == ""
+
+
+def test_a_closed_pipe_ends_the_command_quietly():
+    # ``dersim solve | true``: the reader is gone before the result is written. No error line, no
+    # traceback, and 141 (128 + SIGPIPE) as a shell reports a command killed by its pipe.
+    import os
+
+    read, write = os.pipe()
+    os.close(read)
+    out = subprocess.run([sys.executable, "-m", "dersim.cli", "solve", "--n", "12"], stdout=write,
+                         stderr=subprocess.PIPE, text=True, timeout=600)
+    os.close(write)
+    assert out.returncode == 141, out.stderr
+    assert out.stderr == ""

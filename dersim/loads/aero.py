@@ -196,7 +196,7 @@ class LoadAero:
 
 
 # --- kernel side -------------------------------------------------------------------------------
-import warp as wp  # noqa: E402
+from dersim._warp import wp  # noqa: E402
 
 # The law's ``mode`` in the kernels: bits for a tabulated law and for the flow-normal lift axis.
 MODE_TABLE = 1

@@ -10,7 +10,7 @@ the time goes"). On a GPU the same calls copy explicitly.
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 __all__ = ["HostArray", "record", "launch_first"]
 

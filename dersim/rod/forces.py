@@ -34,7 +34,7 @@ vertex were a quarter of it (measured here on the cattail at N = 152).
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 from dersim.loads.aero import aero_force
 from dersim.rod.buffers import HostArray, launch_first, record

@@ -28,7 +28,7 @@ Everything beyond the vertex turns with it. A change ``dq`` of the vertex's stra
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 from dersim.rod.model import vertex_lengths
 

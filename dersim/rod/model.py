@@ -28,7 +28,7 @@ import threading
 from dataclasses import dataclass, field
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
 from dersim.scene import Scene

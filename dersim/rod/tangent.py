@@ -43,7 +43,7 @@ the transpose of the dense ``K`` (tests/test_tangent.py).
 
 from __future__ import annotations
 
-import warp as wp
+from dersim._warp import wp
 
 from dersim.loads.aero import LIFT_GUARD, MODE_FLOW_NORMAL, MODE_TABLE, aero_coefficient_table
 from dersim.rod.forces import RodWork, law_mode, rod_forces

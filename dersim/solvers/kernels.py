@@ -14,7 +14,7 @@ import os
 import sys
 import time
 
-import warp as wp
+from dersim._warp import wp
 
 __all__ = ["prepare", "KERNEL_MODULES", "COMPILING"]
 

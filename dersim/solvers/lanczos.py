@@ -13,7 +13,7 @@ more steps only for the states still needing them.
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 from dersim.rod.buffers import HostArray, record
 from dersim.rod.forces import RodWork

@@ -35,7 +35,7 @@ import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 from dersim.results import Status
 from dersim.rod.buffers import HostArray, launch_first, record
@@ -85,9 +85,9 @@ class RelaxOptions:
     chunk : int
         Steps per kernel launch (between checks of the batch's progress).
     dt0, dt_max : float
-        FIRE's first and largest pseudo-time steps. With the masses from the elastic diagonal the
-        mass-scaled stiffness tops out at about 2.81, so an explicit step is stable up to
-        ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it: the top modes are few and
+        FIRE's first and largest pseudo-time steps. Scaled by the relaxation's masses (the elastic
+        diagonal plus ``mass_load`` times the loads' bound) the stiffness tops out at about 2.81,
+        so an explicit step is stable up to ``dt = 2 / sqrt(2.81) = 1.19``; ``dt_max = 1.5`` lies above it: the top modes are few and
         fast, and FIRE's uphill test catches their growth within a step and cuts ``dt``. On the
         scenes of docs/solvers.md ("FIRE's largest step") the step stays below 1 throughout, so the
         steps are the same for any ``dt_max`` from 1 to 2. The first step taken is ``dt0 f_dec``:

@@ -23,7 +23,7 @@ tests hold the operator to.
 from __future__ import annotations
 
 import numpy as np
-import warp as wp
+from dersim._warp import wp
 
 from dersim.rod.buffers import HostArray, record
 from dersim.rod.forces import Evaluator, work_arrays
