@@ -30,6 +30,7 @@ from dersim.rod import model as resolution
 from dersim.rod.model import RodModel
 from dersim.rod.state import RodState
 from dersim.solvers.bvp import critical_weight_bvp
+from dersim.solvers import stability
 from dersim.solvers.stability import assess
 from dersim.scene import Scene
 from dersim.solvers import solve
@@ -157,7 +158,7 @@ def unstable_table() -> list[str]:
         r = solve(scene, 100, tol=1e-8)
         t = time.perf_counter() - t0
         tip = ", ".join(f"{v:.3f}" for v in r.tip)
-        lines.append(f"| {label} | {expected} | {found.unstable_modes} | {found.method.split(',')[0]} | "
+        lines.append(f"| {label} | {expected} | {found.unstable_modes} | {found.method.split(' (')[0].split(',')[0]} | "
                      f"{r.stable} | ({tip}) | {1e3 * t:.0f} |")
         print(lines[-1], flush=True)
     return lines
@@ -206,7 +207,7 @@ t0 = time.perf_counter()
 r = solve(scene, n, tol=1e-6)
 wall = time.perf_counter() - t0
 print(json.dumps(dict(n=n, wall=wall, stages={s.name: s.wall_time_s for s in r.stages}, steps=r.iterations,
-                      converged=r.converged, stable=r.stable, method=r.stability.method.split(",")[0],
+                      converged=r.converged, stable=r.stable, method=r.stability.method.split(' (')[0].split(',')[0],
                       peak_mb=status("VmHWM"), base_mb=base, mbar=r.root_bending_moment)))
 """
 
@@ -272,8 +273,9 @@ def main():
         "A BVP equilibrium (`method=\"bvp\"`) gets the verdict of the discrete rod at `n` edges: the rod",
         "is relaxed from the BVP's strains, sampled at its vertices, to its own equilibrium beside them,",
         "and that equilibrium is judged as above (`solve.bvp_stability`). A relaxation that ends more than",
-        "0.01 (or `20 / n^2`) from the BVP's tip (it left an unstable state), or a rod that cannot resolve the",
-        "twist, gives no verdict: the result says so, and the CLI's exit code is 4. The",
+        "`max(0.01, 20 / n^2)` from the BVP's tip (it left an unstable state) or does not converge, or an `n`",
+        "that cannot resolve the rod (its twist or curvature) or that the machine cannot hold, gives no",
+        "verdict: the result says so, and the CLI's exit code is 4. The",
         "discrete spectrum converges to the continuum's at second order in 1/N, and the neutral tolerance",
         "covers the discrete state's error only: near a buckling load, where the lowest eigenvalue is",
         "within that discretisation error of zero, the verdict is the discrete rod's at that `n`, which a",
@@ -295,9 +297,10 @@ def main():
         "   one a measured `e_state` would give, and the tolerance reported is an upper bound. Otherwise",
         "   `e_state` is measured: one Newton correction (GMRES on `A`, to a relative residual of 1e-3) and",
         "   the quadratic forms of the low Ritz vectors at the corrected state.",
-        "2. The operator's round-off: `eps (N + 1) max(1, |A|)`, a sum over the N vertices of the sweeps.",
+        "2. The operator's round-off: `eps (N + 1) max(1, |theta|)`, a sum over the N vertices of the sweeps,",
+        "   with `|theta|` the largest magnitude of the rod's six lowest Ritz values.",
         "",
-        "The tolerance is `tau = 10 e_state + 100 eps (N + 1) max(1, |A|)`; an eigenvalue below `-tau` is",
+        "The tolerance is `tau = 10 e_state + 100 eps (N + 1) max(1, |theta|)`; an eigenvalue below `-tau` is",
         "unstable and one within `tau` of zero neutral (`neutral_modes`). An equilibrium is never pushed",
         "along a neutral mode, only along an unstable one.",
         "",
@@ -320,11 +323,13 @@ def main():
         "1e-3 of itself (1e-2 in a sweep, whose rows carry the verdicts alone: docs/solvers.md, \"A sweep's",
         "verdicts\"); in a batch, each rod stops at the first check where its own values are (once it has",
         "its six Ritz values), and the launch skips it while the others go on. Where the lowest Ritz value",
-        "comes within its residual of `tau` and the rod has at",
-        "most 400 edges, `A` is assembled (`3N` products in one launch) and the counts are exact: for a",
-        "symmetric `A` the inertia of `A + tau I` and `A - tau I` (two `LDL^T`), otherwise every eigenvalue.",
-        "Beyond 400 edges the Krylov counts stand (`unstable_modes_exact: false`). A verdict whose lowest",
-        "Ritz value has not converged, or whose residual leaves the side of `tau` open, is unresolved:",
+        "less its residual is below `tau` (near zero or negative), or where the Krylov verdict is not",
+        "settled (below), and the rod has at most 400 edges, `A` is assembled (`3N` products in one",
+        "launch) and the counts are exact: for a symmetric `A` the inertia of `A + tau I` and `A - tau I`",
+        "(two `LDL^T`), otherwise every eigenvalue. Beyond 400 edges the Krylov counts stand",
+        "(`unstable_modes_exact: false`), and a verdict whose lowest Ritz value has not converged (a",
+        "non-symmetric `A` whose lowest eigenvalues sit in the cluster near 1 can take more than the",
+        f"{stability.KRYLOV_STEPS} steps), or whose residual leaves the side of `tau` open, is unresolved:",
         "`stable` is `null` in the JSON, the summary says `stability UNRESOLVED`, and `dersim solve` exits",
         "with 4 (3 for a converged equilibrium still unstable after the pushes along its unstable modes,",
         "1 for one that did not converge).",
@@ -349,15 +354,17 @@ def main():
         "critical weights (`dersim.buckling`). The straight state is an exact equilibrium in each case: its",
         "unstable modes are counted (for these conservative loads, the inertia of the stiffness) against the",
         "closed form, and the solver, started on it, returns the state damped motion reaches from it along its",
-        "unstable mode. `tests/test_stability.py` checks the counts 2 % either side of each critical load.",
+        "unstable mode. `tests/test_stability.py` checks the counts 2 % either side of each of the column's",
+        "Euler and Greenhill loads, and the ribbon's between its critical weights.",
         "",
         *unstable,
         "",
         "## Resolution",
         "",
         "The upright ribbon in wind (lambda = 0.0022, C_Y = 30) and its critical weight, at a given natural",
-        "twist per edge, against the continuum (the guard switched off for the measurement). The errors fall",
-        "like the square of the twist per edge; `dersim.rod.model` refuses more than",
+        "twist per edge, against the continuum (the guard switched off for the measurement). The error of",
+        "W_cr falls like the square of the twist per edge; those of Mbar and D fall overall, not at every",
+        "step of the table. `dersim.rod.model` refuses more than",
         f"{resolution.MAX_TURN_PER_EDGE_DEG:g} deg per edge (of natural twist or natural curvature: one line, with",
         "the smallest N that works; exit code 2 from the command line) and notes a deformed rod that turns more",
         "at a vertex.",

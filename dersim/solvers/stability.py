@@ -21,14 +21,15 @@ Neutral modes (eigenvalues indistinguishable from zero, such as the free turn of
 bent column about the vertical) are counted apart from unstable ones, by a tolerance derived from
 the error of the computed eigenvalues (docs/stability.md, "The neutral tolerance"):
 
-    tau = STATE_FACTOR * e_state + ROUND_FACTOR * eps (N + 1) max(1, |A|)
+    tau = STATE_FACTOR * e_state + ROUND_FACTOR * eps (N + 1) max(1, |theta|)
 
 ``e_state`` is the effect of the state's error: the equilibrium ``q`` is exact only to its
 residual, and one Newton correction ``dq = K^-1 G`` (GMRES) moves it most of the way to the exact
 one, ``q*``; the quadratic form of the low Ritz vectors ``y`` changes between ``A(q)`` and
 ``A(q + dq)`` by about what the eigenvalues of ``A(q)`` are wrong by,
 ``e_state = max |y^T (A(q + dq) - A(q)) y|``. The second term is the operator's own round-off (a
-sum over ``N`` vertices). An eigenvalue below ``-tau`` is unstable, one within ``tau`` of zero
+sum over ``N`` vertices, ``|theta|`` the largest of the rod's ``COUNT`` lowest Ritz values in
+magnitude). An eigenvalue below ``-tau`` is unstable, one within ``tau`` of zero
 neutral. Where every Ritz value is farther from zero than ``CLEAR`` times the tolerance that the
 bound ``e_state <= STATE_BOUND |dy|`` gives, no tolerance up to that one changes a count, and the
 bound stands for the measurement.
@@ -36,7 +37,8 @@ bound stands for the measurement.
 How the low end is found: block Arnoldi (block Lanczos where symmetric) on ``A``, every rod of a
 batch at once, ``KRYLOV_BLOCK`` start vectors where a double eigenvalue can occur (a conservative
 isotropic rod: ``_block_size``), so that it is resolved, one otherwise. Where its lowest Ritz
-value comes within its residual of ``tau`` and the rod has at most ``DENSE_DOF`` unknowns, ``A``
+value less its residual is below ``tau`` (near zero or negative), or its verdict is not settled,
+and the rod has at most ``DENSE_DOF`` unknowns, ``A``
 is assembled (``3N`` products) and every eigenvalue computed: the counts are then exact. A
 non-symmetric ``A`` can have Ritz values below all its eigenvalues (measured: 0.94 for a
 terminal-moment arc whose lowest eigenvalue is 0.98), which the dense check also settles. Larger
@@ -348,7 +350,13 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         close = theta[0].real - res[0] <= t
         if not exact_counts and sym:
             close = counts.open_sign
-        if dense is True or (dense is None and small and close):
+        # The Krylov verdict stands where it is resolved: a Ritz value's sign left open by its residual
+        # (``undecided``), or an iteration that ended before the lowest Ritz value converged (a lower
+        # eigenvalue may not be found yet: a non-symmetric ``A`` whose lowest eigenvalues sit in the
+        # cluster near 1), is not.
+        settled = res[0] <= max(1e-10, rtol * abs(theta[0]))
+        resolved = counts.undecided == 0 and settled
+        if dense is True or (dense is None and small and (close or not resolved)):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
             unstable, neutral, vals, vecs, det_sign = _dense_verdict(A, sym, t, vectors=theta[0].real + res[0] < -t)
             mode = None
@@ -364,10 +372,8 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
             else:
                 out[-1].modes = low_modes[b]
             continue
-        # Undecided: a Ritz value whose residual leaves its side of -tau or +tau open, or an iteration
-        # that ended before the lowest Ritz value converged (a lower eigenvalue may not be found yet).
-        settled = res[0] <= max(1e-10, rtol * abs(theta[0]))
-        resolved = counts.undecided == 0 and settled
+        # Unresolved and too large to assemble (or ``dense=False``): the counts are the Krylov ones,
+        # and the verdict says it is not settled.
         unstable = counts.unstable
         det_sign = (-1) ** unstable if resolved else None
         mode = None
