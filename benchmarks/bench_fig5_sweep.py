@@ -121,8 +121,8 @@ ACCURACY_NOTE = [
     "half the accuracy asked is solved again finer (\"refined\"; its estimate is then that of its last",
     "two resolutions). The true error is measured against",
     "the BVP at the four samples and the two rows of largest estimate: the worst of the six, with that",
-    "row's estimate. Where the BVP's own continuation ends on another equilibrium than the row's (tips",
-    f"more than {BRANCH:g} apart: the daffodil has several stable states), the BVP is started from the",
+    "row's estimate. Where the BVP's own load ramp fails, or ends on another equilibrium than the",
+    f"row's (tips more than {BRANCH:g} apart: the daffodil has several stable states), the BVP is started from the",
     "row's state instead, and the last column names those rows.",
 ]
 
@@ -279,7 +279,7 @@ def main(argv=None):
         "by 30 deg, psi0 = 0..180 by 15 deg, `method=\"dr\"` (the default), chunks of the default size on "
         f"{args.workers} worker processes (chunks of up to {chunk_size(25, 1, args.workers)} twists for one case). Errors are relative, the larger of those of Mbar and D; the samples",
         "are tau0, psi0 = (0, 0), (150, 45), (360, 90), (720, 135), and the BVP is seeded from the row's state",
-        "where its own continuation finds another equilibrium (see below).",
+        "where its own load ramp fails or ends on another equilibrium (see below).",
         "",
         *sections,
     ])

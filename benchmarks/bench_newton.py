@@ -328,7 +328,7 @@ def main():
         "recorded launches, once per `newton_model` call), `Evaluator.__call__` (the residual and the line",
         "search's trial states) and `gmres` (its Gram-Schmidt, rotations and small solves, the products",
         "taken out). Each share is of the runs' summed wall time (the column before: their median), a wrapped call",
-        "inside another counted once, in the inner one. The timers add a few microseconds a call.",
+        "inside another counted once, in the inner one.",
         "",
         *split,
         "",

@@ -600,7 +600,8 @@ def main():
             "3,000 steps with that stop switched off (restarting FIRE every 100 steps).", ""],
          floor_table()),
         ("## FIRE's largest step", [
-            "Steps to `tol = 1e-6` at N = 100 for FIRE's `dt_max`. The scaled stiffness tops out near 2.81, so a",
+            "Steps to `tol = 1e-6` at N = 100 for FIRE's `dt_max`. The stiffness scaled by the relaxation's masses tops out near 2.81 (the",
+            "spectrum table above), so a",
             "plain explicit step is stable to `dt = 2 / sqrt(2.81) = 1.19`; FIRE's uphill test (`G . v <= 0`)",
             f"stops the motion and cuts the step (by `f_dec = {RelaxOptions().f_dec:g}`) whenever it turns uphill. "
             f"The default is {RelaxOptions().dt_max:g}.", ""],
@@ -660,7 +661,7 @@ def main():
             "three digits). A chunk of each Fig. 5 case (twists 0 to 120 deg by 30, psi0 0 to 180 deg by 15,",
             "N = 150, warm starts along each line) both ways: the Krylov steps of the checks that stayed",
             "Krylov, the verdicts left unresolved (a lowest Ritz value that had not reached the rule in",
-            "`KRYLOV_STEPS` steps), the verdicts and rows that differ, the lowest eigenvalue's largest",
+            "`KRYLOV_STEPS` steps, or a Ritz value within its residual of the neutral tolerance), the verdicts and rows that differ, the lowest eigenvalue's largest",
             f"change, and the stability stage per row (best of {VERDICT_ROUNDS}, the two taking turns).", ""],
          verdict_table()),
         ("## The stability check's first check", [
@@ -669,7 +670,7 @@ def main():
             "(`stability.FIRST_CHECK`, 8 by default); the values take turns, five rounds of three solves each,",
             "the median of each round's fastest, and the Krylov steps taken in each case. A check (the small",
             "eigenproblems through numpy, and their Python) costs more than a few Krylov steps of these rods;",
-            "most of them settle at 8. A sweep's next incidence first checks where its neighbour settled.", ""],
+            "most of them settle at 8. A sweep's next incidence first checks where its neighbour settled (one step earlier where that was its first check), never before `FIRST_CHECK`.", ""],
          first_check_table()),
         ("## A model built or lent", [
             "A solve borrows its model from a pool (`RodModel.lent`: one of the same N, batch size, device and",

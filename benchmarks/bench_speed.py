@@ -30,6 +30,7 @@ from dersim.loads import AeroLaw, LoadAero, LoadBody
 from dersim.params import RodParams
 from dersim.scene import Scene
 from dersim.solvers import solve, solve_to_accuracy
+from dersim.solvers.accuracy import BVP_VERDICT_N
 from dersim.solvers.bvp import solve_bvp
 
 
@@ -192,7 +193,8 @@ def main(argv=None):
         "## The accuracy knob against the BVP (default scene: upright ribbon, tau0 = 360 deg)",
         "",
         "Each knob row times the whole call: every resolution tried, the finer ones warm-started from the",
-        "coarser, each with its stability check; the BVP's, both of its collocation solves.",
+        "coarser, each with its stability check; the BVP's, both of its collocation solves and the",
+        f"stability verdict of the discrete rod at N = {BVP_VERDICT_N} (`solve.bvp_stability`; the default scene resolves its twist there).",
         "",
         "| solver | wall [ms] | resolution | error |",
         "|---|---|---|---|",

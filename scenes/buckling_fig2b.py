@@ -58,7 +58,7 @@ CONVERGENCE_RODS = (dict(lam=0.16, twist_deg=0.0), dict(lam=0.0022, twist_deg=36
 
 def _extra(parser):
     parser.add_argument("--convergence", action="store_true",
-                        help="also tabulate W_cr against N = 12..200 and the continuum (about 15 s)")
+                        help="also tabulate W_cr against N = " + ", ".join(map(str, CONVERGENCE_NS)) + " and the continuum")
     parser.add_argument("--no-render", action="store_true", help="skip the PyVista picture")
 
 
