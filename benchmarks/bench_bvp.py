@@ -1,5 +1,6 @@
 """The BVP reference (``dersim.solvers.bvp``): its accuracy against its tolerance, its reference
-equilibria, and what its analytic Jacobian gains over scipy's own finite differences.
+equilibria, its self-weight critical loads, and what its analytic Jacobian gains over scipy's own
+finite differences.
 
 Run: ``.venv/bin/python benchmarks/bench_bvp.py``. Six scenes: the upright ribbon (the
 ``flexible-ribbon`` case) at tau0 = 0, 360 and 720 deg, eelgrass, the C3 horizontal cantilever and
@@ -31,7 +32,7 @@ from dersim.cases import get_case
 from dersim.loads import LoadAero, LoadBody, LoadTipMoment
 from dersim.scene import Scene
 from dersim.solvers import bvp
-from dersim.solvers.bvp import solve_bvp
+from dersim.solvers.bvp import critical_weight_bvp, solve_bvp
 
 TOLS = (1e-6, 1e-7, 1e-8, 1e-9)
 REF_TOL = 1e-10
@@ -161,6 +162,41 @@ def jacobian_row(name: str, scene: Scene) -> str:
             f"{lu_an:.2f} / {lu_fd:.2f} | {100 * (jac_fd - jac_an) / wall_fd:.0f} % | {100 * lu_fd / wall_fd:.0f} % |")
 
 
+BUCKLING_LAMS = (0.0022, 0.032, 0.16, 0.5, 1.0)
+BUCKLING_TWISTS = (0.0, 90.0, 180.0, 360.0, 720.0)
+# Rods whose critical weight is checked against a fixed 400-point collocation (lam, tau0 in deg).
+BUCKLING_CHECKED = ((0.0022, 0.0), (0.0022, 360.0), (0.0022, 720.0), (0.16, 180.0), (0.5, 90.0))
+BUCKLING_POINTS = 400
+
+
+def buckling_lines() -> list[str]:
+    """``critical_weight_bvp`` over ``BUCKLING_LAMS`` x ``BUCKLING_TWISTS`` (``|W_cr|`` and ``L_r``
+    against the same ``lambda`` untwisted), Greenhill's constant against ``(9/4) j^2``, and the
+    returned value against a fixed ``BUCKLING_POINTS``-point collocation."""
+    from dersim.buckling import greenhill_sequence
+    from dersim.params import RodParams
+
+    def w_cr(lam, tw):
+        return critical_weight_bvp(RodParams(lam=lam, eta=0.675, twist_deg=tw))
+
+    greenhill, exact = w_cr(0.0022, 0.0), float(greenhill_sequence(1)[0])
+    apart = max(abs(w_cr(lam, tw) - bvp._buckling_eigenvalue(RodParams(lam=lam, eta=0.675, twist_deg=tw), 0.0,
+                                                             BUCKLING_POINTS)) / w_cr(lam, tw)
+                for lam, tw in BUCKLING_CHECKED)
+    checked = ", ".join(f"lambda = {lam:g} at {tw:g} deg" for lam, tw in BUCKLING_CHECKED)
+    lines = [f"Greenhill: `critical_weight_bvp` gives {greenhill:.12f} for the untwisted rod, against "
+             f"`(9/4) j^2 = {exact:.12f}` (relative difference {abs(greenhill - exact) / exact:.1e}). Against a "
+             f"{BUCKLING_POINTS}-point collocation the value returned differs by at most {apart:.1e} relative ({checked}).",
+             "Values are `|W_cr|`, with `L_r = (W_cr/W_cr,0)^(1/3)` in brackets:", "",
+             "| lam | " + " | ".join(f"{tw:g} deg" for tw in BUCKLING_TWISTS) + " |",
+             "|---|" + "---|" * len(BUCKLING_TWISTS)]
+    for lam in BUCKLING_LAMS:
+        base = w_cr(lam, 0.0)
+        lines.append(f"| {lam:g} | " + " | ".join(f"{w:.4f} ({(w / base) ** (1 / 3):.4f})"
+                                                   for w in (w_cr(lam, tw) for tw in BUCKLING_TWISTS)) + " |")
+    return lines
+
+
 def main():
     t_start = time.perf_counter()
     where = f"Computed on {machine()} by `benchmarks/bench_bvp.py`:"
@@ -190,8 +226,11 @@ def main():
     for name in TIMED:
         jacobian.append(jacobian_row(name, cases[name][1]))
         print(jacobian[-1], flush=True)
+    buckling = buckling_lines()
+    print("\n".join(buckling), flush=True)
     page = (DOCS / PAGE).read_text()
-    for key, lines in (("accuracy", accuracy), ("equilibria", equilibria), ("jacobian", jacobian)):
+    for key, lines in (("accuracy", accuracy), ("buckling", buckling), ("equilibria", equilibria),
+                       ("jacobian", jacobian)):
         page = replace_block(page, f"bench_bvp {key}", [where, "", *lines])
     write_doc(PAGE, page)
     print(f"\nwrote docs/{PAGE} in {time.perf_counter() - t_start:.0f} s", flush=True)
