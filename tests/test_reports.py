@@ -70,19 +70,20 @@ def test_still_unstable_after_the_pushes_exits_with_3(monkeypatch, capsys):
 
 
 def test_an_unresolved_verdict_is_reported_as_such():
-    # A Krylov verdict whose residual leaves the sign of an eigenvalue open (two steps only, no
-    # assembled check) is not called stable: stable is None, the summary and the exit code say so.
+    # A Krylov verdict whose residual leaves the sign of an eigenvalue open (one step only, no second
+    # pass, no assembled check) is not called stable: stable is None, the summary and the exit code
+    # say so.
     from dersim.rod.model import RodModel
     from dersim.solvers import stability
 
     scene = Scene(ISOTROPIC, loads=(LoadTipForce((0.0, 0.0, -2.467)),))  # at the Euler load
     r = solve(scene, 40, check_stability=False)
-    old = stability.KRYLOV_STEPS
+    old = stability.KRYLOV_STEPS, stability.KRYLOV_STEPS_LONG
     try:
-        stability.KRYLOV_STEPS = 1
-        v = stability.assess(RodModel.build([scene], 40), r.state.q[None], dense=False)[0]
+        stability.KRYLOV_STEPS = stability.KRYLOV_STEPS_LONG = 1
+        v = stability.assess(RodModel.build([scene], 40), r.state.q[None], dense=False, steps=1)[0]
     finally:
-        stability.KRYLOV_STEPS = old
+        stability.KRYLOV_STEPS, stability.KRYLOV_STEPS_LONG = old
     assert v.stable is None and not v.resolved and "UNRESOLVED" in v.words()
     r.stability = v
     assert exit_code(r) == EXIT_UNRESOLVED

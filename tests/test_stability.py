@@ -108,23 +108,34 @@ def test_stable_states_in_flow_agree_with_the_dense_check():
         assert krylov.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=3 * RITZ_RTOL)
 
 
-def test_a_krylov_verdict_that_does_not_settle_is_assembled_where_the_rod_is_small():
+def test_a_krylov_verdict_that_does_not_settle_is_iterated_longer_then_assembled(monkeypatch):
     # The untwisted eelgrass at psi0 = 60 deg, N = 50: its lowest eigenvalues (about 0.96) sit in the
     # cluster near 1 of the non-symmetric scaled stiffness, and Arnoldi's lowest Ritz value has not
-    # converged in KRYLOV_STEPS steps (dense=False: unresolved). The default check then assembles A
-    # (150 unknowns) and counts exactly: the verdict equals the dense one's, stable.
-    from dersim.sweep import SweepPoint, scene_for
+    # converged in KRYLOV_STEPS steps (without the second pass and dense=False: unresolved). The
+    # default check iterates that rod again for up to KRYLOV_STEPS_LONG steps, which settles it on
+    # the dense spectrum's lowest eigenvalue; where even that is not enough (the second pass
+    # switched off), A is assembled (150 unknowns) and counted exactly.
     from dersim.options import SceneOptions
+    from dersim.solvers import stability
+    from dersim.sweep import SweepPoint, scene_for
 
     scene = scene_for(SceneOptions(case="eelgrass"), SweepPoint.of(twist_deg=0.0, psi0_deg=60.0))
     r = solve(scene, 50, tol=1e-6, check_stability=False)
     model = RodModel.build([scene], 50)
-    krylov = assess(model, r.state.q[None], dense=False)[0]
-    assert krylov.stable is None and "had not converged" in krylov.method
-    default = assess(model, r.state.q[None])[0]
-    dense = assess(model, r.state.q[None], dense=True)[0]
-    assert default.exact and default.stable is True
-    assert default.lowest_eigenvalue == dense.lowest_eigenvalue and default.unstable_modes == dense.unstable_modes == 0
+    q = r.state.q[None]
+    dense = assess(model, q, dense=True)[0]
+    assert dense.stable is True and dense.unstable_modes == 0
+    with monkeypatch.context() as m:
+        m.setattr(stability, "KRYLOV_STEPS_LONG", stability.KRYLOV_STEPS)  # no second pass
+        krylov = assess(model, q, dense=False)[0]
+        assert krylov.stable is None and "had not converged" in krylov.method
+        assembled = assess(model, q)[0]
+        assert assembled.exact and assembled.stable is True
+        assert assembled.lowest_eigenvalue == dense.lowest_eigenvalue
+    longer = assess(model, q)[0]
+    assert longer.stable is True and not longer.exact
+    assert int(longer.method.split(", ")[1].split()[0]) > stability.KRYLOV_STEPS  # the steps it took
+    assert longer.lowest_eigenvalue == pytest.approx(dense.lowest_eigenvalue, rel=RITZ_RTOL)
     assert solve(scene, 50, tol=1e-6).stable is True
 
 

@@ -36,9 +36,10 @@ bound stands for the measurement.
 
 How the low end is found: block Arnoldi (block Lanczos where symmetric) on ``A``, every rod of a
 batch at once, ``KRYLOV_BLOCK`` start vectors where a double eigenvalue can occur (a conservative
-isotropic rod: ``_block_size``), so that it is resolved, one otherwise. Where its lowest Ritz
-value less its residual is below ``tau`` (near zero or negative), or its verdict is not settled,
-and the rod has at most ``DENSE_DOF`` unknowns, ``A``
+isotropic rod: ``_block_size``), so that it is resolved, one otherwise; a rod whose lowest Ritz
+value has not converged in ``KRYLOV_STEPS`` is iterated again for up to ``KRYLOV_STEPS_LONG``.
+Where its lowest Ritz value less its residual is below ``tau`` (near zero or negative), or its
+verdict is still not settled, and the rod has at most ``DENSE_DOF`` unknowns, ``A``
 is assembled (``3N`` products) and every eigenvalue computed: the counts are then exact. A
 non-symmetric ``A`` can have Ritz values below all its eigenvalues (measured: 0.94 for a
 terminal-moment arc whose lowest eigenvalue is 0.98), which the dense check also settles. Larger
@@ -72,6 +73,10 @@ DIVERGENCE = "divergence"
 DENSE_DOF = 1200  # A is assembled (3N unknowns) up to this size, N <= 400, where the Krylov verdict is close
 KRYLOV_BLOCK = 2
 KRYLOV_STEPS = 15  # block steps: a space of 30 vectors
+# A rod whose lowest Ritz value has not converged in KRYLOV_STEPS steps is iterated again, alone with
+# the others like it, for up to this many (a non-symmetric A whose lowest eigenvalues sit in the
+# cluster near 1: the untwisted eelgrass settles in 16 to 20), before an assembled check.
+KRYLOV_STEPS_LONG = 45
 COUNT = 6  # Ritz values kept per rod
 # The Krylov iteration stops once the lowest Ritz value, and every one below WATCH (those a count
 # could depend on), is known to RITZ_RTOL of itself: its sign is then certain, its value good to
@@ -290,7 +295,7 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
 
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
            operator: Stiffness | None = None, start=None, exact_counts: bool = True,
-           thorough: bool = False, rtol: float = RITZ_RTOL) -> list[Stability]:
+           thorough: bool = False, rtol: float = RITZ_RTOL, steps: int | None = None) -> list[Stability]:
     """The stability of rods of ``model`` (all, or those listed in ``rods``) at strains ``q (B, N, 3)``,
     one row of ``q`` per rod.
 
@@ -302,13 +307,17 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     ``q`` (of those rods), to reuse; ``start (B, k, N, 3)``: modes to start the Krylov iteration
     from (the low modes of a neighbouring state: a continuation's previous point). ``rtol``: the
     Krylov iteration's stopping rule, the lowest Ritz value (and each below ``WATCH``) known to this
-    share of itself (``RITZ_RTOL``; ``VERDICT_RTOL`` where only the verdict is kept).
+    share of itself (``RITZ_RTOL``; ``VERDICT_RTOL`` where only the verdict is kept). ``steps``: the
+    block steps at most (``KRYLOV_STEPS``); the rods whose lowest Ritz value has not converged by then are checked
+    again with ``KRYLOV_STEPS_LONG`` (and assembled after that where they still have not and are small).
     """
     q = np.asarray(q, dtype=float)
     rods = np.arange(model.count) if rods is None else np.asarray(rods, dtype=int)
     B, n = len(rods), model.n
     m = 3 * n
-    op = operator if operator is not None else _kept(model, rods, q, "_stability_operators")
+    steps = KRYLOV_STEPS if steps is None else int(steps)
+    slot = "_stability_operators" if steps == KRYLOV_STEPS else f"_stability_operators_{steps}"
+    op = operator if operator is not None else _kept(model, rods, q, slot)
     w = 1.0 / np.sqrt(op.diagonal.reshape(B, m))
     g = op.G.reshape(B, m) * w
     bs = _block_size(model, op)
@@ -323,15 +332,23 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         size = np.sqrt(np.einsum("bm,bm->b", warm, warm))
         first = np.where((size > 0)[:, None], warm / np.where(size > 0, size, 1.0)[:, None] + WARM_MIX * rand, rand)
         block = np.concatenate([first[:, None], block[:, 1:]], axis=1) if bs > 1 else first[:, None]
-    spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=KRYLOV_STEPS, count=COUNT, start=block,
+    spec = low_spectrum_kernel(op, w.reshape(B, n, 3), op.symmetric, steps=steps, count=COUNT, start=block,
                                rtol=0.0 if thorough else rtol, tol=0.0 if thorough else 1e-10, watch=WATCH,
                                first=FIRST_CHECK, block=bs)
     # The verdicts in Python floats: a handful of Ritz values per rod, where numpy's call overhead
     # on arrays this small would cost more than the arithmetic.
     values, resid = spec.values.tolist(), spec.residuals.tolist()
+    # Not converged within ``steps``: those rods again, together, with a longer iteration.
+    longer = {}
+    if steps < KRYLOV_STEPS_LONG and not thorough and dense is not True:
+        late = [b for b in range(B) if resid[b][0] > max(1e-10, rtol * abs(values[b][0]))]
+        if late:
+            again = assess(model, q[late], rods=rods[late], dense=dense, exact_counts=exact_counts, rtol=rtol,
+                           start=None if start is None else np.asarray(start)[late], steps=KRYLOV_STEPS_LONG)
+            longer = dict(zip(late, again))
     e_state = [_state_bound(v, r, gn) for v, r, gn in zip(values, resid, np.sqrt(np.einsum("bm,bm->b", g, g)).tolist())]
     clear = [CLEAR * _tolerance(e, v, n) for e, v in zip(e_state, values)]
-    far = [b for b in range(B) if not all(abs(v.real) - r > clear[b] for v, r in zip(values[b], resid[b]))]
+    far = [b for b in range(B) if b not in longer and not all(abs(v.real) - r > clear[b] for v, r in zip(values[b], resid[b]))]
     if far:
         measured = _state_error(model, op, rods, w, spec.vectors, far)
         for b, e in zip(far, measured.tolist()):
@@ -342,6 +359,9 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     state_steps = spec.state_steps.tolist()
     out = []
     for b in range(B):
+        if b in longer:
+            out.append(longer[b])
+            continue
         sym = bool(op.symmetric[b])
         kind = ENERGY if sym else DIVERGENCE
         theta, res = values[b], resid[b]
