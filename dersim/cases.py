@@ -60,6 +60,7 @@ def dimensionless(
     mass = check_finite("mass", mass)
     flow_speed = check_finite("flow_speed", flow_speed)
     fluid_density = check_positive("fluid_density", fluid_density)
+    g = check_positive("g", g)
     if mass < 0:
         raise ValueError(f"mass must be >= 0, got {mass}")
     return {
@@ -101,7 +102,9 @@ class Case:
     def scene(self, *, twist_deg: float | None = None, psi0_deg: float = 0.0, cauchy: float | None = None) -> Scene:
         """The case's rod at ``twist_deg`` (default its own), its weight, and flow only when ``C_Y > 0``."""
         rod = self.rod(**({} if twist_deg is None else {"twist_deg": twist_deg}))
-        cy = self.cauchy if cauchy is None else cauchy
+        cy = self.cauchy if cauchy is None else check_finite("cauchy", cauchy)
+        if cy < 0.0:
+            raise ValueError(f"cauchy must be >= 0, got {cauchy!r}")
         loads = []
         if self.W != 0.0:
             loads.append(LoadBody.weight(self.W))
@@ -164,6 +167,8 @@ def case_names() -> list[str]:
 
 def get_case(name: str) -> Case:
     """A Table 2 case or Table 1 specimen by name (``flexible-ribbon``, ``C3``...)."""
+    if not isinstance(name, str):
+        raise ValueError(f"case must be one of {case_names()}, got {name!r}")
     if name in CASES:
         return CASES[name]
     if name.upper() in SPECIMENS:

@@ -22,6 +22,7 @@ from dersim.loads import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMomen
 from dersim.params import RodParams
 from dersim.profile import Profile
 from dersim.scene import Scene
+from dersim.validate import LOAD_MAX, check_in, check_vec3
 
 __all__ = ["SceneOptions", "DEFAULT_ROD", "DEFAULT_LOADS", "LOAD_OPTIONS", "AXES"]
 
@@ -106,14 +107,19 @@ class SceneOptions:
             twist = 0.0 if self.twist_deg is None else self.twist_deg
         rod = RodParams(lam=rod_values["lam"], eta=rod_values["eta"], twist_deg=twist,
                         section=rod_values["section"], profile=profile)
+        # Each load option checked under its own name (the CLI's), before the loads check their sum.
+        if self.W is not None:
+            check_in("--W", self.W, -LOAD_MAX, LOAD_MAX, closed_high=True)
+        for name, value in (("--body-force", self.body_force), ("--moment", self.moment), ("--tip-force", self.tip_force)):
+            if value is not None:
+                check_vec3(name, value, LOAD_MAX)
         if self.W is not None or self.body_force is not None:
             body = list(self.body_force) if self.body_force is not None else [0.0, 0.0, 0.0]
             body[2] += self.W if self.W is not None else 0.0
         else:
             body = [0.0, 0.0, loads["W"]]
-        cauchy = loads["cauchy"] if self.cauchy is None else self.cauchy
-        if cauchy < 0:
-            raise ValueError(f"--cauchy must be >= 0, got {cauchy}")
+        cauchy = check_in("--cauchy", loads["cauchy"] if self.cauchy is None else self.cauchy, 0.0, LOAD_MAX,
+                          closed_high=True)
         out = []
         if any(v != 0.0 for v in body):
             out.append(LoadBody(tuple(body)))

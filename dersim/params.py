@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dersim.profile import Profile
-from dersim.validate import check_finite, check_positive
+from dersim.validate import check_finite, check_in, check_positive
 
 __all__ = ["Section", "RodParams"]
 
@@ -36,6 +36,12 @@ class Section(enum.Enum):
             raise ValueError(f"section must be one of {[s.value for s in cls]}, got {value!r}") from None
 
 
+# The range of the rigidity ratios lambda and eta: the paper's run from 0.0019 to 13.3 and the
+# extremes matrix (docs/stability.md) from 0.001 to 20; far beyond, at 1e300, the solvers' linear
+# algebra overflows.
+RATIO_MIN, RATIO_MAX = 1e-6, 1e6
+
+
 @dataclass(frozen=True)
 class RodParams:
     """A uniform, naturally straight or curved, naturally twisted rod of length 1 with ``(EI)_y = 1``.
@@ -43,10 +49,11 @@ class RodParams:
     Attributes
     ----------
     lam : float
-        ``lambda = (EI)_y/(EI)_x`` > 0, in ``(0, 1]`` for the paper's sections (``(EI)_x = 1/lambda``);
-        values above 1 are accepted (a rod stiffer about ``e_y``).
+        ``lambda = (EI)_y/(EI)_x``, in ``(0, 1]`` for the paper's sections (``(EI)_x = 1/lambda``);
+        values above 1 are accepted (a rod stiffer about ``e_y``). Both ratios lie in
+        ``[RATIO_MIN, RATIO_MAX]`` = ``[1e-6, 1e6]``.
     eta : float
-        ``eta = (EI)_y/GJ`` > 0 (``GJ = 1/eta``).
+        ``eta = (EI)_y/GJ`` (``GJ = 1/eta``).
     twist_deg : float
         Intrinsic twist ``tau0`` as the total angle over the length, degrees; positive is
         right-handed about ``e_z`` (docs/physics.md, "Frames").
@@ -71,8 +78,8 @@ class RodParams:
     profile: Profile | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "lam", check_positive("lam", self.lam))
-        object.__setattr__(self, "eta", check_positive("eta", self.eta))
+        object.__setattr__(self, "lam", check_in("lam", self.lam, RATIO_MIN, RATIO_MAX, closed_high=True))
+        object.__setattr__(self, "eta", check_in("eta", self.eta, RATIO_MIN, RATIO_MAX, closed_high=True))
         object.__setattr__(self, "twist_deg", check_finite("twist_deg", self.twist_deg))
         object.__setattr__(self, "section", Section.parse(self.section))
         object.__setattr__(self, "kx0", check_finite("kx0", self.kx0))

@@ -26,7 +26,7 @@ class Scene:
         ``e_x(0) = (cos psi0, sin psi0, 0)``, ``e_y(0) = (-sin psi0, cos psi0, 0)``, ``e_z(0) = e_Z``.
     loads : tuple
         The load terms (``dersim.loads``), each present only when the scene needs it: a scene
-        without a load never evaluates it.
+        without a load never evaluates it. One load may be given alone.
     """
 
     rod: RodParams = field(default_factory=RodParams)
@@ -37,7 +37,13 @@ class Scene:
         if not isinstance(self.rod, RodParams):
             raise ValueError(f"rod must be a RodParams, got {type(self.rod).__name__}")
         object.__setattr__(self, "psi0_deg", check_finite("psi0_deg", self.psi0_deg))
-        loads = tuple(self.loads)
+        if isinstance(self.loads, LOAD_TYPES):  # one load given alone
+            loads = (self.loads,)
+        else:
+            try:
+                loads = tuple(self.loads)
+            except TypeError:
+                raise ValueError(f"loads must be a tuple of dersim load objects, got {type(self.loads).__name__}") from None
         seen = set()
         for load in loads:
             if not isinstance(load, LOAD_TYPES):
@@ -65,6 +71,9 @@ class Scene:
 
     def with_(self, **changes) -> "Scene":
         """A copy with rod fields (``lam``, ``twist_deg``...) or scene fields replaced."""
+        unknown = [k for k in changes if k not in RodParams.__dataclass_fields__ and k not in Scene.__dataclass_fields__]
+        if unknown:
+            raise ValueError(f"with_ takes the fields of RodParams and Scene, got {unknown}")
         rod_fields = {k: changes.pop(k) for k in list(changes) if k in RodParams.__dataclass_fields__}
         rod = replace(self.rod, **rod_fields) if rod_fields else self.rod
         return replace(self, rod=rod, **changes)

@@ -134,14 +134,32 @@ def _line_scene(line_scenes: dict, options: SceneOptions, key, point: SweepPoint
     return dataclasses.replace(first, psi0_deg=float(psi0))
 
 
-def grid(axes: dict) -> list[SweepPoint]:
-    """Every point of the product of ``axes`` (name -> values), lines contiguous and each in
-    incidence order."""
+def axis_values(axes: dict) -> dict:
+    """``axes`` (name -> a list of numbers, or text ``"A:B:STEP"``, ``"A,B,C"``, ``"A"`` as on the
+    command line) as name -> list of floats, checked."""
+    if not isinstance(axes, dict):
+        raise ValueError(f"axes must be a dict of axis name -> values, got {type(axes).__name__}")
     unknown = [k for k in axes if k not in AXES]
     if unknown:
         raise ValueError(f"a sweep's axes are {list(AXES)}, got {unknown}")
+    out = {}
+    for k, given in axes.items():
+        if isinstance(given, str):
+            out[k] = parse_range(given, k)
+            continue
+        try:
+            out[k] = [check_finite(f"the {k} axis's values", v) for v in given]
+        except TypeError:
+            raise ValueError(f"the {k} axis must be a list of numbers or a string A:B:STEP, got {given!r}") from None
+    return out
+
+
+def grid(axes: dict) -> list[SweepPoint]:
+    """Every point of the product of ``axes`` (name -> values, as ``axis_values`` reads them),
+    lines contiguous and each in incidence order."""
+    axes = axis_values(axes)
     names = [k for k in GRID_ORDER if k in axes]
-    values = [[float(v) for v in axes[k]] for k in names]
+    values = [axes[k] for k in names]
     for name, vals in zip(names, values):
         if not vals:
             raise ValueError(f"the {name} axis has no values")
@@ -150,14 +168,37 @@ def grid(axes: dict) -> list[SweepPoint]:
     return [SweepPoint(tuple(zip(names, combo))) for combo in itertools.product(*values)]
 
 
+KEY_DIGITS = 12  # significant digits of a row's identifying values: enough to tell any two grid values apart
+
+
+def key_text(value: float) -> str:
+    """An identifying value as a row writes it: ``KEY_DIGITS`` significant digits, no trailing zeros
+    (``30``, ``0.0022``, ``5.000001``), so that values a few ulps apart (``0.1 + 0.2``) read alike
+    and distinct grid values do not."""
+    return f"{value:.{KEY_DIGITS}g}"
+
+
 def identity(options: SceneOptions, scene: Scene) -> dict:
     """The identifying columns of a row, from the scene it solves."""
     body = scene.load(LoadBody)
     aero = scene.load(LoadAero)
-    return {"case": options.label, "twist_deg": f"{scene.rod.twist_deg:g}", "psi0_deg": f"{scene.psi0_deg:g}",
-            "cauchy": f"{aero.cauchy if aero is not None else 0.0:g}",
-            "W": f"{body.force[2] if body is not None else 0.0:g}", "lam": f"{scene.rod.lam:g}",
-            "eta": f"{scene.rod.eta:g}"}
+    return {"case": options.label, "twist_deg": key_text(scene.rod.twist_deg), "psi0_deg": key_text(scene.psi0_deg),
+            "cauchy": key_text(aero.cauchy if aero is not None else 0.0),
+            "W": key_text(body.force[2] if body is not None else 0.0), "lam": key_text(scene.rod.lam),
+            "eta": key_text(scene.rod.eta)}
+
+
+def _check_distinct(points, idents) -> None:
+    """Refuse a grid two of whose points would write the same row (their values agree to
+    ``KEY_DIGITS`` digits, or give the same scene): a resume could not tell them apart."""
+    seen = {}
+    for p, ident in zip(points, idents):
+        key = tuple(ident[k] for k in IDENTITY)
+        if key in seen:
+            raise ValueError(f"the sweep's points {dict(seen[key].values)} and {dict(p.values)} give the same row "
+                             f"({', '.join(f'{k} = {ident[k]}' for k in IDENTITY if k != 'case')}): give axis values "
+                             f"that differ within their first {KEY_DIGITS} significant digits")
+        seen[key] = p
 
 
 def _key(ident: dict, n, method, accuracy) -> tuple:
@@ -766,7 +807,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         cases), with one pool of workers for all.
     axes : dict
         ``name -> values`` for any of ``AXES`` (``twist_deg``, ``psi0_deg``, ``cauchy``, ``W``,
-        ``lam``, ``eta``); the grid is their product, each value given over ``options``.
+        ``lam``, ``eta``): a list of numbers, or text as on the command line (``"0:720:30"``); the
+        grid is their product, each value given over ``options``. Two points whose values agree to
+        ``KEY_DIGITS`` significant digits would write one row and are refused.
     n : int, optional
         Edges of every rod. Give ``n`` or ``accuracy``.
     accuracy : float, optional
@@ -809,6 +852,15 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     check_finite("tol", tol)
     if (n is None) == (accuracy is None):
         raise ValueError("give exactly one of n (edges) and accuracy (relative error)")
+    if n is not None:
+        n = check_int("n", n, 2)
+    if workers is not None:
+        workers = check_int("workers", workers, 0)  # 0: in this process
+    if not isinstance(out, (str, os.PathLike)) or not str(out):
+        raise ValueError(f"out must name a CSV file, got {out!r}")
+    out = str(out)
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress must be a callable (or None), got {type(progress).__name__}")
     if sum(x is not None for x in (executor, workers or None, scheduler)) > 1:
         raise ValueError("give one of an executor, a number of workers and a scheduler")
     if scheduler is not None and isinstance(scheduler, str):
@@ -820,6 +872,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
                              "the BVP sweeps at its own collocation tolerance (--tol)")
     if chunk_lines is not None:
         chunk_lines = check_int("chunk_lines", chunk_lines, 1)
+    axes = axis_values(axes)
     points = grid(axes)
     # Every point's scene is built (and so checked) before any work; it also gives the row's key.
     per_case = []
@@ -830,7 +883,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
             # Refused before any work, with the N that would do (a line's points share their rod).
             check_resolution(max(line_scenes.values(), key=lambda sc: sc.rod.largest_twist_rate_deg()), n)
         lines = {key: identity(o, sc) for key, sc in line_scenes.items()}  # a line's rows differ in psi0 alone
-        per_case.append([{**lines[p.line], "psi0_deg": f"{sc.psi0_deg:g}"} for p, sc in zip(points, scenes)])
+        idents = [{**lines[p.line], "psi0_deg": key_text(sc.psi0_deg)} for p, sc in zip(points, scenes)]
+        _check_distinct(points, idents)
+        per_case.append(idents)
     scene_settings = [o.to_dict() for o in cases] if many else cases[0].to_dict()
     settings = {"scene": scene_settings, "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
                 "n": n, "accuracy": accuracy, "method": method, "tol": tol, "states": bool(states)}
@@ -943,5 +998,5 @@ def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy, states=F
     return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy, states=states)
 
 
-__all__ = ["run_sweep", "rows_on_disk", "worker_pool", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+__all__ = ["run_sweep", "axis_values", "key_text", "rows_on_disk", "worker_pool", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
            "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["check_finite", "check_positive", "check_vec3", "check_int", "check_in", "check_tol", "check_choice"]
+__all__ = ["LOAD_MAX", "check_finite", "check_positive", "check_vec3", "check_int", "check_in", "check_tol", "check_choice"]
 
 
 def check_finite(name: str, value) -> float:
@@ -54,14 +54,26 @@ def check_int(name: str, value, low: int, high: int | None = None) -> int:
     return int(value)
 
 
-def check_vec3(name: str, value) -> tuple[float, float, float]:
+# The largest magnitude of a dimensionless load (a weight, a force, a moment, a Cauchy number): the
+# paper's plants have |W| and C_Y of tens to a thousand, and a load near 1e154 overflows the square
+# the rod's load scale is built from (its residual then reads 0, a false convergence).
+LOAD_MAX = 1e8
+
+
+def check_vec3(name: str, value, bound: float | None = None) -> tuple[float, float, float]:
+    """Three finite numbers (each of magnitude at most ``bound`` when given)."""
     try:
         vals = tuple(value)
     except TypeError:
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}") from None
     if len(vals) != 3:
         raise ValueError(f"{name} must be 3 finite numbers, got {value!r}")
-    return tuple(check_finite(f"{name}[{i}]", v) for i, v in enumerate(vals))
+    out = tuple(check_finite(f"{name}[{i}]", v) for i, v in enumerate(vals))
+    if bound is not None:
+        for i, v in enumerate(out):
+            if abs(v) > bound:
+                raise ValueError(f"{name}[{i}] must be in [-{bound:g}, {bound:g}], got {vals[i]!r}")
+    return out
 
 
 def check_choice(name: str, value, choices) -> str:

@@ -3,24 +3,64 @@ tests/test_cli.py checks the command line's one-line messages and exit code 2)."
 
 import math
 
+import numpy as np
 import pytest
 
-from dersim import AeroLaw, LoadAero, LoadBody, LoadTipMoment, RodParams, Scene, dimensionless, get_case
+from dersim import AeroLaw, LoadAero, LoadBody, LoadTipForce, LoadTipMoment, RodParams, Scene, dimensionless, get_case
+from dersim.buckling import stiffness_eigenvalues
+from dersim.options import SceneOptions
+from dersim.rod.state import RodState
+from dersim.solvers.bvp import critical_weight_bvp, solve_bvp
 from dersim.solvers.relax import RelaxOptions
-from dersim.solvers import solve
+from dersim.solvers import solve, solve_batch, solve_to_accuracy
 
 
 @pytest.mark.parametrize("make, words", [
-    (lambda: RodParams(lam=0.0), ["lam", "> 0"]),
-    (lambda: RodParams(lam=-1.0), ["lam", "> 0"]),
-    (lambda: RodParams(eta=0.0), ["eta", "> 0"]),
+    (lambda: RodParams(lam=0.0), ["lam", "[1e-06, 1e+06]"]),
+    (lambda: RodParams(lam=-1.0), ["lam", "[1e-06, 1e+06]"]),
+    (lambda: RodParams(eta=0.0), ["eta", "[1e-06, 1e+06]"]),
+    (lambda: RodParams(eta=1e300), ["eta", "[1e-06, 1e+06]"]),
     (lambda: RodParams(eta=math.inf), ["eta", "finite"]),
     (lambda: RodParams(twist_deg=math.nan), ["twist_deg", "finite"]),
     (lambda: RodParams(section="square"), ["section", "ribbon", "circular"]),
     (lambda: Scene(psi0_deg=math.nan), ["psi0_deg", "finite"]),
     (lambda: Scene(loads=(LoadBody.weight(1.0), LoadBody.weight(2.0))), ["two LoadBody"]),
     (lambda: Scene(loads=("wind",)), ["loads"]),
-    (lambda: LoadAero(-1.0), ["cauchy", ">= 0"]),
+    (lambda: LoadAero(-1.0), ["cauchy", "[0, 1e+08]"]),
+    # A load near 1e154 overflows the square the load scale is built from: the residual read 0 and
+    # the straight rod came back "converged, stable".
+    (lambda: LoadBody.weight(-1e160), ["body force[2]", "[-1e+08, 1e+08]"]),
+    (lambda: LoadTipForce((0.0, 0.0, -1e160)), ["tip force[2]", "[-1e+08, 1e+08]"]),
+    (lambda: LoadTipMoment((0.0, 1e9, 0.0)), ["tip moment[1]", "[-1e+08, 1e+08]"]),
+    (lambda: LoadAero(1e9), ["cauchy", "[0, 1e+08]"]),
+    (lambda: AeroLaw(1.37, -5.0, 0.8), ["C_D", ">= 0", "cd_const"]),
+    (lambda: AeroLaw(-2.0, 1.0, 0.8), ["C_D", ">= 0", "cd_cos"]),
+    (lambda: AeroLaw(math.nan, 0.05, 0.8), ["cd_cos", "finite"]),
+    (lambda: AeroLaw("a", 0.05, 0.8), ["cd_cos", "finite"]),
+    (lambda: AeroLaw.custom(lambda p: 0.5 * np.cos(p), lambda p: 0 * p), ["C_D", ">= 0"]),
+    (lambda: AeroLaw.custom(5, lambda p: 0 * p), ["cd", "function"]),
+    (lambda: AeroLaw.custom(lambda p: math.cos(p), lambda p: 0 * p), ["C_D and C_L functions", "TypeError"]),
+    (lambda: get_case(None), ["case", "flexible-ribbon"]),
+    (lambda: get_case("flexible-ribbon").scene(cauchy=math.nan), ["cauchy", "finite"]),
+    (lambda: get_case("flexible-ribbon").scene(cauchy=-5.0), ["cauchy", ">= 0"]),
+    (lambda: SceneOptions(cauchy=math.nan).scene(), ["--cauchy", "finite"]),
+    (lambda: SceneOptions(W=-1e160).scene(), ["--W", "[-1e+08, 1e+08]"]),
+    (lambda: dimensionless(length=0.4, width=0.02, ei_y=0.01, mass=0.01, g=math.nan), ["g", "finite"]),
+    (lambda: dimensionless(length=0.4, width=0.02, ei_y=0.01, mass=0.01, g=-9.81), ["g", "> 0"]),
+    (lambda: Scene().with_(foo=1), ["with_", "foo"]),
+    (lambda: RodState(np.zeros((24, 2))), ["shape (N, 3)", "(24, 2)"]),
+    (lambda: RodState(np.zeros((0, 3))), ["shape (N, 3)", "N >= 2"]),
+    (lambda: solve(Scene(), 12, initial=RodState(np.full((12, 3), math.nan))), ["initial", "finite"]),
+    (lambda: solve_batch(Scene(), 12), ["list of Scenes"]),
+    (lambda: solve(Scene(), 12, relax_options="x"), ["relax_options", "RelaxOptions"]),
+    (lambda: solve_to_accuracy(None, 1e-2), ["scene", "Scene"]),
+    (lambda: solve_bvp(Scene(), tol=math.inf), ["tol", "finite"]),
+    (lambda: solve_bvp(Scene(), tol=5.0), ["tol", "(0, 1)"]),
+    (lambda: solve_bvp(Scene(), n_mesh=3.9), ["n_mesh", "integer"]),
+    (lambda: solve_bvp(Scene(), max_nodes=-1), ["max_nodes", ">= 1"]),
+    (lambda: critical_weight_bvp(RodParams(lam=0.0022, twist_deg=1e5)), ["7200 deg", "20 turns"]),
+    (lambda: critical_weight_bvp(RodParams(lam=0.0022), psi0_deg=math.nan), ["psi0_deg", "finite"]),
+    (lambda: stiffness_eigenvalues(RodParams(lam=0.0022), 5.0, 24, count=0), ["count", ">= 1"]),
     (lambda: LoadAero(math.nan), ["cauchy", "finite"]),
     (lambda: LoadBody((1.0, 2.0)), ["body force", "3"]),
     (lambda: LoadTipMoment((0.0, math.inf, 0.0)), ["tip moment", "finite"]),
@@ -94,3 +134,78 @@ def test_a_custom_law_that_divides_by_zero_is_refused_without_numpys_warning():
         with pytest.raises(ValueError, match="finite for every psi"):
             AeroLaw.custom(lambda p: 1.0 / (p - p), lambda p: 0 * p)
     assert [str(w.message) for w in caught] == []
+
+
+def test_one_load_may_be_given_alone():
+    weight = LoadBody.weight(-1.93)
+    assert Scene(RodParams(), 0.0, weight).loads == (weight,)
+    with pytest.raises(ValueError, match="loads must be a tuple"):
+        Scene(RodParams(), 0.0, 5)
+
+
+def test_a_custom_law_is_the_same_law_on_every_path():
+    # A law written for psi in [0, 2 pi), not periodic: the kernels read it from a table over
+    # [0, 2 pi), and the BVP's numpy law now takes psi modulo 2 pi as well. At psi0 = -30 deg the
+    # section's incidence is negative along the rod; the discrete rod at N = 40 then agrees with
+    # the BVP to its discretisation error (it differed by 25 % when the BVP read the function at
+    # negative psi).
+    law = AeroLaw.custom(lambda p: 1.0 + 0.1 * p, lambda p: 0.0 * p)
+    scene = Scene(RodParams(lam=0.0022, eta=0.675), -30.0, (LoadAero(10.0, law),))
+    rod = solve(scene, 40, tol=1e-8, check_stability=False)
+    ref = solve_bvp(scene)
+    assert rod.converged and ref.converged
+    assert rod.root_bending_moment == pytest.approx(ref.root_bending_moment, rel=5e-3)
+    assert rod.drag == pytest.approx(ref.drag, rel=5e-3)
+
+
+def test_a_sweep_refuses_points_that_would_write_the_same_row(tmp_path):
+    # Two incidences equal to 12 digits would give one row key: a resume could not tell them
+    # apart, and the sweep used to write one row for two points. Values that differ in the sixth
+    # digit (which the old %g key dropped) are two rows.
+    from dersim.sweep import run_sweep
+
+    options = SceneOptions(lam=0.5, eta=0.667, section="circular", twist_deg=0.0, W=-1.0, cauchy=5.0)
+    with pytest.raises(ValueError, match="give the same row"):
+        run_sweep(options, {"cauchy": [5.0, 5.0 + 1e-13]}, n=12, method="dr", tol=1e-6, out=str(tmp_path / "a.csv"))
+    counts = run_sweep(options, {"cauchy": [5.0, 5.000001]}, n=12, method="dr", tol=1e-6, out=str(tmp_path / "b.csv"),
+                       chunk_lines=1)
+    assert counts["written"] == 2
+    rows = (tmp_path / "b.csv").read_text().splitlines()[1:]
+    assert sorted(r.split(",")[3] for r in rows) == ["5", "5.000001"]
+
+
+def test_a_sweep_checks_its_arguments_before_any_work(tmp_path):
+    from dersim.sweep import run_sweep
+
+    options = SceneOptions(case="weightless-rod")
+    out = str(tmp_path / "s.csv")
+    for kwargs, words in ((dict(n=0), "n must be an integer >= 2"), (dict(n=12, workers=-1), "workers"),
+                          (dict(n=12, progress=5), "progress")):
+        with pytest.raises(ValueError, match=words):
+            run_sweep(options, {"psi0_deg": [0.0]}, method="dr", tol=1e-6, out=out, **kwargs)
+    with pytest.raises(ValueError, match="psi0_deg axis"):
+        run_sweep(options, {"psi0_deg": 5.0}, n=12, method="dr", tol=1e-6, out=out)
+    # An axis given as text is read as on the command line.
+    assert run_sweep(options, {"psi0_deg": "0:90:45"}, n=12, method="dr", tol=1e-6, out=out)["written"] == 3
+
+
+def test_post_buckling_refuses_another_rods_buckling_result():
+    from dersim.buckling import critical_weight, post_buckling
+
+    twisted = RodParams(lam=0.0022, eta=0.675, twist_deg=360.0)
+    with pytest.raises(ValueError, match="another rod"):
+        post_buckling(RodParams(lam=0.0022, eta=0.675), [8.0], 24, buckling=critical_weight(twisted, 24))
+
+
+def test_a_branch_in_a_profiles_scale_ends_at_its_target_near_the_bound():
+    # The tapered leaf's scale may not pass 1.0137 (its width would reach zero). A branch to 1.013
+    # with a long step used to raise that refusal mid-branch, from the predictor's overshoot; the
+    # corrector now shortens the step and the branch lands on its target.
+    from dersim.branch import continuation
+    from dersim.profile import Profile
+
+    profile = Profile.read_csv("profiles/tapered-leaf.csv")
+    scene = SceneOptions(case="cattail", profile=profile).scene()
+    b = continuation(scene, "profile_scale", 1.013, start=0.0, n=40, ds=0.3)
+    assert b.reason == "reached profile_scale = 1.013"
+    assert b.points[-1].value == pytest.approx(1.013, abs=1e-12)

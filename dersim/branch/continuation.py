@@ -481,7 +481,15 @@ def continuation(scene: Scene, param: str, to: float, *, start: float | None = N
     reason, completed = f"max_points = {max_points} reached", False
     h = ds
     while len(points) < max_points:
-        x_new, newton, ok, res = it.correct(x + h * t, t)
+        try:
+            x_new, newton, ok, res = it.correct(x + h * t, t)
+        except ValueError as exc:  # the predicted point lies outside the parameter's range (a profile's scale)
+            h *= SHRINK
+            if h < ds_min:
+                reason = (f"stopped at {param} = {x[-1] * problem.unit:.8g}: the next point is outside the "
+                          f"parameter's range ({exc})")
+                break
+            continue
         t_new = it.tangent(x_new, t) if ok else None
         if not ok or float(t_new @ t) < MAX_TURN_COS:
             h *= SHRINK

@@ -107,8 +107,9 @@ def stiffness_eigenvalues(rod: RodParams, W: float, n: int = 100, *, psi0_deg: f
                           device=None) -> np.ndarray:
     """The lowest ``count`` eigenvalues of ``K(|W|)`` relative to its elastic part ``D``,
     ``K v = lambda D v``: ``lambda_k = 1 - |W| / |W|_k``, positive while the straight rod is stable."""
-    check_finite("W", W)
-    mu, _, _ = _spectrum(rod, check_int("n", n, 5), float(psi0_deg), device)
+    W = check_finite("W", W)
+    count = check_int("count", count, 1)
+    mu, _, _ = _spectrum(rod, check_int("n", n, 5), check_finite("psi0_deg", psi0_deg), device)
     return np.sort(1.0 - W * mu)[:count]
 
 

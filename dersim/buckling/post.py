@@ -113,8 +113,13 @@ def post_buckling(rod: RodParams, W_values, n: int = 50, *, imperfection: float 
     t0 = time.perf_counter()
     if buckling is None:
         buckling = critical_weight(rod, n, psi0_deg=psi0_deg, device=device, reference=False)
+    elif not isinstance(buckling, BucklingResult):
+        raise ValueError(f"buckling must be a BucklingResult (critical_weight's), got {type(buckling).__name__}")
     elif buckling.n != n:
         raise ValueError(f"buckling was computed with n = {buckling.n}, not {n}")
+    elif buckling.rod != rod or getattr(buckling, "psi0_deg", psi0_deg) != psi0_deg:
+        raise ValueError("buckling was computed for another rod than this one: give critical_weight(rod, n)'s "
+                         "result for the same rod, or none")
     W_cr = buckling.W_cr
     scene0 = weight_scene(rod, psi0_deg, 1.0)
     start = RodState(RodState.straight(scene0, n).q + imperfection * buckling.mode)

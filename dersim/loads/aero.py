@@ -32,7 +32,7 @@ from typing import Callable
 import numpy as np
 
 from dersim.params import Section
-from dersim.validate import check_finite
+from dersim.validate import LOAD_MAX, check_finite
 
 # Below this ``1 - c32^2`` the lift direction is undefined and the lift is set to zero.
 LIFT_GUARD = 1.0e-12
@@ -75,6 +75,16 @@ class AeroLaw:
     def __post_init__(self):
         if self.lift_axis not in LIFT_AXES:
             raise ValueError(f"lift_axis must be one of {list(LIFT_AXES)}, got {self.lift_axis!r}")
+        for name in ("cd_cos", "cd_const", "cl_sin2"):
+            object.__setattr__(self, name, check_finite(name, getattr(self, name)))
+        for name in ("cd", "cl"):
+            f = getattr(self, name)
+            if f is not None and not callable(f):
+                raise ValueError(f"{name} must be a function of psi [rad] (vectorised), got {type(f).__name__}")
+        # A drag coefficient below zero would push the section upstream.
+        if self.cd_const < 0.0 or self.cd_const + self.cd_cos < 0.0:
+            raise ValueError(f"C_D = cd_cos |cos psi| + cd_const must be >= 0 at every psi: cd_const >= 0 and "
+                             f"cd_cos + cd_const >= 0, got cd_cos = {self.cd_cos:g}, cd_const = {self.cd_const:g}")
 
     @classmethod
     def ribbon(cls, lift: str = "physical", lift_axis: str = "paper") -> "AeroLaw":
@@ -104,11 +114,14 @@ class AeroLaw:
         return self.cd is not None or self.cl is not None
 
     def coefficients(self, psi) -> tuple[np.ndarray, np.ndarray]:
-        """``(C_D, C_L)`` at incidence ``psi`` [rad] (numpy reference)."""
+        """``(C_D, C_L)`` at incidence ``psi`` [rad] (numpy reference). A custom law is read over
+        ``[0, 2 pi)``, as the kernels' table is: ``psi`` is taken modulo ``2 pi`` first, so a
+        function written for another interval gives the same law on every path."""
         psi = np.asarray(psi, dtype=float)
         if self.is_table:
-            cd = np.broadcast_to(np.asarray(self.cd(psi), float), psi.shape) if self.cd else 0 * psi
-            cl = np.broadcast_to(np.asarray(self.cl(psi), float), psi.shape) if self.cl else 0 * psi
+            at = np.mod(psi, 2.0 * np.pi)
+            cd = np.broadcast_to(np.asarray(self.cd(at), float), psi.shape) if self.cd else 0 * psi
+            cl = np.broadcast_to(np.asarray(self.cl(at), float), psi.shape) if self.cl else 0 * psi
             return cd, cl
         return self.cd_cos * np.abs(np.cos(psi)) + self.cd_const, self.cl_sin2 * np.sin(2.0 * psi)
 
@@ -131,13 +144,20 @@ class AeroLaw:
     def table(self) -> tuple[np.ndarray, np.ndarray]:
         """``C_D`` and ``C_L`` sampled at ``psi_k = 2 pi k / TABLE_SIZE``."""
         psi = 2.0 * np.pi * np.arange(TABLE_SIZE) / TABLE_SIZE
-        with np.errstate(all="ignore"):  # a value that is not finite is refused below, with the reason
-            cd, cl = self.coefficients(psi)
-        cd, cl = np.array(cd, dtype=float), np.array(cl, dtype=float)
+        try:
+            with np.errstate(all="ignore"):  # a value that is not finite is refused below, with the reason
+                cd, cl = self.coefficients(psi)
+            cd, cl = np.array(cd, dtype=float), np.array(cl, dtype=float)
+        except Exception as exc:  # noqa: BLE001 - whatever the user's function raises, said as bad input
+            raise ValueError(f"the C_D and C_L functions must take an array of psi in [0, 2 pi) and return "
+                             f"one number per psi; calling them raised {type(exc).__name__}: {exc}") from None
         if cd.shape != psi.shape or cl.shape != psi.shape:
             raise ValueError("C_D and C_L functions must return one value per psi (vectorised)")
         if not (np.all(np.isfinite(cd)) and np.all(np.isfinite(cl))):
             raise ValueError("C_D and C_L functions must be finite for every psi in [0, 2 pi)")
+        if np.any(cd < 0.0):
+            raise ValueError(f"C_D must be >= 0 for every psi in [0, 2 pi), got {float(np.min(cd)):g} at "
+                             f"psi = {float(psi[np.argmin(cd)]):.4g} rad")
         return cd, cl
 
 
@@ -150,8 +170,8 @@ class LoadAero:
 
     def __post_init__(self):
         c = check_finite("cauchy", self.cauchy)
-        if c < 0:
-            raise ValueError(f"cauchy must be >= 0, got {self.cauchy!r}")
+        if not 0.0 <= c <= LOAD_MAX:
+            raise ValueError(f"cauchy must be in [0, {LOAD_MAX:g}], got {self.cauchy!r}")
         object.__setattr__(self, "cauchy", c)
         if not isinstance(self.law, AeroLaw):
             raise ValueError(f"law must be an AeroLaw, got {type(self.law).__name__}")

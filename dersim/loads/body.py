@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim.validate import check_vec3
+from dersim.validate import LOAD_MAX, check_vec3
 
 
 @dataclass(frozen=True)
@@ -20,7 +20,7 @@ class LoadBody:
     force: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        object.__setattr__(self, "force", check_vec3("body force", self.force))
+        object.__setattr__(self, "force", check_vec3("body force", self.force, LOAD_MAX))
 
     @classmethod
     def weight(cls, W: float) -> "LoadBody":

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from dersim.validate import check_vec3
+from dersim.validate import LOAD_MAX, check_vec3
 
 
 @dataclass(frozen=True)
@@ -21,7 +21,7 @@ class LoadTipMoment:
     moment: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        object.__setattr__(self, "moment", check_vec3("tip moment", self.moment))
+        object.__setattr__(self, "moment", check_vec3("tip moment", self.moment, LOAD_MAX))
 
     def magnitude(self) -> float:
         return float(np.linalg.norm(self.moment))
@@ -37,7 +37,7 @@ class LoadTipForce:
     force: tuple = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        object.__setattr__(self, "force", check_vec3("tip force", self.force))
+        object.__setattr__(self, "force", check_vec3("tip force", self.force, LOAD_MAX))
 
     def magnitude(self) -> float:
         return float(np.linalg.norm(self.force))

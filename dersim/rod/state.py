@@ -25,7 +25,11 @@ class RodState:
     q: np.ndarray
 
     def __post_init__(self):
-        self.q = np.array(self.q, dtype=float).reshape(-1, 3)
+        q = np.array(self.q, dtype=float)
+        if not ((q.ndim == 2 and q.shape[1] == 3) or (q.ndim == 1 and q.size % 3 == 0)) or q.size < 6:
+            raise ValueError(f"a RodState's strains must have shape (N, 3) with N >= 2 (kx, ky, tw at each "
+                             f"vertex), got shape {q.shape}")
+        self.q = q.reshape(-1, 3)
 
     @property
     def n(self) -> int:

@@ -68,6 +68,8 @@ def solve_to_accuracy(scene: Scene, accuracy: float, *, method: str = "dr", n_ma
     The result reports ``error_estimate`` and, in ``notes``, the resolutions tried; a target not
     reached by ``n_max`` makes it not converged.
     """
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
     accuracy = check_in("accuracy", accuracy, 1e-7, 1.0)
     check_choice("method", method, ("dr", "newton", "bvp"))
     if method == "bvp":
@@ -90,7 +92,12 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
     check_choice("method", method, ("dr", "newton"))
     n_max = check_int("n_max", n_max, 8)
     tol = accuracy_tol(accuracy)
+    if isinstance(scenes, Scene):
+        raise ValueError("scenes must be a list of Scenes (solve_to_accuracy(scene, ...) solves one)")
     scenes = list(scenes)
+    for sc in scenes:
+        if not isinstance(sc, Scene):
+            raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
     n_prev = [nested(max(ACCURACY_N0, min_edges(sc))) for sc in scenes]
     prev = solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device, eigenvalue_rtol)
     n = [2 * m for m in n_prev]

@@ -44,6 +44,7 @@ from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
 from dersim.params import RodParams
 from dersim.results import Result, Status, bending_moment, curvature_nodes
 from dersim.scene import Scene
+from dersim.validate import check_finite, check_int, check_tol
 
 __all__ = ["solve_bvp", "critical_weight_bvp", "solution_spline", "strains_at", "BvpSolution", "N_STATE"]
 
@@ -568,18 +569,15 @@ def solve_bvp(
         scipy's status 0.
     """
     t_start = time.perf_counter()
-    n_mesh = int(n_mesh)
-    if n_mesh < 3:
-        raise ValueError(f"n_mesh must be >= 3, got {n_mesh}")
-    if not (tol > 0):
-        raise ValueError(f"tol must be > 0, got {tol}")
+    if not isinstance(scene, Scene):
+        raise ValueError(f"scene must be a Scene, got {type(scene).__name__}")
+    n_mesh = check_int("n_mesh", n_mesh, 3)
+    max_nodes = check_int("max_nodes", max_nodes, 1)
+    tol = check_tol("tol", tol)
     if continuation is None:
         max_step = step = 1.0
     else:
-        k = int(continuation)
-        if k < 1:
-            raise ValueError(f"continuation must be None or an int >= 1, got {continuation!r}")
-        max_step = step = 1.0 / k
+        max_step = step = 1.0 / check_int("continuation", continuation, 1)
 
     run = _continuation(scene, n_mesh, tol, max_nodes, step, max_step, initial)
     sol, model, factor, steps = run.sol, run.model, run.factor, run.steps
@@ -790,9 +788,16 @@ def critical_weight_bvp(rod: RodParams, *, psi0_deg: float = 0.0) -> float:
         The smallest ``|W|`` (``W < 0``: weight toward the clamp) at which the straight state
         has a nontrivial neighbour.
     """
+    if not isinstance(rod, RodParams):
+        raise ValueError(f"rod must be a RodParams, got {type(rod).__name__}")
     if not rod.straight:
         raise ValueError("critical_weight_bvp needs a straight rest state (kx0 = ky0 = 0, no kappa0 column)")
-    psi0 = math.radians(float(psi0_deg))
+    turns = rod.largest_twist_rate_deg() / 360.0
+    if turns > CRITICAL_TURNS_MAX:
+        raise ValueError(f"critical_weight_bvp resolves natural twist rates up to {360 * CRITICAL_TURNS_MAX:g} deg per "
+                         f"length ({CRITICAL_TURNS_MAX} turns: its collocation grows with the turns), got "
+                         f"{rod.largest_twist_rate_deg():g}")
+    psi0 = math.radians(check_finite("psi0_deg", psi0_deg))
     prev = None
     # The eigenfunction turns with the twist, so start with enough points per turn.
     N = 24 + 8 * int(math.radians(rod.largest_twist_rate_deg()) / (2 * math.pi))
@@ -810,3 +815,6 @@ def critical_weight_bvp(rod: RodParams, *, psi0_deg: float = 0.0) -> float:
 
 
 PROFILED_TOL = 1e-7
+# The most turns of natural twist (per unit length) the critical-weight collocation takes on: its
+# points start at 24 + 8 per turn and double, and 20 turns (7200 deg) takes seconds.
+CRITICAL_TURNS_MAX = 20

@@ -88,6 +88,8 @@ def _start_state(initial, n):
         return None
     if not isinstance(initial, RodState):
         raise ValueError(f"initial must be a Result, a RodState, a WarmStart or None, got {type(initial).__name__}")
+    if not np.all(np.isfinite(initial.q)):
+        raise ValueError("initial must hold finite strains (a state that did not converge is no start)")
     return initial.resampled(n)
 
 
@@ -108,7 +110,16 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     ``stability.VERDICT_RTOL``.
     """
     t_call = time.perf_counter()
-    scenes = list(scenes)  # once: an iterator given here is read once
+    if isinstance(scenes, Scene):
+        raise ValueError("scenes must be a list of Scenes (solve(scene) solves one)")
+    try:
+        scenes = list(scenes)  # once: an iterator given here is read once
+    except TypeError:
+        raise ValueError(f"scenes must be a list of Scenes, got {type(scenes).__name__}") from None
+    if relax_options is not None and not isinstance(relax_options, RelaxOptions):
+        raise ValueError(f"relax_options must be a RelaxOptions, got {type(relax_options).__name__}")
+    if progress is not None and not callable(progress):
+        raise ValueError(f"progress must be a callable (or None), got {type(progress).__name__}")
     threads = check_int("threads", threads, 0)
     check_choice("method", method, METHODS)
     tol = check_tol("tol", tol)
