@@ -29,6 +29,8 @@ import math
 import re
 import sys
 
+from dersim.validate import check_tol
+
 SWEEP_N = 48  # edges of a sweep's rods when neither --n nor --accuracy is given
 
 
@@ -58,9 +60,16 @@ def _int_at_least(name, low):
 
 # A value that starts like a negative number: -3, -.5, -1e-3, and ranges and lists such as -25:-5:5.
 _NEGATIVE = re.compile(r"-\.?[0-9]")
+_NEGATIVE_NUMBER = re.compile(r"^-(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?$")
 
 
 class _Parser(argparse.ArgumentParser):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        # A vector's components may be negative with an exponent (``--tip-force 0 0 -1e6``): argparse
+        # reads a word as a number, not an option, where this matches (its own misses "-1e6").
+        self._negative_number_matcher = _NEGATIVE_NUMBER
+
     def error(self, message):  # one line and exit code 2, as argparse does, without the usage dump
         self.exit(2, f"dersim: error: {message}\n")
 
@@ -107,7 +116,7 @@ def build_parser() -> argparse.ArgumentParser:
                        help="relative error wanted in Mbar and D, in [1e-7, 1): picks N (or the BVP's tolerance) "
                             "from a Richardson estimate; overrides --n and --tol")
     solve.add_argument("--tol", type=_finite("--tol"), default=1e-6,
-                       help="residual tolerance, in (0, 1) (default 1e-6)")
+                       help="residual tolerance, in (0, 0.01] (default 1e-6)")
     solve.add_argument("--max-iter", type=_int_at_least("--max-iter", 1), default=None,
                        help="cap on pseudo-time steps (dr, default 200000) or Newton steps (newton, default 60)")
     solve.add_argument("--continuation", type=_int_at_least("--continuation", 1), default=1,
@@ -331,6 +340,12 @@ def cmd_solve(args) -> int:
     from dersim.solvers import solve, solve_to_accuracy
 
     scene = scene_from_args(args)
+    if args.accuracy is not None and (args.max_iter is not None or args.continuation != 1):
+        raise ValueError("--accuracy picks its own resolutions and solves each at full load: give it without "
+                         "--max-iter and --continuation")
+    if args.method == "bvp" and (args.max_iter is not None or args.continuation != 1):
+        raise ValueError("--method bvp ramps its own load and counts Newton solves, not steps: give it without "
+                         "--max-iter and --continuation")
     if args.all_states:
         return _all_states(args, scene)
     if args.accuracy is not None:
@@ -397,8 +412,7 @@ def cmd_compare(args) -> int:
     from dersim.solvers.bvp import strains_at
 
     scene = scene_from_args(args)
-    if not 0.0 < args.tol < 1.0:
-        raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
+    check_tol("--tol", args.tol)
     rod = solve(scene, args.n, method=args.method, tol=args.tol)
     ref = solve(scene, args.n, method="bvp", tol=args.tol)
     ref, own, caution = _reference_of(scene, rod, ref, args.tol)
@@ -564,8 +578,7 @@ def cmd_sweep(args) -> int:
     cases = [SceneOptions.from_args(argparse.Namespace(**{**vars(fixed), "case": name})) for name in names]
     options = cases if len(cases) > 1 else cases[0]
     axes = sweep_axes(args, cases[0])
-    if not 0.0 < args.tol < 1.0:
-        raise ValueError(f"--tol must be in (0, 1), got {args.tol}")
+    check_tol("--tol", args.tol)
     total = math.prod(len(v) for v in axes.values()) * len(cases)
     label = ", ".join(c.label for c in cases)
     try:
@@ -701,11 +714,49 @@ def _freeze_at_exit() -> None:
     atexit.register(gc.freeze)
 
 
+# The options that name where a command writes (file or directory), checked before any work.
+OUTPUTS = {"solve": (("render", "--render", "file"), ("vtk", "--vtk", "file")), "sweep": (("out", "--out", "file"),),
+           "branch": (("out", "--out", "file"), ("vtk", "--vtk", "dir")), "plot": (("out", "--out", "file"),)}
+
+
+def check_output(option: str, path: str, kind: str = "file") -> None:
+    """``ValueError`` unless ``path`` can be written: not empty, a file where a file is meant (a
+    directory where one is), and in a place this process can create files (the nearest existing
+    folder above it; missing folders are made when the command writes)."""
+    import os
+    import tempfile
+    from pathlib import Path
+
+    if not path:
+        raise ValueError(f"{option} must name a {'file' if kind == 'file' else 'folder'}, got ''")
+    target = Path(path)
+    if kind == "file" and target.is_dir():
+        raise ValueError(f"{option} {path!r} is a folder; give a file name")
+    if kind == "dir" and target.exists() and not target.is_dir():
+        raise ValueError(f"{option} {path!r} is a file; give a folder")
+    place = target.parent if kind == "file" or not target.exists() else target
+    while not place.exists():
+        place = place.parent
+    if not place.is_dir():
+        raise ValueError(f"{option} {path!r}: {str(place)!r} is a file, not a folder")
+    try:
+        with tempfile.TemporaryFile(dir=place):
+            pass
+    except OSError as exc:
+        raise ValueError(f"{option} {path!r}: cannot write in {str(place)!r} ({exc.strerror or exc})") from None
+    if os.path.exists(path) and kind == "file" and not os.access(path, os.W_OK):
+        raise ValueError(f"{option} {path!r} cannot be written (no permission)")
+
+
 def main(argv=None) -> int:
     _freeze_at_exit()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        for attr, option, kind in OUTPUTS.get(args.command, ()):
+            value = getattr(args, attr, None)
+            if value is not None:
+                check_output(option, value, kind)
         commands = {"solve": cmd_solve, "compare": cmd_compare, "buckling": cmd_buckling, "sweep": cmd_sweep,
                     "branch": cmd_branch, "plot": cmd_plot}
         code = commands[args.command](args)

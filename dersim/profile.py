@@ -57,6 +57,10 @@ CHECK_POINTS = 2001  # where a callable column is checked to be finite (and posi
 DIFF_STEP = 1e-5  # central-difference step for the derivative of a callable (error ~1e-10)
 
 
+# The range of a factor column (a rigidity, a width, a weight): as the rod's own ratios lambda and eta.
+FACTOR_MIN, FACTOR_MAX = 1e-6, 1e6
+
+
 def _check_values(name: str, values: np.ndarray, where: str) -> None:
     if not np.all(np.isfinite(values)):
         raise ValueError(f"profile column {name!r} must be finite everywhere, got a non-finite value {where}")
@@ -64,6 +68,10 @@ def _check_values(name: str, values: np.ndarray, where: str) -> None:
         raise ValueError(f"profile column {name!r} must be > 0 (a rigidity or a width), got {values.min():g} {where}")
     if name in NONNEGATIVE_COLUMNS and np.any(values < 0.0):
         raise ValueError(f"profile column {name!r} must be >= 0, got {values.min():g} {where}")
+    if name in POSITIVE_COLUMNS and np.any(values < FACTOR_MIN):
+        raise ValueError(f"profile column {name!r} must be in [{FACTOR_MIN:g}, {FACTOR_MAX:g}], got {values.min():g} {where}")
+    if name in POSITIVE_COLUMNS + NONNEGATIVE_COLUMNS and np.any(values > FACTOR_MAX):
+        raise ValueError(f"profile column {name!r} must be at most {FACTOR_MAX:g}, got {values.max():g} {where}")
 
 
 @dataclass(frozen=True)
@@ -148,13 +156,21 @@ class Profile:
                 lines = [line for line in fh if line.strip() and not line.lstrip().startswith("#")]
         except OSError as exc:
             raise ValueError(f"profile {str(path)!r} cannot be read: {exc.strerror or exc}") from None
+        except UnicodeDecodeError:
+            raise ValueError(f"profile {str(path)!r} is not a text CSV file (it does not decode as UTF-8)") from None
         reader = csv.DictReader(lines)
         names = [n.strip() for n in (reader.fieldnames or [])]
         if "s" not in names:
             raise ValueError(f"profile {str(path)!r} needs a column 's', got {names}")
+        twice = sorted({n for n in names if names.count(n) > 1})
+        if twice:
+            raise ValueError(f"profile {str(path)!r} names column(s) {twice} more than once")
         rows = list(reader)
         data = {n: [] for n in names}
         for k, row in enumerate(rows, start=2):
+            if None in row:  # DictReader keeps a row's cells beyond the header under the key None
+                raise ValueError(f"profile {str(path)!r} line {k}: {len(names) + len(row[None])} cells for "
+                                 f"{len(names)} columns")
             for raw, n in zip(reader.fieldnames, names):
                 text = (row.get(raw) or "").strip()
                 try:

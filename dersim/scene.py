@@ -55,7 +55,8 @@ class Scene:
 
     @property
     def psi0(self) -> float:
-        return math.radians(self.psi0_deg)
+        # Reduced to one turn first (exactly: fmod), so that a large angle is the angle it names.
+        return math.radians(math.fmod(self.psi0_deg, 360.0))
 
     def clamp_frame(self) -> np.ndarray:
         """Rows ``e_x(0), e_y(0), e_z(0)`` of the clamp (docs/physics.md, "Frames")."""

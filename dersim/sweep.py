@@ -44,9 +44,10 @@ from dersim.solvers.dense import one_thread
 
 from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resolution, richardson, solve_grouped,
                                      solve_to_accuracy, solve_to_accuracy_batch)
+from dersim.results import Status
 from dersim.solvers.ladder import nested
 from dersim.rod.state import RodState, lagrange_weights
-from dersim.solvers.solve import WarmStart, solve_batch
+from dersim.solvers.solve import WarmStart, check_size, solve_batch
 from dersim.solvers.stability import VERDICT_RTOL
 from dersim.validate import check_finite, check_in, check_int
 
@@ -423,7 +424,11 @@ def _refine(scenes, results, n, accuracy, *, method, tol, device):
         est = r.error_estimate
         if est is not None and np.isfinite(est):
             last[i] = (n, r)
-            asks[i] = min(refine_resolution(n, next_resolution(n, est, accuracy)), ACCURACY_N_MAX)
+            ask = min(refine_resolution(n, next_resolution(n, est, accuracy)), ACCURACY_N_MAX)
+            if ask > n:
+                asks[i] = ask
+            else:  # already at the finest N the knob takes: the estimate stands, and says it misses
+                _at_most(r, accuracy)
         else:
             again.append(i)
     for _ in range(REFINE_ROUNDS):
@@ -457,6 +462,14 @@ def _refine(scenes, results, n, accuracy, *, method, tol, device):
             r.iterations += last[i][1].iterations  # the rounds that did not reach it
         out[i] = _refined(r, results[i], n)
     return out
+
+
+def _at_most(r, accuracy) -> None:
+    """A row at ``ACCURACY_N_MAX`` whose estimate is past ``accuracy``: failed, and why (as
+    ``solve_to_accuracy`` says it)."""
+    r.status = Status.FAILED
+    r.reason += (f"; accuracy {accuracy:g} not reached by n_max = {ACCURACY_N_MAX} "
+                 f"(estimate {r.error_estimate:.1e})")
 
 
 def _refined(fine, r, n):
@@ -910,6 +923,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
             size = chunk_lines or chunk_size(len({p.line for p in points}), len(cases),
                                              _parallel(workers, executor, scheduler))
             chunks = _chunks(points, len(cases), size, key_of, done)
+            if method != "bvp":  # a chunk's lines are one batch: refused here, with the N that fits
+                for m in set(ns) - {None}:  # None: an accuracy sweep with nothing left to do
+                    check_size(method, m, size)
             _write_settings(out, settings)
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
                                     accuracy=accuracy, states=bool(states))

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import math
 
-__all__ = ["LOAD_MAX", "check_finite", "check_positive", "check_vec3", "check_int", "check_in", "check_tol", "check_choice"]
+__all__ = ["LOAD_MAX", "INT32_MAX", "TOL_MAX", "check_finite", "check_positive", "check_vec3", "check_int", "check_in", "check_tol", "check_choice"]
 
 
 def check_finite(name: str, value) -> float:
@@ -37,9 +37,15 @@ def check_in(name: str, value, low: float, high: float, *, closed_low: bool = Tr
     return v
 
 
+# The loosest residual tolerance a solve takes: the residual is a moment imbalance over the load
+# scale, and at 1e-2 a solve has moved well off its start (at 0.5 the undeformed rod itself passed
+# as converged, after no step).
+TOL_MAX = 1e-2
+
+
 def check_tol(name: str, value) -> float:
-    """A residual tolerance: in (0, 1)."""
-    return check_in(name, value, 0.0, 1.0, closed_low=False)
+    """A residual tolerance: in (0, ``TOL_MAX``]."""
+    return check_in(name, value, 0.0, TOL_MAX, closed_low=False, closed_high=True)
 
 
 def check_int(name: str, value, low: int, high: int | None = None) -> int:
@@ -58,6 +64,7 @@ def check_int(name: str, value, low: int, high: int | None = None) -> int:
 # paper's plants have |W| and C_Y of tens to a thousand, and a load near 1e154 overflows the square
 # the rod's load scale is built from (its residual then reads 0, a false convergence).
 LOAD_MAX = 1e8
+INT32_MAX = 2**31 - 1  # the largest count a Warp kernel's int holds (an iteration cap)
 
 
 def check_vec3(name: str, value, bound: float | None = None) -> tuple[float, float, float]:

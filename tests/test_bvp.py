@@ -266,14 +266,15 @@ def test_failure_is_reported_with_scipys_message():
     assert res.converged is False
     assert "The maximum number of mesh nodes is exceeded." in res.reason
     assert res.bvp.status == 1
-    # An impossible tolerance (scipy raises 1e-15 to 100 eps = 2.2e-14) needs more nodes than
-    # allowed; the solver stops without a pointless load ramp, and still says why.
-    with pytest.warns(UserWarning, match="too low"):
-        res = solve_bvp(scene, tol=1e-15, max_nodes=1500)
+    # A tolerance at scipy's floor (100 eps) needs more nodes than allowed; the solver stops
+    # without a pointless load ramp, and still says why. One below the floor is refused.
+    res = solve_bvp(scene, tol=3e-14, max_nodes=1500)
     assert res.converged is False
     assert "solve_bvp status 1" in res.reason and "mesh nodes is exceeded" in res.reason
-    assert res.residual > 2.2e-14
+    assert res.residual > 3e-14
     assert len(res.bvp.steps) == 1
+    with pytest.raises(ValueError, match="tol must be >= 2.2e-14"):
+        solve_bvp(scene, tol=1e-15)
 
 
 def test_a_load_step_newton_cannot_take_fails_quietly_and_says_where():

@@ -1,5 +1,6 @@
 """The command line: a real solve with --json, and one-line errors with exit code 2."""
 
+import csv
 import json
 import math
 import signal
@@ -262,3 +263,55 @@ def test_a_closed_pipe_ends_the_command_quietly():
     os.close(write)
     assert out.returncode == 141, out.stderr
     assert out.stderr == ""
+
+
+@pytest.mark.parametrize("args, words", [
+    (["solve", "--n", "12", "--tol", "0.5"], ["tol", "(0, 0.01]"]),  # the undeformed rod passed as converged
+    (["solve", "--n", "12", "--max-iter", "2147483648"], ["max_iter", "2147483647"]),  # wrapped as int32
+    (["solve", "--n", "12", "--method", "bvp", "--tol", "1e-300"], ["tol", ">= 2.2e-14"]),
+    (["branch", "--n", "12", "--param", "W", "--to", "-3", "--tol", "1e-300"], ["tol", "[1e-12, 0.01]"]),
+    (["solve", "--n", "12", "--vtk", "/proc/x.vtu"], ["--vtk", "cannot write in '/proc'"]),
+    (["solve", "--n", "12", "--render", ""], ["--render", "must name a file"]),
+    (["sweep", "--n", "1000000000000", "--twist-deg", "0", "--psi0-deg", "0", "--out", "/proc/x.csv"],
+     ["--out", "cannot write"]),
+    (["buckling", "--n", "100000"], ["n = 100000", "needs about", "use n <="]),
+    (["branch", "--n", "1000000000000", "--param", "W", "--to", "-3"], ["needs about", "use n <="]),
+    (["solve", "--n", "12", "--W", "-1e160"], ["--W", "[-1e+08, 1e+08]"]),
+])
+def test_bad_requests_get_one_line_and_exit_2(args, words):
+    out = run(*args)
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert out.returncode == 2 and len(lines) == 1, out.stderr
+    for word in words:
+        assert word in lines[0], lines[0]
+
+
+def test_a_sweep_past_the_finest_n_says_so_per_row(tmp_path):
+    # --accuracy 1e-7 asks for more than N = 4096 gives on these rods: each row says it was not
+    # reached (converged False), where a refinement to the same N divided by zero.
+    out = run("sweep", "--accuracy", "1e-7", "--twist-deg", "0:60:30", "--psi0-deg", "0:90:45", "--out",
+              str(tmp_path / "a.csv"))
+    assert out.returncode == 0 and "Traceback" not in out.stderr, out.stderr
+    rows = list(csv.DictReader(open(tmp_path / "a.csv")))
+    assert len(rows) == 9
+    for r in rows:
+        if r["converged"] == "False":
+            assert "not reached by n_max = 4096" in r["reason"]
+
+
+def test_vector_options_take_negative_numbers_with_exponents_and_large_angles_reduce_exactly():
+    # argparse took "-1e-1" for an option ("expected 3 arguments"). An incidence of 1e20 deg is
+    # 280 deg exactly (fmod); radians(1e20) lost every digit of it.
+    a = json.loads(run("solve", "--n", "12", "--moment", "-1e-1", "0", "0", "--json").stdout)
+    b = json.loads(run("solve", "--n", "12", "--moment", "-0.1", "0", "0", "--json").stdout)
+    assert a["root_bending_moment"] == b["root_bending_moment"]
+    far = json.loads(run("solve", "--n", "12", "--psi0-deg", "1e20", "--json").stdout)
+    near = json.loads(run("solve", "--n", "12", "--psi0-deg", "280", "--json").stdout)
+    assert far["root_bending_moment"] == near["root_bending_moment"] and far["tip"] == near["tip"]
+
+
+def test_a_profile_row_with_a_cell_too_many_is_refused(tmp_path):
+    bad = tmp_path / "extra.csv"
+    bad.write_text("s,ei_y\n0,1,3\n1,1\n")
+    out = run("solve", "--n", "12", "--profile", str(bad))
+    assert out.returncode == 2 and "line 2: 3 cells for 2 columns" in out.stderr, out.stderr

@@ -55,7 +55,7 @@ from dersim.solvers import solve, solve_batch, solve_to_accuracy
     (lambda: solve(Scene(), 12, relax_options="x"), ["relax_options", "RelaxOptions"]),
     (lambda: solve_to_accuracy(None, 1e-2), ["scene", "Scene"]),
     (lambda: solve_bvp(Scene(), tol=math.inf), ["tol", "finite"]),
-    (lambda: solve_bvp(Scene(), tol=5.0), ["tol", "(0, 1)"]),
+    (lambda: solve_bvp(Scene(), tol=5.0), ["tol", "(0, 0.01]"]),
     (lambda: solve_bvp(Scene(), n_mesh=3.9), ["n_mesh", "integer"]),
     (lambda: solve_bvp(Scene(), max_nodes=-1), ["max_nodes", ">= 1"]),
     (lambda: critical_weight_bvp(RodParams(lam=0.0022, twist_deg=1e5)), ["7200 deg", "20 turns"]),
@@ -68,10 +68,11 @@ from dersim.solvers import solve, solve_batch, solve_to_accuracy
     (lambda: get_case("oak"), ["case", "flexible-ribbon"]),
     (lambda: dimensionless(length=0.0, width=0.01, ei_y=1e-3), ["length", "> 0"]),
     (lambda: dimensionless(length=0.4, width=0.01, ei_y=1e-3, mass=-1.0), ["mass", ">= 0"]),
-    (lambda: RelaxOptions(tol=0.0), ["tol", "(0, 1)"]),
-    (lambda: RelaxOptions(max_iter=0), ["max_iter", ">= 1"]),
+    (lambda: RelaxOptions(tol=0.0), ["tol", "(0, 0.01]"]),
+    (lambda: RelaxOptions(max_iter=0), ["max_iter", "[1, 2147483647]"]),
+    (lambda: RelaxOptions(max_iter=2**31), ["max_iter", "[1, 2147483647]"]),
     (lambda: solve(Scene(), 1), ["n", ">= 2"]),
-    (lambda: solve(Scene(), 10, tol=2.0), ["tol", "(0, 1)"]),
+    (lambda: solve(Scene(), 10, tol=2.0), ["tol", "(0, 0.01]"]),
     (lambda: solve(Scene(), 10, method="magic"), ["method", "dr", "newton", "bvp"]),
 ])
 def test_bad_input_names_parameter_and_range(make, words):

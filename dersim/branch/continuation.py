@@ -45,11 +45,14 @@ from dersim.solvers.dense import one_thread
 from dersim.solvers.krylov import gmres, start_noise
 from dersim.solvers.lanczos import low_spectrum_kernel
 from dersim.solvers.stability import assess
-from dersim.validate import check_finite, check_int, check_positive
+from dersim.validate import TOL_MAX, check_finite, check_in, check_int, check_positive
 
 __all__ = ["BranchPoint", "BranchEvent", "Branch", "continuation", "Continuer"]
 
 MAX_NEWTON = 8  # corrector iterations before the step is halved
+# The tightest residual tolerance of a branch's points: the residual has a float64 floor of about
+# eps (N + 1) |M| (docs/solvers.md, "The residual's float64 floor"), and Newton cannot go below it.
+BRANCH_TOL_MIN = 1e-12
 GMRES_TOL = 1e-10
 GMRES_MAX = 120
 MAX_TURN_COS = math.cos(math.radians(25.0))  # the tangent may turn by at most this much per step
@@ -438,6 +441,8 @@ def continuation(scene: Scene, param: str, to: float, *, start: float | None = N
     check_int("max_points", max_points, 2)
     for name, v in (("ds", ds), ("ds_min", ds_min), ("ds_max", ds_max), ("tol", tol), ("locate_tol", locate_tol)):
         check_positive(name, v)
+    # Newton's corrector stops at the residual's float64 floor (about eps N |M|): a tighter tol fails.
+    check_in("tol", tol, BRANCH_TOL_MIN, TOL_MAX, closed_high=True)
     if not ds_min <= ds <= ds_max:
         raise ValueError(f"ds must lie in [ds_min, ds_max] = [{ds_min:g}, {ds_max:g}], got {ds:g}")
     problem = problem or BranchProblem(scene, param, n, device=device)

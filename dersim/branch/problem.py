@@ -29,6 +29,7 @@ from dersim.rod.forces import Evaluator
 from dersim.loads import LoadAero
 from dersim.rod.model import RodModel, vertex_lengths
 from dersim.scene import Scene
+from dersim.solvers.solve import check_size
 from dersim.solvers.stiffness import Stiffness, elastic_diagonal
 
 __all__ = ["BranchProblem"]
@@ -60,6 +61,7 @@ class BranchProblem:
         self.base = scene
         self.n = int(n)
         self.unit = UNITS[param]
+        check_size("newton", self.n, 1)  # the corrector's Newton-Krylov and the stability checks
         self.model = RodModel.build([scene], self.n, device=device)
         self.evaluator = Evaluator(self.model)
         self.p = get_param(scene, param)

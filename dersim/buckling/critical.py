@@ -204,6 +204,20 @@ def _mode_displacement(rod, n, psi0_deg, v, device):
     return sign * disp / scale, sign * v / scale
 
 
+def _check_dense_size(n: int) -> None:
+    """``ValueError`` with the largest ``n`` that fits where the assembled ``3N x 3N`` stiffness, its
+    elastic part and the eigenproblem's copies (about four such matrices) need more than half of
+    this machine's memory."""
+    from dersim.solvers.solve import machine_memory
+
+    total = machine_memory()
+    need = lambda m: 4 * 8 * (3 * m) ** 2  # noqa: E731
+    if total and need(n) > total // 2:
+        most = int(math.sqrt(total // 2 / 32) / 3)
+        raise ValueError(f"n = {n} needs about {need(n) / 2**30:.3g} GiB for the assembled buckling eigenproblem, more "
+                         f"than half of this machine's {total / 2**30:.3g} GiB; use n <= {most}")
+
+
 def _first_weights(rod, n, psi0_deg, device, count):
     mu, V, asym = _spectrum(rod, n, psi0_deg, device)
     positive = mu > 0
@@ -237,6 +251,7 @@ def critical_weight(rod: RodParams, n: int = 100, *, psi0_deg: float = 0.0, devi
     w_max = check_positive("w_max", w_max)
     count = check_int("count", count, 1)
     check_resolution(weight_scene(rod, psi0_deg, 1.0), n)  # before any cached work
+    _check_dense_size(n)
     weights, modes, asym = _first_weights(rod, n, psi0_deg, device, count)
     converged = bool(weights.size and weights[0] <= w_max)
     if converged:

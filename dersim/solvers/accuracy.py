@@ -16,7 +16,7 @@ from dersim.solvers.solve import solve_batch
 from dersim.rod.model import min_edges
 from dersim.solvers.ladder import nested
 from dersim.solvers.stability import RITZ_RTOL
-from dersim.validate import check_choice, check_in, check_int
+from dersim.validate import TOL_MAX, check_choice, check_in, check_int
 
 __all__ = ["solve_to_accuracy", "solve_to_accuracy_batch", "relative_change", "richardson", "ACCURACY_N0",
            "ACCURACY_MARGIN", "ACCURACY_SAFETY", "ACCURACY_N_MAX", "accuracy_tol", "solve_grouped"]
@@ -170,8 +170,8 @@ def _with_every_stage(result: Result, solves) -> Result:
 def _bvp_to_accuracy(scene: Scene, accuracy: float) -> Result:
     from dersim.solvers.bvp import solve_bvp  # scipy.integrate: 0.3 s of start-up for the BVP alone
 
-    loose = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO, BVP_TOL_MIN))
-    tight = solve_bvp(scene, tol=max(accuracy / BVP_TOL_RATIO**2, BVP_TOL_MIN), initial=loose if loose.converged else None)
+    loose = solve_bvp(scene, tol=min(max(accuracy / BVP_TOL_RATIO, BVP_TOL_MIN), TOL_MAX))
+    tight = solve_bvp(scene, tol=min(max(accuracy / BVP_TOL_RATIO**2, BVP_TOL_MIN), TOL_MAX), initial=loose if loose.converged else None)
     tight = _with_every_stage(tight, [loose, tight])
     if not (loose.converged and tight.converged):
         tight.error_estimate = float("nan")

@@ -78,6 +78,7 @@ MIN_STEP = 1.0 / 1024
 # Intermediate continuation steps only provide a warm start, so they are solved to this looser
 # tolerance (or the requested one, if looser); the last step always uses the requested tolerance.
 INTERMEDIATE_TOL = 1.0e-5
+BVP_TOL_FLOOR = 100 * np.finfo(float).eps  # scipy's solve_bvp raises a tighter tol to this, with a warning
 # A failed solve whose largest relative residual is below this had a converged Newton iteration and
 # was stopped by the mesh limit; continuation cannot help it, so the solver reports it at once.
 RESOLVED_RESIDUAL = 1.0e-2
@@ -386,8 +387,11 @@ def _corners(x: np.ndarray, y: np.ndarray, spline) -> np.ndarray:
     c11 = y[3]
     out = []
     for i in np.nonzero(c11[:-1] * c11[1:] < 0.0)[0]:
-        root = scipy.optimize.brentq(lambda s: float(spline(s)[3]), x[i], x[i + 1],
-                                     xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        f = lambda s: float(spline(s)[3])  # noqa: E731
+        if f(x[i]) * f(x[i + 1]) < 0.0:
+            root = scipy.optimize.brentq(f, x[i], x[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps)
+        else:  # the interpolant does not bracket what the nodes do (a far-off Newton iterate): the chord's root
+            root = x[i] - c11[i] * (x[i + 1] - x[i]) / (c11[i + 1] - c11[i])
         out.append(root)
     out = np.array(out)
     # A corner at an end is no corner of the interior (psi0 = 90 deg starts on one).
@@ -574,6 +578,9 @@ def solve_bvp(
     n_mesh = check_int("n_mesh", n_mesh, 3)
     max_nodes = check_int("max_nodes", max_nodes, 1)
     tol = check_tol("tol", tol)
+    if tol < BVP_TOL_FLOOR:
+        raise ValueError(f"tol must be >= {BVP_TOL_FLOOR:.2g} for the BVP (scipy's collocation takes no tighter: "
+                         f"100 eps), got {tol!r}")
     if continuation is None:
         max_step = step = 1.0
     else:
@@ -797,7 +804,7 @@ def critical_weight_bvp(rod: RodParams, *, psi0_deg: float = 0.0) -> float:
         raise ValueError(f"critical_weight_bvp resolves natural twist rates up to {360 * CRITICAL_TURNS_MAX:g} deg per "
                          f"length ({CRITICAL_TURNS_MAX} turns: its collocation grows with the turns), got "
                          f"{rod.largest_twist_rate_deg():g}")
-    psi0 = math.radians(check_finite("psi0_deg", psi0_deg))
+    psi0 = math.radians(math.fmod(check_finite("psi0_deg", psi0_deg), 360.0))
     prev = None
     # The eigenfunction turns with the twist, so start with enough points per turn.
     N = 24 + 8 * int(math.radians(rod.largest_twist_rate_deg()) / (2 * math.pi))

@@ -41,7 +41,7 @@ from dersim.results import Status
 from dersim.rod.buffers import HostArray, launch_first, record
 from dersim.rod.forces import RodWork, rod_forces, work_arrays
 from dersim.rod.model import RodArrays, RodModel, vertex_length
-from dersim.validate import check_in, check_int, check_positive, check_tol
+from dersim.validate import INT32_MAX, check_in, check_int, check_positive, check_tol
 
 wp.set_module_options({"enable_backward": False})
 
@@ -143,7 +143,7 @@ class RelaxOptions:
         check_positive("viscous_c", self.viscous_c)
         check_tol("tol", self.tol)
         check_tol("stage_tol", self.stage_tol)
-        check_int("max_iter", self.max_iter, 1)
+        check_int("max_iter", self.max_iter, 1, INT32_MAX)  # the kernels count steps in int32
         check_int("continuation", self.continuation, 1)
         check_int("chunk", self.chunk, 1)
         check_int("n_delay", self.n_delay, 0)

@@ -43,8 +43,8 @@ from dersim.solvers import ladder, stability
 from dersim.solvers.relax import RelaxOptions
 from dersim.solvers.krylov import start_noise
 from dersim.solvers.newton import KRYLOV_MAX
-from dersim.solvers.stability import DENSE_DOF, KRYLOV_BLOCK, KRYLOV_STEPS
-from dersim.validate import check_choice, check_in, check_int, check_tol
+from dersim.solvers.stability import DENSE_DOF, KRYLOV_BLOCK, KRYLOV_STEPS, KRYLOV_STEPS_LONG
+from dersim.validate import INT32_MAX, check_choice, check_in, check_int, check_tol
 
 __all__ = ["solve", "solve_batch", "WarmStart", "METHODS", "ESCAPE_TRIES"]
 
@@ -127,7 +127,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     check_int("continuation", continuation, 1)
     eigenvalue_rtol = check_in("eigenvalue_rtol", eigenvalue_rtol, 1e-8, 0.1, closed_high=True)
     if max_iter is not None:
-        check_int("max_iter", max_iter, 1)
+        check_int("max_iter", max_iter, 1, INT32_MAX)
     for sc in scenes:
         if not isinstance(sc, Scene):
             raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
@@ -515,12 +515,16 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
         # the operator (twice: the state and its Newton correction) and the Krylov basis, per rod;
         # an assembled check (small rods near zero) holds one rod's matrix and its factors at a time
         per_rod += (KRYLOV_BLOCK * (KRYLOV_STEPS + 1) + 4) * 8 * 3 * n + (11 * vec + 4 * 72) * n * 2
+        # a rod that does not settle is checked again on an operator of its own, a longer basis
+        per_rod += (KRYLOV_BLOCK * (KRYLOV_STEPS_LONG + 1) + 4) * 8 * 3 * n + (11 * vec + 4 * 72) * n
         if 3 * n <= DENSE_DOF:
             once = 4 * 8 * (3 * n) ** 2
     return per_rod * rods + once
 
 
 def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
+    """``ValueError`` with the largest ``n`` that fits where a solve of ``rods`` rods of ``n`` edges
+    would need more than half of this machine's memory (``memory_needed``)."""
     total = machine_memory()
     if not total:
         return
