@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from dersim.profile import Profile
-from dersim.validate import check_finite, check_in, check_positive
+from dersim.validate import check_finite, check_in
 
 __all__ = ["Section", "RodParams"]
 
