@@ -96,7 +96,11 @@ def _select(rows, at: dict):
         if name == "case":
             rows = [r for r in rows if r["case"] == value]
         else:
-            rows = [r for r in rows if math.isclose(float(r[name]), float(value), rel_tol=1e-9, abs_tol=1e-12)]
+            try:
+                target = float(value)
+            except ValueError:
+                raise ValueError(f"--at {name}=VALUE needs a number, got {value!r}") from None
+            rows = [r for r in rows if math.isclose(float(r[name]), target, rel_tol=1e-9, abs_tol=1e-12)]
         if not rows:
             raise ValueError(f"no row has {name} = {value}")
     return rows

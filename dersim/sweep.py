@@ -765,8 +765,10 @@ def parse_scheduler(text: str):
         if workers < 1:
             raise ValueError(f"--scheduler local:K needs K >= 1 worker processes, got {text!r}")
         return ("local", workers)
-    if not text or " " in text:
-        raise ValueError(f"--scheduler must be local:K or a Dask scheduler's address (tcp://HOST:PORT), got {text!r}")
+    host, sep, port = text.rpartition("://")[2].rpartition(":")
+    if not text or " " in text or not sep or not host or not port.isdigit():
+        raise ValueError(f"--scheduler must be local:K or a Dask scheduler's address (tcp://HOST:PORT or HOST:PORT), "
+                         f"got {text!r}")
     return ("address", text)
 
 

@@ -94,4 +94,5 @@ def test_bad_scheduler_is_one_line(tmp_path):
 
     out = str(tmp_path / "x.csv")
     assert main(["sweep", "--case", "cattail", "--n", "24", "--scheduler", "local:0", "--out", out]) == 2
+    assert main(["sweep", "--case", "cattail", "--n", "24", "--scheduler", "nonsense", "--out", out]) == 2
     assert main(["sweep", "--case", "cattail", "--n", "24", "--scheduler", "tcp://127.0.0.1:1", "--out", out]) == 2

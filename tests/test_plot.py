@@ -76,6 +76,7 @@ def test_plot_errors_are_one_line(tmp_path, capsys):
         (["plot", str(tmp_path / "none.csv")], "cannot be read"),
         (["plot", src, "--at", "cauchy=99"], "no row has cauchy = 99"),
         (["plot", src, "--at", "cauchy"], "AXIS=VALUE"),
+        (["plot", src, "--at", "cauchy=abc"], "--at cauchy=VALUE needs a number"),
     ]:
         capsys.readouterr()
         assert main(args) == 2, args
