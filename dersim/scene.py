@@ -14,6 +14,12 @@ from dersim.validate import check_finite
 __all__ = ["Scene"]
 
 
+def turn_radians(degrees: float) -> float:
+    """An angle in radians, reduced to one turn first (exactly: ``fmod``), so that a large angle is
+    the angle it names (``radians(1e20)`` keeps none of its digits)."""
+    return math.radians(math.fmod(degrees, 360.0))
+
+
 @dataclass(frozen=True)
 class Scene:
     """A rod, its clamp and the loads on it.
@@ -55,8 +61,7 @@ class Scene:
 
     @property
     def psi0(self) -> float:
-        # Reduced to one turn first (exactly: fmod), so that a large angle is the angle it names.
-        return math.radians(math.fmod(self.psi0_deg, 360.0))
+        return turn_radians(self.psi0_deg)
 
     def clamp_frame(self) -> np.ndarray:
         """Rows ``e_x(0), e_y(0), e_z(0)`` of the clamp (docs/physics.md, "Frames")."""

@@ -42,9 +42,8 @@ from dersim.rod.model import RodModel, check_resolution, min_edges
 from dersim.scene import Scene
 from dersim.solvers.dense import one_thread
 
-from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resolution, richardson, solve_grouped,
+from dersim.solvers.accuracy import (ACCURACY_MARGIN, ACCURACY_N_MAX, next_resolution, not_reached, richardson, solve_grouped,
                                      solve_to_accuracy, solve_to_accuracy_batch)
-from dersim.results import Status
 from dersim.solvers.ladder import nested
 from dersim.rod.state import RodState, lagrange_weights
 from dersim.solvers.solve import WarmStart, check_size, solve_batch
@@ -158,7 +157,11 @@ def axis_values(axes: dict) -> dict:
 def grid(axes: dict) -> list[SweepPoint]:
     """Every point of the product of ``axes`` (name -> values, as ``axis_values`` reads them),
     lines contiguous and each in incidence order."""
-    axes = axis_values(axes)
+    return _grid(axis_values(axes))
+
+
+def _grid(axes: dict) -> list[SweepPoint]:
+    """``grid`` of axes ``axis_values`` has read."""
     names = [k for k in GRID_ORDER if k in axes]
     values = [axes[k] for k in names]
     for name, vals in zip(names, values):
@@ -428,7 +431,7 @@ def _refine(scenes, results, n, accuracy, *, method, tol, device):
             if ask > n:
                 asks[i] = ask
             else:  # already at the finest N the knob takes: the estimate stands, and says it misses
-                _at_most(r, accuracy)
+                not_reached(r, accuracy, ACCURACY_N_MAX)
         else:
             again.append(i)
     for _ in range(REFINE_ROUNDS):
@@ -462,14 +465,6 @@ def _refine(scenes, results, n, accuracy, *, method, tol, device):
             r.iterations += last[i][1].iterations  # the rounds that did not reach it
         out[i] = _refined(r, results[i], n)
     return out
-
-
-def _at_most(r, accuracy) -> None:
-    """A row at ``ACCURACY_N_MAX`` whose estimate is past ``accuracy``: failed, and why (as
-    ``solve_to_accuracy`` says it)."""
-    r.status = Status.FAILED
-    r.reason += (f"; accuracy {accuracy:g} not reached by n_max = {ACCURACY_N_MAX} "
-                 f"(estimate {r.error_estimate:.1e})")
 
 
 def _refined(fine, r, n):
@@ -888,7 +883,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     if chunk_lines is not None:
         chunk_lines = check_int("chunk_lines", chunk_lines, 1)
     axes = axis_values(axes)
-    points = grid(axes)
+    points = _grid(axes)
     # Every point's scene is built (and so checked) before any work; it also gives the row's key.
     per_case = []
     for o in cases:
@@ -902,7 +897,7 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         _check_distinct(points, idents)
         per_case.append(idents)
     scene_settings = [o.to_dict() for o in cases] if many else cases[0].to_dict()
-    settings = {"scene": scene_settings, "axes": {k: [float(v) for v in axes[k]] for k in GRID_ORDER if k in axes},
+    settings = {"scene": scene_settings, "axes": {k: axes[k] for k in GRID_ORDER if k in axes},
                 "n": n, "accuracy": accuracy, "method": method, "tol": tol, "states": bool(states)}
     # One writer per file for the life of the sweep: a second sweep on the same --out is refused.
     with OutputLock(out):

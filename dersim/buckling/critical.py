@@ -205,17 +205,11 @@ def _mode_displacement(rod, n, psi0_deg, v, device):
 
 
 def _check_dense_size(n: int) -> None:
-    """``ValueError`` with the largest ``n`` that fits where the assembled ``3N x 3N`` stiffness, its
-    elastic part and the eigenproblem's copies (about four such matrices) need more than half of
-    this machine's memory."""
-    from dersim.solvers.solve import machine_memory
+    """``solve.check_fits`` for the assembled ``3N x 3N`` stiffness, its elastic part and the
+    eigenproblem's copies (about four such matrices)."""
+    from dersim.solvers.solve import check_fits
 
-    total = machine_memory()
-    need = lambda m: 4 * 8 * (3 * m) ** 2  # noqa: E731
-    if total and need(n) > total // 2:
-        most = int(math.sqrt(total // 2 / 32) / 3)
-        raise ValueError(f"n = {n} needs about {need(n) / 2**30:.3g} GiB for the assembled buckling eigenproblem, more "
-                         f"than half of this machine's {total / 2**30:.3g} GiB; use n <= {most}")
+    check_fits(n, lambda m: 4 * 8 * (3 * m) ** 2, "for the assembled buckling eigenproblem")
 
 
 def _first_weights(rod, n, psi0_deg, device, count):

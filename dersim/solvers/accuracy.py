@@ -132,8 +132,7 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
                 c.error_estimate = float(est)
                 c.notes.append(f"resolutions tried: {tried[i]}")
                 if est > accuracy / ACCURACY_MARGIN:
-                    c.status = Status.FAILED
-                    c.reason += f"; accuracy {accuracy:g} not reached by n_max = {n_max} (estimate {est:.1e})"
+                    not_reached(c, accuracy, n_max)
                 out[i] = _with_every_stage(c, solves[i])
                 continue
             n_prev[i], prev[i] = n[i], c
@@ -141,6 +140,13 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
             going.append(i)
         active = going
     return out
+
+
+def not_reached(result: Result, accuracy: float, n_max: int) -> None:
+    """Mark ``result``, at ``n_max`` with its ``error_estimate`` past ``accuracy``, as failed, and say why."""
+    result.status = Status.FAILED
+    result.reason += (f"; accuracy {accuracy:g} not reached by n_max = {n_max} "
+                      f"(estimate {result.error_estimate:.1e})")
 
 
 def solve_grouped(scenes, ns, initial, method, tol, device, eigenvalue_rtol=RITZ_RTOL) -> list[Result]:

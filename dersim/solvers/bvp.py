@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from dersim.loads import LoadAero, LoadBody, LoadTipForce, LoadTipMoment
 from dersim.params import RodParams
 from dersim.results import Result, Status, bending_moment, curvature_nodes
-from dersim.scene import Scene
+from dersim.scene import Scene, turn_radians
 from dersim.validate import check_finite, check_int, check_tol
 
 __all__ = ["solve_bvp", "critical_weight_bvp", "solution_spline", "strains_at", "BvpSolution", "N_STATE"]
@@ -804,7 +804,7 @@ def critical_weight_bvp(rod: RodParams, *, psi0_deg: float = 0.0) -> float:
         raise ValueError(f"critical_weight_bvp resolves natural twist rates up to {360 * CRITICAL_TURNS_MAX:g} deg per "
                          f"length ({CRITICAL_TURNS_MAX} turns: its collocation grows with the turns), got "
                          f"{rod.largest_twist_rate_deg():g}")
-    psi0 = math.radians(math.fmod(check_finite("psi0_deg", psi0_deg), 360.0))
+    psi0 = turn_radians(check_finite("psi0_deg", psi0_deg))
     prev = None
     # The eigenfunction turns with the twist, so start with enough points per turn.
     N = 24 + 8 * int(math.radians(rod.largest_twist_rate_deg()) / (2 * math.pi))

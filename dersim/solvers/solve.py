@@ -522,23 +522,29 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
     return per_rod * rods + once
 
 
-def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
-    """``ValueError`` with the largest ``n`` that fits where a solve of ``rods`` rods of ``n`` edges
-    would need more than half of this machine's memory (``memory_needed``)."""
+def check_fits(n: int, needed, what: str) -> None:
+    """``ValueError`` with the largest ``n`` that fits where ``needed(n)`` bytes (growing with ``n``)
+    are more than half of this machine's memory; ``what`` says what needs them."""
     total = machine_memory()
     if not total:
         return
-    need = memory_needed(method, n, rods, check_stability=check_stability)
+    need = needed(n)
     if need > total // 2:
         lo, hi = 2, n
         while hi - lo > 1:
             mid = (lo + hi) // 2
-            if memory_needed(method, mid, rods, check_stability=check_stability) > total // 2:
+            if needed(mid) > total // 2:
                 hi = mid
             else:
                 lo = mid
-        raise ValueError(f"n = {n} needs about {need / 2**30:.3g} GiB for method {method!r} with {rods} rod(s), more "
-                         f"than half of this machine's {total / 2**30:.3g} GiB; use n <= {lo}")
+        raise ValueError(f"n = {n} needs about {need / 2**30:.3g} GiB {what}, more than half of this machine's "
+                         f"{total / 2**30:.3g} GiB; use n <= {lo}")
+
+
+def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
+    """``check_fits`` for a solve of ``rods`` rods of ``n`` edges (``memory_needed``)."""
+    check_fits(n, lambda m: memory_needed(method, m, rods, check_stability=check_stability),
+               f"for method {method!r} with {rods} rod(s)")
 
 
 def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,

@@ -293,6 +293,11 @@ def _verdict(kind, unstable, neutral, lowest, method, exact, mode, tau, det_sign
                      det_sign=det_sign)
 
 
+def _settled(theta, res: float, rtol: float) -> bool:
+    """Whether a rod's lowest Ritz value ``theta`` has converged: its residual below ``rtol`` of itself."""
+    return res <= max(1e-10, rtol * abs(theta))
+
+
 def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = None,
            operator: Stiffness | None = None, start=None, exact_counts: bool = True,
            thorough: bool = False, rtol: float = RITZ_RTOL, steps: int | None = None) -> list[Stability]:
@@ -341,7 +346,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
     # Not converged within ``steps``: those rods again, together, with a longer iteration.
     longer = {}
     if steps < KRYLOV_STEPS_LONG and not thorough and dense is not True:
-        late = [b for b in range(B) if resid[b][0] > max(1e-10, rtol * abs(values[b][0]))]
+        late = [b for b in range(B) if not _settled(values[b][0], resid[b][0], rtol)]
         if late:
             again = assess(model, q[late], rods=rods[late], dense=dense, exact_counts=exact_counts, rtol=rtol,
                            start=None if start is None else np.asarray(start)[late], steps=KRYLOV_STEPS_LONG)
@@ -374,7 +379,7 @@ def assess(model: RodModel, q: np.ndarray, *, rods=None, dense: bool | None = No
         # (``undecided``), or an iteration that ended before the lowest Ritz value converged (a lower
         # eigenvalue may not be found yet: a non-symmetric ``A`` whose lowest eigenvalues sit in the
         # cluster near 1), is not.
-        settled = res[0] <= max(1e-10, rtol * abs(theta[0]))
+        settled = _settled(theta[0], res[0], rtol)
         resolved = counts.undecided == 0 and settled
         if dense is True or (dense is None and small and (close or not resolved)):
             A = op.dense([b])[0] * w[b][:, None] * w[b][None, :]
