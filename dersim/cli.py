@@ -126,7 +126,8 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--all-states", action="store_true",
                        help="list the distinct equilibria found by the relaxation, by continuations in psi0 from "
                             "either end (in flow) and by deflated Newton, each with its stability")
-    solve.add_argument("--render", metavar="PNG", default=None, help="also draw the deformed rod off screen to PNG")
+    solve.add_argument("--render", metavar="PNG", default=None,
+                       help="also draw the deformed rod off screen to this .png (or .jpg, .bmp, .tif)")
     solve.add_argument("--vtk", metavar="FILE", default=None, help="also write the centreline with its fields (.vtu/.vtp)")
     compare = sub.add_parser("compare", help="solve a scene by the discrete rod and by the BVP; print the differences")
     add_scene_arguments(compare)
@@ -181,7 +182,7 @@ def build_parser() -> argparse.ArgumentParser:
                       help="what to draw (default Mbar; lowest_eigenvalue for a branch)")
     plot.add_argument("--x", default=None, help="horizontal axis (default twist_deg)")
     plot.add_argument("--y", default=None, help="vertical axis of a heat map (default psi0_deg)")
-    plot.add_argument("--over", default="psi0_deg", help="the axis an extreme is taken over (default psi0_deg)")
+    plot.add_argument("--over", default=None, help="the axis an extreme is taken over (default psi0_deg)")
     plot.add_argument("--min", dest="minimum", action="store_true", help="the smallest instead of the largest")
     plot.add_argument("--by", default=None, help="one curve per value of this axis (rose: default twist_deg)")
     plot.add_argument("--at", action="append", default=[], metavar="AXIS=VALUE",
@@ -567,6 +568,8 @@ def sweep_axes(args, options) -> dict:
 
 
 def cmd_sweep(args) -> int:
+    import os
+
     from tqdm import tqdm
 
     from dersim.options import AXES, SceneOptions
@@ -579,6 +582,10 @@ def cmd_sweep(args) -> int:
     options = cases if len(cases) > 1 else cases[0]
     axes = sweep_axes(args, cases[0])
     check_tol("--tol", args.tol)
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    if cores and args.workers > cores:
+        print(f"dersim: note: --workers {args.workers} is more than the {cores} cores this process may use; "
+              "the workers share them, and each chunk takes longer", file=sys.stderr)
     total = math.prod(len(v) for v in axes.values()) * len(cases)
     label = ", ".join(c.label for c in cases)
     try:
@@ -715,20 +722,26 @@ def _freeze_at_exit() -> None:
 
 
 # The options that name where a command writes (file or directory), checked before any work.
-OUTPUTS = {"solve": (("render", "--render", "file"), ("vtk", "--vtk", "file")), "sweep": (("out", "--out", "file"),),
+OUTPUTS = {"solve": (("render", "--render", "picture"), ("vtk", "--vtk", "file")), "sweep": (("out", "--out", "file"),),
            "branch": (("out", "--out", "file"), ("vtk", "--vtk", "dir")), "plot": (("out", "--out", "file"),)}
 
 
 def check_output(option: str, path: str, kind: str = "file") -> None:
     """``ValueError`` unless ``path`` can be written: not empty, a file where a file is meant (a
     directory where one is), and in a place this process can create files (the nearest existing
-    folder above it; missing folders are made when the command writes)."""
+    folder above it; missing folders are made when the command writes). ``kind`` is ``"file"``,
+    ``"dir"`` or ``"picture"`` (a file whose suffix is a format the renderer writes)."""
     import os
     import tempfile
     from pathlib import Path
 
     if not path:
-        raise ValueError(f"{option} must name a {'file' if kind == 'file' else 'folder'}, got ''")
+        raise ValueError(f"{option} must name a {'folder' if kind == 'dir' else 'file'}, got ''")
+    if kind == "picture":  # a file whose suffix names a format VTK writes
+        from dersim.render import check_picture_path
+
+        check_picture_path(path, option)
+        kind = "file"
     target = Path(path)
     if kind == "file" and target.is_dir():
         raise ValueError(f"{option} {path!r} is a folder; give a file name")

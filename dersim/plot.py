@@ -123,14 +123,16 @@ def _curve_label(key, names):
 
 
 def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: str | None = None,
-               y: str | None = None, over: str = "psi0_deg", minimum: bool = False, by: str | None = None,
+               y: str | None = None, over: str | None = None, minimum: bool = False, by: str | None = None,
                at: dict | None = None, title: str | None = None) -> Path:
     """Draw the sweep(s) in ``paths`` to ``out`` (``.png`` or ``.svg``); returns the path.
 
-    ``extreme``: ``quantity`` maximised (``minimum``: minimised) over ``over``, against ``x``
-    (default ``twist_deg``). ``heatmap``: ``quantity`` over ``x`` and ``y`` (default ``twist_deg``,
-    ``psi0_deg``). ``rose``: ``quantity`` against ``psi0`` in polar form, a curve per value of ``by``
-    (default ``twist_deg``). ``at`` fixes other axes (``{"cauchy": 30}``).
+    ``extreme``: ``quantity`` maximised (``minimum``: minimised) over ``over`` (default
+    ``psi0_deg``), against ``x`` (default ``twist_deg``), a curve per value of ``by`` (default:
+    of every other axis that varies). ``heatmap``: ``quantity`` over ``x`` and ``y`` (default
+    ``twist_deg``, ``psi0_deg``). ``rose``: ``quantity`` against ``psi0`` in polar form, a curve
+    per value of ``by`` (default ``twist_deg``). ``at`` fixes other axes (``{"cauchy": 30}``).
+    Each kind takes only its own axes (``ROLES``), and they must differ.
     """
     try:
         import matplotlib
@@ -144,6 +146,7 @@ def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: 
                          "pip install matplotlib (or reinstall dersim)") from None
     if kind not in KINDS:
         raise ValueError(f"--kind must be one of {list(KINDS)}, got {kind!r}")
+    x, y, over, by = check_roles(kind, x=x, y=y, over=over, by=by, minimum=minimum)
     if kind == "branch":
         return plot_branch(paths, out, quantity=quantity, title=title, plt=plt)
     if quantity not in QUANTITIES:
@@ -171,6 +174,40 @@ def plot_sweep(paths, out, *, kind: str = "extreme", quantity: str = "Mbar", x: 
         top = 0.93
     fig.tight_layout(rect=(0, bottom, 1, top))
     return _save(plt, fig, out)
+
+
+PICTURE = {"extreme": "an extreme picture", "heatmap": "a heat map", "rose": "a rose", "branch": "a branch picture"}
+# The axes each kind of picture reads, with their defaults (None: none unless given). ``by`` may
+# also be the case.
+ROLES = {"extreme": {"x": "twist_deg", "over": "psi0_deg", "by": None, "minimum": False},
+         "heatmap": {"x": "twist_deg", "y": "psi0_deg"},
+         "rose": {"by": "twist_deg"}, "branch": {}}
+
+
+def check_roles(kind: str, *, x=None, y=None, over=None, by=None, minimum=False) -> tuple:
+    """``(x, y, over, by)`` of a ``kind`` picture, the defaults filled in; ``ValueError`` for an
+    axis the kind does not read, one that is not a sweep's axis, or one given two roles."""
+    given = {"x": x, "y": y, "over": over, "by": by, "minimum": minimum or None}
+    roles = ROLES[kind]
+    flag = lambda name: "--min" if name == "minimum" else f"--{name}"  # noqa: E731
+    for name, value in given.items():
+        if value is not None and name not in roles:
+            takes = ", ".join(flag(r) for r in roles) or "none of --x, --y, --over, --by, --min"
+            raise ValueError(f"{flag(name)} is not read by {PICTURE[kind]} (it takes {takes})")
+    axes = {name: given[name] if given[name] is not None else default for name, default in roles.items()
+            if name != "minimum"}
+    if kind == "rose" and axes["by"] == "psi0_deg":
+        raise ValueError("--by psi0_deg is the rose's angle; give the axis whose values make the curves")
+    for name, value in axes.items():
+        valid = ("case",) + AXIS_COLUMNS if name == "by" else AXIS_COLUMNS
+        if value is not None and value not in valid:
+            raise ValueError(f"--{name} must be one of {list(valid)}, got {value!r}")
+    used = [(name, value) for name, value in axes.items() if value is not None]
+    for k, (name, value) in enumerate(used):
+        for other, value2 in used[:k]:
+            if value == value2:
+                raise ValueError(f"--{other} and --{name} both name {value}; {PICTURE[kind]} needs a different axis for each")
+    return axes.get("x"), axes.get("y"), axes.get("over"), axes.get("by")
 
 
 def _check_axis(name, rows, what):
@@ -208,7 +245,6 @@ def _curve_axes(rows, x, over, by):
 
 
 def _extreme(plt, rows, *, quantity, x, over, minimum, by, **_):
-    x = x or "twist_deg"
     curves = extreme_curves(rows, quantity=quantity, x=x, over=over, minimum=minimum, by=by)
     fig, ax = plt.subplots(figsize=(7.5, 5.0))
     for label, (xs, ys, _) in curves.items():
@@ -234,7 +270,6 @@ def _isnum(v):
 
 
 def _heatmap(plt, rows, *, quantity, x, y, **_):
-    x, y = x or "twist_deg", y or "psi0_deg"
     _check_axis(x, rows, "x")
     _check_axis(y, rows, "y")
     rest = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, y)])
@@ -265,7 +300,6 @@ def _edges(values):
 
 
 def _rose(plt, rows, *, quantity, by, **_):
-    by = by or "twist_deg"
     _check_axis("psi0_deg", rows, "x")
     rest = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in ("psi0_deg", by)])
     if rest:

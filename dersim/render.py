@@ -21,7 +21,21 @@ from dersim import library_loads
 from dersim.export import node_fields, positions
 from dersim.params import Section
 
-__all__ = ["render_result", "default_camera", "ribbon_surface", "choose_offscreen_backend"]
+__all__ = ["render_result", "check_picture_path", "PICTURE_SUFFIXES", "default_camera", "ribbon_surface",
+           "choose_offscreen_backend"]
+
+# The picture formats VTK writes, told by the path's suffix; PNG is the one the docs show.
+PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
+
+
+def check_picture_path(path, option: str = "path") -> Path:
+    """``path`` as a ``Path``; ``ValueError`` naming ``option`` unless it ends in one of
+    ``PICTURE_SUFFIXES`` (any case): VTK picks the format by the suffix and refuses others, and
+    a path without one got ``.png`` added behind the caller's back."""
+    path = Path(path)
+    if path.suffix.lower() not in PICTURE_SUFFIXES:
+        raise ValueError(f"{option} must end in .png (or {', '.join(PICTURE_SUFFIXES[1:])}), got {str(path)!r}")
+    return path
 
 # Viewing direction of the default camera (from the focal point towards the eye): from the -Y
 # side, so the downstream (+X) deflection lies across the picture, turned and raised enough that
@@ -145,13 +159,15 @@ def render_result(
     show_nodes: bool = True,
     clim=None,
 ) -> Path:
-    """Render an equilibrium off-screen and save it as a PNG.
+    """Render an equilibrium off-screen and save it as a PNG (or the format of ``path``'s suffix).
 
     Parameters
     ----------
     result : Result
     path : str or os.PathLike
-        The PNG to write; parent folders are created.
+        The picture to write: ``.png``, or another of ``PICTURE_SUFFIXES``; parent folders are
+        created. It is written beside its place and moved there whole, so an interrupted render
+        leaves no partial picture.
     section : {"ribbon", "circular"} or Section
         ``"ribbon"`` draws a strip of ``width`` x ``thickness`` following the material frames
         (``e_y`` along the width); ``"circular"`` draws a tube of ``radius``.
@@ -193,7 +209,7 @@ def render_result(
     window_size = tuple(int(v) for v in window_size)
     if len(window_size) != 2 or min(window_size) < 1:
         raise ValueError(f"window_size must be two positive integers, got {window_size!r}")
-    path = Path(path)
+    path = check_picture_path(path)
     choose_offscreen_backend()
     import pyvista as pv
 
@@ -225,7 +241,12 @@ def render_result(
         else:
             plotter.camera_position = camera
         path.parent.mkdir(parents=True, exist_ok=True)
-        plotter.screenshot(str(path))
+        tmp = path.with_name(f".{path.stem}.tmp{path.suffix.lower()}")  # VTK reads the suffix in lower case
+        try:
+            plotter.screenshot(str(tmp))
+            os.replace(tmp, path)
+        finally:
+            tmp.unlink(missing_ok=True)
     finally:
         plotter.close()
     return path

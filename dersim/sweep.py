@@ -908,7 +908,6 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
         pool = None
         if workers and executor is None and scheduler is None and todo:
             kernels.prepare(device)  # loaded before the fork: every worker inherits them
-            pool = worker_pool(workers)
         try:
             ns = [n] * len(cases)
             if accuracy is not None and todo:
@@ -923,6 +922,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
             if method != "bvp":  # a chunk's lines are one batch: refused here, with the N that fits
                 for m in set(ns) - {None}:  # None: an accuracy sweep with nothing left to do
                     check_size(method, m, size)
+            if workers and executor is None and scheduler is None and chunks:
+                workers = min(workers, len(chunks))  # a worker beyond the chunks would only be forked
+                pool = worker_pool(workers)
             _write_settings(out, settings)
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
                                     accuracy=accuracy, states=bool(states))

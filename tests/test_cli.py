@@ -3,6 +3,7 @@
 import csv
 import json
 import math
+import os
 import signal
 import subprocess
 import sys
@@ -272,6 +273,8 @@ def test_a_closed_pipe_ends_the_command_quietly():
     (["branch", "--n", "12", "--param", "W", "--to", "-3", "--tol", "1e-300"], ["tol", "[1e-12, 0.01]"]),
     (["solve", "--n", "12", "--vtk", "/proc/x.vtu"], ["--vtk", "cannot write in '/proc'"]),
     (["solve", "--n", "12", "--render", ""], ["--render", "must name a file"]),
+    (["solve", "--n", "12", "--render", "x.txt"], ["--render", "must end in .png"]),  # was refused after the solve
+    (["solve", "--n", "12", "--render", "x"], ["--render", "must end in .png"]),  # x.png was written, x reported
     (["sweep", "--n", "1000000000000", "--twist-deg", "0", "--psi0-deg", "0", "--out", "/proc/x.csv"],
      ["--out", "cannot write"]),
     (["buckling", "--n", "100000"], ["n = 100000", "needs about", "use n <="]),
@@ -315,3 +318,27 @@ def test_a_profile_row_with_a_cell_too_many_is_refused(tmp_path):
     bad.write_text("s,ei_y\n0,1,3\n1,1\n")
     out = run("solve", "--n", "12", "--profile", str(bad))
     assert out.returncode == 2 and "line 2: 3 cells for 2 columns" in out.stderr, out.stderr
+
+
+def test_more_workers_than_cores_is_said(tmp_path):
+    # Allowed (the machine may be shared or oversubscribed on purpose), but said: 1000 workers on
+    # two cores only slowed the sweep down.
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+    out = run("sweep", "--case", "weightless-rod", "--twist-deg", "0,90", "--psi0-deg", "0", "--n", "16",
+              "--workers", str(cores + 1), "--out", str(tmp_path / "w.csv"))
+    assert out.returncode == 0, out.stderr
+    assert f"--workers {cores + 1} is more than the {cores} cores" in out.stderr
+    assert len(list(csv.DictReader(open(tmp_path / "w.csv")))) == 2
+
+
+@pytest.mark.parametrize("args", [["solve", "--twist-deg", "1e12"], ["solve", "--twist-deg", "1e12", "--accuracy", "1e-3"],
+                                  ["sweep", "--twist-deg", "0,1e12", "--psi0-deg", "0", "--accuracy", "1e-3"]])
+def test_a_twist_no_rod_here_resolves_is_refused_as_such(tmp_path, args):
+    # It asked for n >= 33333333334 (a solve) or for 1.7e5 GiB (the accuracy knob's first N).
+    if args[0] == "sweep":
+        args = args + ["--out", str(tmp_path / "t.csv")]
+    out = run(*args)
+    lines = [line for line in out.stderr.splitlines() if line.strip()]
+    assert out.returncode == 2 and len(lines) == 1, out.stderr
+    assert "1e+12 deg of natural twist over the rod needs n >= 3.333e+10 edges" in lines[0]
+    assert "more than one rod can have in this machine's memory" in lines[0] and "lower the natural twist" in lines[0]

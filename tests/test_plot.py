@@ -89,3 +89,29 @@ def test_plot_command_writes_next_to_the_file(tmp_path, capsys):
     assert main(["plot", str(src)]) == 0
     assert (tmp_path / "s_extreme.png").is_file()
     assert "plot: " in capsys.readouterr().out
+
+
+def test_plot_axes_each_have_one_role(tmp_path, capsys):
+    """Each kind reads only its own axes, and one axis cannot take two roles: ``--x psi0_deg`` with
+    the default ``--over psi0_deg`` drew the largest Mbar over psi0 at each psi0 (the data itself),
+    and ``--by`` of a column that does not exist raised ``KeyError``."""
+    src = str(synthetic(tmp_path / "s.csv"))
+    for args, words in [
+        (["--x", "psi0_deg"], "--x and --over both name psi0_deg"),
+        (["--over", "twist_deg"], "--x and --over both name twist_deg"),
+        (["--by", "twist_deg"], "--x and --by both name twist_deg"),
+        (["--by", "nonsense"], "--by must be one of ['case', 'twist_deg'"),
+        (["--y", "cauchy"], "--y is not read by an extreme picture (it takes --x, --over, --by, --min)"),
+        (["--kind", "heatmap", "--y", "twist_deg"], "--x and --y both name twist_deg"),
+        (["--kind", "heatmap", "--over", "cauchy"], "--over is not read by a heat map"),
+        (["--kind", "rose", "--by", "psi0_deg"], "--by psi0_deg is the rose's angle"),
+        (["--kind", "rose", "--min"], "--min is not read by a rose"),
+    ]:
+        capsys.readouterr()
+        assert main(["plot", src, *args]) == 2, args
+        err = capsys.readouterr().err.strip()
+        assert err.startswith("dersim: error:") and "\n" not in err and words in err, (args, err)
+    # What the roles allow still draws: the curves by case, one per file's case.
+    assert main(["plot", src, "--by", "case", "--at", "cauchy=10", "--out", str(tmp_path / "c.png")]) == 0
+    rows, _ = read_rows([src])
+    assert set(extreme_curves([r for r in rows if r["cauchy"] == "10"], by="case")) == {"custom"}

@@ -166,7 +166,35 @@ def test_render_rejects_bad_input(tmp_path, result):
         render_result(result, tmp_path / "x.png", section="square")
     with pytest.raises(ValueError, match="width"):
         render_result(result, tmp_path / "x.png", width=0.0)
-    assert not (tmp_path / "x.png").exists()
+    # VTK refused .txt after the picture was drawn, and a path without a suffix got .png added
+    # while the caller was told the path it gave.
+    for name in ("x.txt", "x"):
+        with pytest.raises(ValueError, match=r"path must end in \.png \(or \.jpg"):
+            render_result(result, tmp_path / name)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_render_format_follows_the_suffix_and_the_write_is_whole(tmp_path, result, monkeypatch):
+    from dersim.render import render_result
+
+    size = (320, 240)
+    got = render_result(result, tmp_path / "x.JPG", window_size=size)  # any case: VTK's own check is lower case
+    assert got == tmp_path / "x.JPG" and got.read_bytes()[:3] == b"\xff\xd8\xff"  # JPEG's start of image
+    png = render_result(result, tmp_path / "x.png", window_size=size)
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    before = png.read_bytes()
+    import pyvista
+
+    def torn(self, filename, *args, **kwargs):  # a render stopped while its file is half written
+        with open(filename, "wb") as fh:
+            fh.write(b"\x89PN")
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pyvista.Plotter, "screenshot", torn)
+    with pytest.raises(KeyboardInterrupt):
+        render_result(result, png, window_size=size)
+    assert png.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.JPG", "x.png"]
 
 
 def test_polydata_fields(result):

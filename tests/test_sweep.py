@@ -169,6 +169,20 @@ def test_a_pool_sweep_returns_with_its_workers_gone(tmp_path):
     assert not [t for t in threading.enumerate() if isinstance(t, cfp._ExecutorManagerThread) and t.is_alive()]
 
 
+def test_a_pool_has_no_more_workers_than_chunks(tmp_path, monkeypatch):
+    """``workers=64`` for a sweep of two chunks forks two processes: Python's pool forks all of its
+    workers at its first chunk, so the other 62 were forked (and their memory copied) for nothing."""
+    from dersim import sweep
+    from dersim.cases import get_case
+
+    sizes = []
+    real = sweep.worker_pool
+    monkeypatch.setattr(sweep, "worker_pool", lambda workers: sizes.append(workers) or real(workers))
+    counts = sweep.run_sweep(get_case("weightless-rod"), {"twist_deg": [0.0, 90.0], "psi0_deg": [0.0, 45.0]}, n=16,
+                             method="dr", tol=1e-6, out=str(tmp_path / "many.csv"), workers=64, chunk_lines=1)
+    assert counts["written"] == 4 and sizes == [2]
+
+
 def test_sweep_kill_and_resume_equals_uninterrupted(tmp_path):
     full = tmp_path / "full.csv"
     out = _sweep(full)

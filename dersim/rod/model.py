@@ -37,7 +37,7 @@ wp.set_module_options({"enable_backward": False})
 
 __all__ = ["resolve_device", "DEFAULT_DEVICE", "vertex_length", "RodLoads", "RodArrays", "RodModel",
            "vertex_arclength", "vertex_lengths", "edge_arclength", "node_arclength", "vertex_cells", "rest_strains", "vertex_stiffness", "edge_factors",
-           "check_resolution", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
+           "check_resolution", "check_reachable", "min_edges", "turn_note", "MAX_TURN_PER_EDGE_DEG",
            "HAS_BODY", "HAS_AERO", "HAS_TIP_FORCE", "HAS_TIP_MOMENT", "AERO_TABLE", "FOLLOWER_FACTOR", "POOL_IDLE"]
 
 # Load flags (a bit mask per rod): a load absent from a scene is never evaluated.
@@ -137,8 +137,25 @@ def check_resolution(scene: Scene, n: int) -> None:
     bend = rod.largest_curvature_deg() / n
     for what, per_edge in (("natural twist", twist), ("natural curvature", bend)):
         if per_edge > MAX_TURN_PER_EDGE_DEG + 1e-9:
+            check_reachable(scene)
             raise ValueError(f"n = {n} gives {per_edge:.4g} deg of {what} per edge, above the "
                              f"{MAX_TURN_PER_EDGE_DEG:g} deg the discrete rod resolves; use n >= {min_edges(scene)}")
+
+
+def check_reachable(scene: Scene) -> None:
+    """Refuse a scene whose natural twist or curvature needs more edges (``min_edges``) than one
+    rod can have in this machine's memory (``solvers.solve.largest_fitting``)."""
+    need = min_edges(scene)
+    from dersim.solvers.solve import largest_fitting, memory_needed  # here: the solvers build on the model
+
+    most = largest_fitting(lambda m: memory_needed("dr", m, 1), need)
+    if most is not None and most < need:
+        rod = scene.rod
+        twist, bend = rod.largest_twist_rate_deg(), rod.largest_curvature_deg()
+        what, total = ("natural twist", twist) if twist >= bend else ("natural curvature", bend)
+        raise ValueError(f"{total:.4g} deg of {what} over the rod needs n >= {need:.4g} edges of at most "
+                         f"{MAX_TURN_PER_EDGE_DEG:g} deg, more than one rod can have in this machine's memory "
+                         f"(n <= {most}): lower the {what}")
 
 
 def turn_note(max_turn_deg: float, curvature: float) -> str | None:

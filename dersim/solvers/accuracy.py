@@ -13,7 +13,7 @@ import numpy as np
 from dersim.results import Result, Stage, Status
 from dersim.scene import Scene
 from dersim.solvers.solve import solve_batch
-from dersim.rod.model import min_edges
+from dersim.rod.model import check_reachable, min_edges
 from dersim.solvers.ladder import nested
 from dersim.solvers.stability import RITZ_RTOL
 from dersim.validate import TOL_MAX, check_choice, check_in, check_int
@@ -98,6 +98,7 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
     for sc in scenes:
         if not isinstance(sc, Scene):
             raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
+        check_reachable(sc)
     n_prev = [nested(max(ACCURACY_N0, min_edges(sc))) for sc in scenes]
     prev = solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device, eigenvalue_rtol)
     n = [2 * m for m in n_prev]

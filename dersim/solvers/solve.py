@@ -530,15 +530,26 @@ def check_fits(n: int, needed, what: str) -> None:
         return
     need = needed(n)
     if need > total // 2:
-        lo, hi = 2, n
-        while hi - lo > 1:
-            mid = (lo + hi) // 2
-            if needed(mid) > total // 2:
-                hi = mid
-            else:
-                lo = mid
         raise ValueError(f"n = {n} needs about {need / 2**30:.3g} GiB {what}, more than half of this machine's "
-                         f"{total / 2**30:.3g} GiB; use n <= {lo}")
+                         f"{total / 2**30:.3g} GiB; use n <= {largest_fitting(needed, n)}")
+
+
+def largest_fitting(needed, n: int) -> int | None:
+    """The largest ``m <= n`` whose ``needed(m)`` bytes (growing with ``m``) are at most half of this
+    machine's memory (``n`` where it fits; ``None`` where the system does not say its memory)."""
+    total = machine_memory()
+    if not total:
+        return None
+    if needed(n) <= total // 2:
+        return n
+    lo, hi = 2, n
+    while hi - lo > 1:
+        mid = (lo + hi) // 2
+        if needed(mid) > total // 2:
+            hi = mid
+        else:
+            lo = mid
+    return lo
 
 
 def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
