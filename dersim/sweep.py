@@ -28,6 +28,7 @@ import math
 import os
 import signal
 import sys
+import threading
 from concurrent.futures import ProcessPoolExecutor
 from concurrent.futures.process import BrokenProcessPool
 from dataclasses import dataclass
@@ -775,6 +776,21 @@ def _dask():
     return distributed
 
 
+@contextlib.contextmanager
+def _interrupts_ignored():
+    """SIGINT ignored in this process for the block (where it can be: the main thread), so that the
+    processes it starts inherit the ignored disposition (Python then installs no handler of its own
+    in them); the handler before is restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, before)
+
+
 def dask_results(chunks, run, scheduler):
     """Each chunk's rows as it finishes on a Dask cluster (``parse_scheduler``).
 
@@ -785,8 +801,12 @@ def dask_results(chunks, run, scheduler):
     kind, where = parse_scheduler(scheduler) if isinstance(scheduler, str) else scheduler
     cluster = None
     if kind == "local":
-        cluster = distributed.LocalCluster(n_workers=where, threads_per_worker=1, processes=True,
-                                           dashboard_address=":0", silence_logs=40)
+        # Started with SIGINT ignored, which its worker processes inherit: a Ctrl-C (which a
+        # terminal sends to every process of the group) is the sweep's to handle, as with the
+        # pool's workers; each worker printed its own KeyboardInterrupt traceback.
+        with _interrupts_ignored():
+            cluster = distributed.LocalCluster(n_workers=where, threads_per_worker=1, processes=True,
+                                               dashboard_address=":0", silence_logs=40)
         client = distributed.Client(cluster)
     else:
         try:

@@ -96,3 +96,30 @@ def test_bad_scheduler_is_one_line(tmp_path):
     assert main(["sweep", "--case", "cattail", "--n", "24", "--scheduler", "local:0", "--out", out]) == 2
     assert main(["sweep", "--case", "cattail", "--n", "24", "--scheduler", "nonsense", "--out", out]) == 2
     assert main(["sweep", "--case", "cattail", "--n", "24", "--scheduler", "tcp://127.0.0.1:1", "--out", out]) == 2
+
+
+def test_ctrl_c_stops_a_local_cluster_sweep_in_one_line(tmp_path):
+    """Ctrl-C reaches every process of the terminal's group, the cluster's workers too: each of
+    them printed its own ``KeyboardInterrupt`` traceback after the sweep's line. Started with the
+    signal ignored, they leave it to the sweep, which stops the cluster and says what is on disk."""
+    import subprocess
+    import sys
+
+    out = tmp_path / "interrupted.csv"
+    command = [sys.executable, "-m", "dersim.cli", "sweep", "--case", "weightless-rod", "--twist-deg", "0:690:30",
+               "--psi0-deg", "0:90:10", "--n", "24", "--chunk-twists", "1", "--tol", "1e-7", "--scheduler", "local:2",
+               "--out", str(out)]
+    proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    deadline = time.time() + 300
+    while time.time() < deadline and proc.poll() is None:
+        if out.exists() and len(out.read_text().splitlines()) >= 2:
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+        time.sleep(0.01)
+    stdout, stderr = proc.communicate(timeout=120)
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "KeyboardInterrupt" not in stderr, stderr
+    kept = len(_rows(out))
+    assert 0 < kept < 240
+    said = [line for line in stderr.splitlines() if line.strip()]
+    assert said == [f"dersim: interrupted; {kept} of the 240 rows are in {out}: the same command again resumes the sweep"]
