@@ -354,6 +354,8 @@ def cmd_solve(args) -> int:
     else:
         result = solve(scene, args.n, method=args.method, tol=args.tol, max_iter=args.max_iter,
                        continuation=args.continuation, device=args.device)
+        if args.method == "bvp" and not result.converged:
+            result = _bvp_past_its_ramp(scene, result, args)
     _print_result(result, scene, args.json)
     if args.render:
         from dersim.render import render_result
@@ -404,6 +406,40 @@ def _all_states(args, scene) -> int:
             print(f"state {k + 1}: {r.reason}")
             print("\n".join("  " + line for line in r.summary().splitlines()[1:]))
     return 0 if states and all(r.converged for r in states) else 1
+
+
+SEED_TOL = 1e-8  # the discrete rod's tolerance where it seeds the BVP: a start, not the answer
+
+
+def _bvp_past_its_ramp(scene, ramp, args):
+    """Where the BVP's load ramp from the unloaded rod did not converge (it can stall short of the
+    full load, as at the daffodil's tau0 = 270, psi0 = 45 deg), the BVP solved again from the
+    discrete rod's equilibrium at ``--n``, as ``dersim compare`` does, with its verdict; the ramp's
+    result, told so, where that does not converge either. The reason says which it is; the stages
+    keep the ramp's and the rod's time."""
+    from dersim.solvers import solve
+    from dersim.solvers.bvp import solve_bvp
+    from dersim.solvers.solve import BVP_TOL_MAX, bvp_stability
+
+    try:
+        rod = solve(scene, args.n, method="dr", tol=SEED_TOL, device=args.device, check_stability=False)
+    except ValueError as exc:  # a --n the rod cannot resolve, or hold
+        ramp.reason += f"; not solved again from the discrete rod's equilibrium: {exc}"
+        return ramp
+    if not rod.converged:
+        ramp.reason += f"; the discrete rod at n = {rod.n} to start it from did not converge either ({rod.reason})"
+        return ramp
+    seeded = solve_bvp(scene, tol=min(args.tol, BVP_TOL_MAX), initial=rod)
+    if not seeded.converged:
+        ramp.reason += (f"; solved again from the discrete rod's equilibrium (n = {rod.n}), it did not converge "
+                        f"either ({seeded.reason})")
+        return ramp
+    bvp_stability(seeded, rod.n, device=args.device)
+    seeded.reason += (f"; solved from the discrete rod's equilibrium (dr, n = {rod.n}): the load ramp from the "
+                      f"unloaded rod did not converge ({ramp.reason})")
+    seeded.add_stage("bvp ramp (did not converge)", ramp.wall_time_s)
+    seeded.add_stage("dr seed", rod.wall_time_s, rod.iterations)
+    return seeded
 
 
 def cmd_compare(args) -> int:

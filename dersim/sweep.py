@@ -803,10 +803,12 @@ def dask_results(chunks, run, scheduler):
     if kind == "local":
         # Started with SIGINT ignored, which its worker processes inherit: a Ctrl-C (which a
         # terminal sends to every process of the group) is the sweep's to handle, as with the
-        # pool's workers; each worker printed its own KeyboardInterrupt traceback.
+        # pool's workers; each worker printed its own KeyboardInterrupt traceback. Its logs are
+        # kept to CRITICAL: a worker stopped mid-chunk logged its lost scheduler as an ERROR with a
+        # traceback, and what goes wrong in a chunk reaches the sweep as the chunk's exception.
         with _interrupts_ignored():
             cluster = distributed.LocalCluster(n_workers=where, threads_per_worker=1, processes=True,
-                                               dashboard_address=":0", silence_logs=40)
+                                               dashboard_address=":0", silence_logs=50)
         client = distributed.Client(cluster)
     else:
         try:

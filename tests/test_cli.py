@@ -342,3 +342,39 @@ def test_a_twist_no_rod_here_resolves_is_refused_as_such(tmp_path, args):
     assert out.returncode == 2 and len(lines) == 1, out.stderr
     assert "1e+12 deg of natural twist over the rod needs n >= 3.333e+10 edges" in lines[0]
     assert "more than one rod can have in this machine's memory" in lines[0] and "lower the natural twist" in lines[0]
+
+
+def test_a_bvp_whose_ramp_fails_is_solved_from_the_rod(monkeypatch, capsys):
+    """``solve --method bvp`` where the load ramp from the unloaded rod does not converge (here made
+    to fail at once: a mesh of at most 10 nodes) is solved again from the discrete rod's equilibrium,
+    as ``compare`` does, and says so. Where the ramp does converge, the two are one equilibrium: the
+    seeded solve agrees with it to the collocation's tolerance."""
+    import dersim.solvers.bvp as bvp
+    from dersim.cli import main
+
+    args = ["solve", "--method", "bvp", "--n", "40", "--tol", "1e-8", "--json"]
+    assert main(args) == 0
+    ramp = json.loads(capsys.readouterr().out)
+    real = bvp.solve_bvp
+    calls = []
+
+    def first_ramp_fails(scene, **kw):
+        calls.append(kw.get("initial") is None)
+        return real(scene, **kw) if kw.get("initial") is not None else real(scene, **{**kw, "max_nodes": 10})
+
+    monkeypatch.setattr(bvp, "solve_bvp", first_ramp_fails)
+    assert main(args) == 0
+    seeded = json.loads(capsys.readouterr().out)
+    assert calls == [True, False]
+    assert seeded["converged"] and seeded["stable"] is True
+    assert "solved from the discrete rod's equilibrium (dr, n = 40): the load ramp from the unloaded rod did not " \
+           "converge (solve_bvp status 1" in seeded["reason"]
+    assert [s["stage"] for s in seeded["stages"]][-2:] == ["bvp ramp (did not converge)", "dr seed"]
+    assert seeded["root_bending_moment"] == pytest.approx(ramp["root_bending_moment"], rel=1e-6)
+    assert seeded["tip"] == pytest.approx(ramp["tip"], abs=1e-6)
+    # Where the rod cannot be solved at --n either, the ramp's failure is what is reported.
+    calls.clear()
+    assert main(["solve", "--method", "bvp", "--n", "10", "--twist-deg", "1800"]) == 1
+    out = capsys.readouterr().out
+    assert calls == [True] and "NOT converged" in out
+    assert "not solved again from the discrete rod's equilibrium: n = 10 gives" in out
