@@ -421,8 +421,8 @@ def _bvp_past_its_ramp(scene, ramp, args):
     from dersim.solvers.bvp import solve_bvp
     from dersim.solvers.solve import BVP_TOL_MAX, bvp_stability
 
-    try:
-        rod = solve(scene, args.n, method="dr", tol=SEED_TOL, device=args.device, check_stability=False)
+    try:  # checked, so that an unstable state is left for the stable one beside it (as compare's rod)
+        rod = solve(scene, args.n, method="dr", tol=SEED_TOL, device=args.device)
     except ValueError as exc:  # a --n the rod cannot resolve, or hold
         ramp.reason += f"; not solved again from the discrete rod's equilibrium: {exc}"
         return ramp
@@ -437,8 +437,10 @@ def _bvp_past_its_ramp(scene, ramp, args):
     bvp_stability(seeded, rod.n, device=args.device)
     seeded.reason += (f"; solved from the discrete rod's equilibrium (dr, n = {rod.n}): the load ramp from the "
                       f"unloaded rod did not converge ({ramp.reason})")
+    own = list(seeded.stages)
     seeded.add_stage("bvp ramp (did not converge)", ramp.wall_time_s)
     seeded.add_stage("dr seed", rod.wall_time_s, rod.iterations)
+    seeded.stages = seeded.stages[len(own):] + own  # in the order they ran
     return seeded
 
 
@@ -604,8 +606,6 @@ def sweep_axes(args, options) -> dict:
 
 
 def cmd_sweep(args) -> int:
-    import os
-
     from tqdm import tqdm
 
     from dersim.options import AXES, SceneOptions
@@ -618,10 +618,6 @@ def cmd_sweep(args) -> int:
     options = cases if len(cases) > 1 else cases[0]
     axes = sweep_axes(args, cases[0])
     check_tol("--tol", args.tol)
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    if cores and args.workers > cores:
-        print(f"dersim: note: --workers {args.workers} is more than the {cores} cores this process may use; "
-              "the workers share them, and each chunk takes longer", file=sys.stderr)
     total = math.prod(len(v) for v in axes.values()) * len(cases)
     label = ", ".join(c.label for c in cases)
     try:
@@ -630,7 +626,8 @@ def cmd_sweep(args) -> int:
             counts = run_sweep(options, axes, n=n, accuracy=args.accuracy, method=args.method, tol=args.tol,
                                out=args.out, chunk_lines=args.chunk_lines,
                                workers=args.workers if args.workers > 1 else None, scheduler=args.scheduler,
-                               device=args.device, progress=bar.update, states=args.states)
+                               device=args.device, progress=bar.update, states=args.states,
+                               say=lambda line: bar.write(f"dersim: note: --workers {args.workers}: {line}", file=sys.stderr))
     except KeyboardInterrupt:
         from dersim.sweep import rows_on_disk
 
@@ -773,7 +770,7 @@ def check_output(option: str, path: str, kind: str = "file") -> None:
 
     if not path:
         raise ValueError(f"{option} must name a {'folder' if kind == 'dir' else 'file'}, got ''")
-    if kind == "picture":  # a file whose suffix names a format VTK writes
+    if kind == "picture":  # a file whose suffix names a format the renderer writes
         from dersim.render import check_picture_path
 
         check_picture_path(path, option)

@@ -203,10 +203,12 @@ def check_roles(kind: str, *, x=None, y=None, over=None, by=None, minimum=False)
         if value is not None and value not in valid:
             raise ValueError(f"--{name} must be one of {list(valid)}, got {value!r}")
     used = [(name, value) for name, value in axes.items() if value is not None]
+    said = lambda name: f"--{name}" + ("" if given[name] is not None else " (by default)")  # noqa: E731
     for k, (name, value) in enumerate(used):
         for other, value2 in used[:k]:
             if value == value2:
-                raise ValueError(f"--{other} and --{name} both name {value}; {PICTURE[kind]} needs a different axis for each")
+                raise ValueError(f"{said(other)} and {said(name)} both name {value}; {PICTURE[kind]} needs a "
+                                 "different axis for each")
     return axes.get("x"), axes.get("y"), axes.get("over"), axes.get("by")
 
 
@@ -238,8 +240,14 @@ def extreme_curves(rows, *, quantity: str = "Mbar", x: str = "twist_deg", over: 
 
 
 def _curve_axes(rows, x, over, by):
-    """The columns that tell the curves of an ``extreme`` picture apart."""
+    """The columns that tell the curves of an ``extreme`` picture apart: ``by``, or every other
+    axis that varies. With ``by``, another axis that varies would be folded into the extreme
+    unsaid, so it is refused."""
     if by is not None:
+        rest = _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over, by)])
+        if rest:
+            raise ValueError(f"--by {by} draws a curve per {by}; {rest[0]} varies too: fix it with --at "
+                             f"{rest[0]}=VALUE, or leave out --by for a curve per value of each")
         return [by]
     return _varying(rows, [n for n in ("case",) + AXIS_COLUMNS if n not in (x, over)])
 

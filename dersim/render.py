@@ -24,15 +24,16 @@ from dersim.params import Section
 __all__ = ["render_result", "check_picture_path", "PICTURE_SUFFIXES", "default_camera", "ribbon_surface",
            "choose_offscreen_backend"]
 
-# The picture formats VTK writes, told by the path's suffix; PNG is the one the docs show.
+# The picture formats PyVista writes, told by the path's suffix; PNG is the one the docs show.
 PICTURE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff")
 
 
 def check_picture_path(path, option: str = "path") -> Path:
-    """``path`` as a ``Path``; ``ValueError`` naming ``option`` unless it ends in one of
-    ``PICTURE_SUFFIXES`` (any case): VTK picks the format by the suffix and refuses others, and
-    a path without one got ``.png`` added behind the caller's back."""
-    path = Path(path)
+    """``path`` as an absolute ``Path`` (``~`` expanded, as PyVista would); ``ValueError`` naming
+    ``option`` unless it ends in one of ``PICTURE_SUFFIXES`` (any case): PyVista picks the format
+    by the suffix and refuses others, and to a path without one it added ``.png`` behind the
+    caller's back."""
+    path = Path(path).expanduser().absolute()
     if path.suffix.lower() not in PICTURE_SUFFIXES:
         raise ValueError(f"{option} must end in .png (or {', '.join(PICTURE_SUFFIXES[1:])}), got {str(path)!r}")
     return path
@@ -165,7 +166,7 @@ def render_result(
     ----------
     result : Result
     path : str or os.PathLike
-        The picture to write: ``.png``, or another of ``PICTURE_SUFFIXES``; parent folders are
+        The picture to write: ``.png``, or another of ``PICTURE_SUFFIXES`` (``~`` expanded); parent folders are
         created. It is written beside its place and moved there whole, so an interrupted render
         leaves no partial picture.
     section : {"ribbon", "circular"} or Section
@@ -193,7 +194,7 @@ def render_result(
     Returns
     -------
     pathlib.Path
-        ``path``.
+        ``path``, absolute.
 
     Raises
     ------
@@ -241,7 +242,7 @@ def render_result(
         else:
             plotter.camera_position = camera
         path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.stem}.tmp{path.suffix.lower()}")  # VTK reads the suffix in lower case
+        tmp = path.with_name(f".{path.stem}.tmp{path.suffix.lower()}")  # PyVista reads the suffix in lower case
         try:
             plotter.screenshot(str(tmp))
             os.replace(tmp, path)

@@ -722,6 +722,11 @@ def _results(chunks, run, executor, workers, scheduler, pool=None):
         pool = None
 
 
+def usable_cores() -> int:
+    """The cores this process may run on (its affinity where the system says, else all)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def worker_pool(workers: int) -> ProcessPoolExecutor:
     """A pool of ``workers`` processes for a sweep's chunks. The workers ignore SIGINT: a Ctrl-C
     (which a terminal sends to every process of the group) is the sweep's to handle, which stops
@@ -828,7 +833,7 @@ def dask_results(chunks, run, scheduler):
 
 def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: float, out: str,
               accuracy: float | None = None, chunk_lines: int | None = None, executor=None, workers: int | None = None,
-              scheduler=None, device=None, progress=None, states: bool = False) -> dict:
+              scheduler=None, device=None, progress=None, states: bool = False, say=None) -> dict:
     """Solve every point of the grid not already in ``out`` and append its row; returns counts.
 
     Parameters
@@ -864,6 +869,9 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
     states : bool
         Also solve every point from the straight rod and mark the rows where the two paths reach two
         distinct stable states (``states``, ``Mbar_other``; ``solve_chunk``).
+    say : callable, optional
+        ``say(line)`` with a line for the user before the work: a pool of more workers (after
+        leaving out those beyond the chunks) than this process has cores.
 
     The sweep's arguments are kept beside the CSV (``settings_path``); a resume with other arguments
     is refused. The sweep holds a lock on ``out`` while it runs (``OutputLock``, ``FILE.lock``): a
@@ -946,6 +954,10 @@ def run_sweep(options, axes: dict, *, n: int | None = None, method: str, tol: fl
                     check_size(method, m, size)
             if workers and executor is None and scheduler is None and chunks:
                 workers = min(workers, len(chunks))  # a worker beyond the chunks would only be forked
+                cores = usable_cores()
+                if say is not None and workers > cores:
+                    say(f"{workers} workers are more than the {cores} cores this process may use; they share "
+                        "them, and each chunk takes longer")
                 pool = worker_pool(workers)
             _write_settings(out, settings)
             run = functools.partial(_run_case_chunk, tuple(cases), tuple(ns), method=method, tol=tol, device=device,
@@ -1035,5 +1047,5 @@ def _run_case_chunk(cases, ns, chunk, *, method, tol, device, accuracy, states=F
     return solve_chunk(cases[c], points, ns[c], method, tol, device, accuracy, states=states)
 
 
-__all__ = ["run_sweep", "axis_values", "key_text", "rows_on_disk", "worker_pool", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
+__all__ = ["run_sweep", "usable_cores", "axis_values", "key_text", "rows_on_disk", "worker_pool", "solve_chunk", "chunk_size", "predict", "pick_resolutions", "OutputLock", "lock_path", "pick_resolution", "parse_range", "parse_scheduler", "row_key", "grid",
            "scene_for", "identity", "SweepPoint", "COLUMNS", "IDENTITY"]

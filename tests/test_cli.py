@@ -3,7 +3,6 @@
 import csv
 import json
 import math
-import os
 import signal
 import subprocess
 import sys
@@ -322,13 +321,23 @@ def test_a_profile_row_with_a_cell_too_many_is_refused(tmp_path):
 
 def test_more_workers_than_cores_is_said(tmp_path):
     # Allowed (the machine may be shared or oversubscribed on purpose), but said: 1000 workers on
-    # two cores only slowed the sweep down.
-    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
-    out = run("sweep", "--case", "weightless-rod", "--twist-deg", "0,90", "--psi0-deg", "0", "--n", "16",
-              "--workers", str(cores + 1), "--out", str(tmp_path / "w.csv"))
+    # two cores only slowed the sweep down. Said of the pool the sweep starts, which has no more
+    # workers than chunks: with one chunk a line and cores + 1 lines, cores + 1 workers; with two
+    # lines, none of it is said.
+    from dersim.sweep import usable_cores
+
+    cores = usable_cores()
+    twists = ",".join(str(30 * k) for k in range(cores + 1))
+    args = ["sweep", "--case", "weightless-rod", "--psi0-deg", "0", "--n", "16", "--chunk-lines", "1",
+            "--workers", str(cores + 1)]
+    out = run(*args, "--twist-deg", twists, "--out", str(tmp_path / "w.csv"))
     assert out.returncode == 0, out.stderr
-    assert f"--workers {cores + 1} is more than the {cores} cores" in out.stderr
-    assert len(list(csv.DictReader(open(tmp_path / "w.csv")))) == 2
+    said = [line for line in out.stderr.splitlines() if line.startswith("dersim:")]
+    assert said == [f"dersim: note: --workers {cores + 1}: {cores + 1} workers are more than the {cores} cores this "
+                    "process may use; they share them, and each chunk takes longer"], out.stderr
+    assert len(list(csv.DictReader(open(tmp_path / "w.csv")))) == cores + 1
+    out = run(*args, "--twist-deg", "0,90", "--out", str(tmp_path / "two.csv"))
+    assert out.returncode == 0 and "note" not in out.stderr, out.stderr
 
 
 @pytest.mark.parametrize("args", [["solve", "--twist-deg", "1e12"], ["solve", "--twist-deg", "1e12", "--accuracy", "1e-3"],
@@ -369,7 +378,7 @@ def test_a_bvp_whose_ramp_fails_is_solved_from_the_rod(monkeypatch, capsys):
     assert seeded["converged"] and seeded["stable"] is True
     assert "solved from the discrete rod's equilibrium (dr, n = 40): the load ramp from the unloaded rod did not " \
            "converge (solve_bvp status 1" in seeded["reason"]
-    assert [s["stage"] for s in seeded["stages"]][-2:] == ["bvp ramp (did not converge)", "dr seed"]
+    assert [s["stage"] for s in seeded["stages"]][:2] == ["bvp ramp (did not converge)", "dr seed"]
     assert seeded["root_bending_moment"] == pytest.approx(ramp["root_bending_moment"], rel=1e-6)
     assert seeded["tip"] == pytest.approx(ramp["tip"], abs=1e-6)
     # Where the rod cannot be solved at --n either, the ramp's failure is what is reported.

@@ -97,12 +97,14 @@ def test_plot_axes_each_have_one_role(tmp_path, capsys):
     and ``--by`` of a column that does not exist raised ``KeyError``."""
     src = str(synthetic(tmp_path / "s.csv"))
     for args, words in [
-        (["--x", "psi0_deg"], "--x and --over both name psi0_deg"),
-        (["--over", "twist_deg"], "--x and --over both name twist_deg"),
-        (["--by", "twist_deg"], "--x and --by both name twist_deg"),
+        (["--x", "psi0_deg"], "--x and --over (by default) both name psi0_deg"),
+        (["--over", "twist_deg"], "--x (by default) and --over both name twist_deg"),
+        (["--by", "twist_deg"], "--x (by default) and --by both name twist_deg"),
+        # C_Y varies too: its values were folded into the maximum over psi0, under a title of psi0.
+        (["--by", "case"], "--by case draws a curve per case; cauchy varies too: fix it with --at cauchy=VALUE"),
         (["--by", "nonsense"], "--by must be one of ['case', 'twist_deg'"),
         (["--y", "cauchy"], "--y is not read by an extreme picture (it takes --x, --over, --by, --min)"),
-        (["--kind", "heatmap", "--y", "twist_deg"], "--x and --y both name twist_deg"),
+        (["--kind", "heatmap", "--y", "twist_deg"], "--x (by default) and --y both name twist_deg"),
         (["--kind", "heatmap", "--over", "cauchy"], "--over is not read by a heat map"),
         (["--kind", "rose", "--by", "psi0_deg"], "--by psi0_deg is the rose's angle"),
         (["--kind", "rose", "--min"], "--min is not read by a rose"),

@@ -180,8 +180,9 @@ def test_render_format_follows_the_suffix_and_the_write_is_whole(tmp_path, resul
     size = (320, 240)
     got = render_result(result, tmp_path / "x.JPG", window_size=size)  # any case: VTK's own check is lower case
     assert got == tmp_path / "x.JPG" and got.read_bytes()[:3] == b"\xff\xd8\xff"  # JPEG's start of image
-    png = render_result(result, tmp_path / "x.png", window_size=size)
-    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    monkeypatch.setenv("HOME", str(tmp_path))  # "~/x.png" is where PyVista would put it, moved there whole
+    png = render_result(result, "~/x.png", window_size=size)
+    assert png == tmp_path / "x.png" and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     before = png.read_bytes()
     import pyvista
 

@@ -210,3 +210,35 @@ def test_a_branch_in_a_profiles_scale_ends_at_its_target_near_the_bound():
     b = continuation(scene, "profile_scale", 1.013, start=0.0, n=40, ds=0.3)
     assert b.reason == "reached profile_scale = 1.013"
     assert b.points[-1].value == pytest.approx(1.013, abs=1e-12)
+
+
+def test_a_twist_that_fits_no_solve_here_says_so_not_another_n(monkeypatch):
+    """On a machine of 1 GiB (monkeypatched): a twist whose fewest edges fit a relaxation but not a
+    Newton solve, or whose accuracy pair (n, 2 n) does not fit, is refused as such. The memory check
+    said "use n <= M" and the resolution check "use n >= R > M", one after the other."""
+    import importlib
+
+    acc_mod = importlib.import_module("dersim.solvers.accuracy")
+    solve_mod = importlib.import_module("dersim.solvers.solve")  # the package's ``solve`` is the function
+    from dersim.rod.model import MAX_TURN_PER_EDGE_DEG, min_edges
+    from dersim.solvers.ladder import nested
+    from dersim.solvers.solve import largest_fitting, memory_needed
+
+    monkeypatch.setattr(solve_mod, "machine_memory", lambda: 2**30)
+    monkeypatch.setattr(acc_mod, "machine_memory", lambda: 2**30)
+    most_dr = largest_fitting(lambda m: memory_needed("dr", m, 1), 10**9)
+    most_newton = largest_fitting(lambda m: memory_needed("newton", m, 1), 10**9)
+    assert most_newton < most_dr
+    need = (most_newton + most_dr) // 2
+    scene = Scene(rod=RodParams(twist_deg=need * MAX_TURN_PER_EDGE_DEG), loads=(LoadBody.weight(-1.0),))
+    assert min_edges(scene) == need
+    with pytest.raises(ValueError) as info:
+        solve(scene, need, method="newton")
+    assert f"the natural twist or curvature needs n >= {need}, and n <= {most_newton} fits: lower it" in str(info.value)
+    # The accuracy mode's first pair starts at the twist's N: where its second member does not fit.
+    half = nested(most_dr) // 2 + 1
+    scene = Scene(rod=RodParams(twist_deg=half * MAX_TURN_PER_EDGE_DEG), loads=(LoadBody.weight(-1.0),))
+    first = nested(min_edges(scene))
+    assert first <= most_dr < 2 * first
+    with pytest.raises(ValueError, match=rf"the accuracy mode compares n = {first} with n = {2 * first}, which needs "):
+        solve_to_accuracy(scene, 1e-3)

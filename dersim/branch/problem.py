@@ -27,7 +27,7 @@ import numpy as np
 from dersim.branch.params import UNITS, check_param, get_param, with_param
 from dersim.rod.forces import Evaluator
 from dersim.loads import LoadAero
-from dersim.rod.model import RodModel, vertex_lengths
+from dersim.rod.model import RodModel, min_edges, vertex_lengths
 from dersim.scene import Scene
 from dersim.solvers.solve import check_size
 from dersim.solvers.stiffness import Stiffness, elastic_diagonal
@@ -61,7 +61,7 @@ class BranchProblem:
         self.base = scene
         self.n = int(n)
         self.unit = UNITS[param]
-        check_size("newton", self.n, 1)  # the corrector's Newton-Krylov and the stability checks
+        check_size("newton", self.n, 1, least=min_edges(scene))  # the corrector's Newton-Krylov and the stability checks
         self.model = RodModel.build([scene], self.n, device=device)
         self.evaluator = Evaluator(self.model)
         self.p = get_param(scene, param)

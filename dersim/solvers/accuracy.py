@@ -12,7 +12,7 @@ import numpy as np
 
 from dersim.results import Result, Stage, Status
 from dersim.scene import Scene
-from dersim.solvers.solve import solve_batch
+from dersim.solvers.solve import largest_fitting, machine_memory, memory_needed, solve_batch
 from dersim.rod.model import check_reachable, min_edges
 from dersim.solvers.ladder import nested
 from dersim.solvers.stability import RITZ_RTOL
@@ -100,6 +100,8 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
             raise ValueError(f"scenes must be Scene objects, got {type(sc).__name__}")
         check_reachable(sc)
     n_prev = [nested(max(ACCURACY_N0, min_edges(sc))) for sc in scenes]
+    for sc, m in zip(scenes, n_prev):
+        _check_pair_fits(sc, m, method)
     prev = solve_grouped(scenes, n_prev, [None] * len(scenes), method, tol, device, eigenvalue_rtol)
     n = [2 * m for m in n_prev]
     tried = [[m] for m in n_prev]
@@ -141,6 +143,18 @@ def solve_to_accuracy_batch(scenes, accuracy: float, *, method: str = "dr", n_ma
             going.append(i)
         active = going
     return out
+
+
+def _check_pair_fits(scene: Scene, n: int, method: str) -> None:
+    """``ValueError`` where the first pair of resolutions, ``n`` and ``2 n``, is more than half of this
+    machine's memory: the twist sets ``n``, and no smaller ``N`` is a choice the user can make here."""
+    total = machine_memory()
+    need = memory_needed(method, 2 * n, 1)
+    if total and need > total // 2:
+        most = largest_fitting(lambda m: memory_needed(method, m, 1), 2 * n)
+        raise ValueError(f"the natural twist or curvature needs n >= {min_edges(scene)}, so the accuracy mode "
+                         f"compares n = {n} with n = {2 * n}, which needs about {need / 2**30:.3g} GiB, more than half "
+                         f"of this machine's {total / 2**30:.3g} GiB: lower it, or solve at one n (n <= {most} fits)")
 
 
 def not_reached(result: Result, accuracy: float, n_max: int) -> None:

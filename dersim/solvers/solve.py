@@ -36,7 +36,7 @@ from dersim.solvers import kernels
 from dersim.loads import LoadAero
 from dersim.measure import measure
 from dersim.results import Result
-from dersim.rod.model import RodModel
+from dersim.rod.model import RodModel, min_edges
 from dersim.rod.state import RodState
 from dersim.scene import Scene
 from dersim.solvers import ladder, stability
@@ -145,7 +145,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     if method == "bvp":
         return _solve_bvp(scenes, tol, initial, progress, n=n, device=device, check_stability=check_stability,
                           rtol=eigenvalue_rtol)
-    check_size(method, n, len(scenes), check_stability=check_stability)
+    check_size(method, n, len(scenes), check_stability=check_stability, least=max(min_edges(sc) for sc in scenes))
     starts = [_start_state(init, n) for init in initial]
     fallbacks = [_start_state(init.neighbour, n) if isinstance(init, WarmStart) else None for init in initial]
     hints = [_warm_mode(init, n) for init in initial]
@@ -522,16 +522,23 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
     return per_rod * rods + once
 
 
-def check_fits(n: int, needed, what: str) -> None:
+def check_fits(n: int, needed, what: str, least: int | None = None) -> None:
     """``ValueError`` with the largest ``n`` that fits where ``needed(n)`` bytes (growing with ``n``)
-    are more than half of this machine's memory; ``what`` says what needs them."""
+    are more than half of this machine's memory; ``what`` says what needs them. ``least``: the
+    fewest edges the scenes resolve with (``rod.model.min_edges``); where even that does not fit,
+    the error says so rather than send the user to an ``n`` that is refused for its twist."""
     total = machine_memory()
     if not total:
         return
     need = needed(n)
     if need > total // 2:
-        raise ValueError(f"n = {n} needs about {need / 2**30:.3g} GiB {what}, more than half of this machine's "
-                         f"{total / 2**30:.3g} GiB; use n <= {largest_fitting(needed, n)}")
+        most = largest_fitting(needed, n)
+        head = (f"n = {n} needs about {need / 2**30:.3g} GiB {what}, more than half of this machine's "
+                f"{total / 2**30:.3g} GiB")
+        if least is not None and least > most:
+            raise ValueError(f"{head}; the natural twist or curvature needs n >= {least}, and n <= {most} fits: "
+                             "lower it")
+        raise ValueError(f"{head}; use n <= {most}")
 
 
 def largest_fitting(needed, n: int) -> int | None:
@@ -552,10 +559,10 @@ def largest_fitting(needed, n: int) -> int | None:
     return lo
 
 
-def check_size(method: str, n: int, rods: int, *, check_stability: bool = True) -> None:
+def check_size(method: str, n: int, rods: int, *, check_stability: bool = True, least: int | None = None) -> None:
     """``check_fits`` for a solve of ``rods`` rods of ``n`` edges (``memory_needed``)."""
     check_fits(n, lambda m: memory_needed(method, m, rods, check_stability=check_stability),
-               f"for method {method!r} with {rods} rod(s)")
+               f"for method {method!r} with {rods} rod(s)", least)
 
 
 def solve(scene: Scene, n: int = 50, *, method: str = "dr", tol: float = 1e-6, max_iter: int | None = None,
