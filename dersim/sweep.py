@@ -785,7 +785,10 @@ def _dask():
 def _interrupts_ignored():
     """SIGINT ignored in this process for the block (where it can be: the main thread), so that the
     processes it starts inherit the ignored disposition (Python then installs no handler of its own
-    in them); the handler before is restored after."""
+    in them); the handler before is restored after. Only an ignored signal survives the ``exec`` of
+    a spawned worker (a handler is reset, a blocked mask was found cleared), so a Ctrl-C during the
+    block itself (a cluster's start, a few seconds) is lost; one after it stops the sweep. A worker
+    the cluster restarts later ignores it from its set-up on (``_interrupts_ignored_plugin``)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
@@ -794,6 +797,24 @@ def _interrupts_ignored():
         yield
     finally:
         signal.signal(signal.SIGINT, before)
+
+
+def _interrupts_ignored_plugin(distributed):
+    """A Dask worker plugin that ignores SIGINT in each worker from its set-up on: the workers a
+    cluster restarts after the sweep's start (a dead one's replacement) do not inherit the ignored
+    signal the first ones were started with."""
+
+    class IgnoreInterrupts(distributed.WorkerPlugin):
+        name = "dersim-ignore-interrupts"
+
+        def setup(self, worker):
+            import signal
+            import threading
+
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+    return IgnoreInterrupts()
 
 
 def dask_results(chunks, run, scheduler):
@@ -815,6 +836,7 @@ def dask_results(chunks, run, scheduler):
             cluster = distributed.LocalCluster(n_workers=where, threads_per_worker=1, processes=True,
                                                dashboard_address=":0", silence_logs=50)
         client = distributed.Client(cluster)
+        client.register_plugin(_interrupts_ignored_plugin(distributed))  # and those it restarts
     else:
         try:
             client = distributed.Client(where, timeout="20s")

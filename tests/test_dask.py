@@ -123,3 +123,31 @@ def test_ctrl_c_stops_a_local_cluster_sweep_in_one_line(tmp_path):
     assert 0 < kept < 240
     said = [line for line in stderr.splitlines() if line.strip()]
     assert said == [f"dersim: interrupted; {kept} of the 240 rows are in {out}: the same command again resumes the sweep"]
+
+
+def test_a_worker_the_cluster_restarts_ignores_ctrl_c_too(tmp_path):
+    """The first workers of a ``local:K`` cluster inherit the ignored SIGINT; one that replaces a dead
+    worker does not, and gets it from the sweep's worker plugin. A chunk kills its worker once (a
+    marker file says it did); every chunk, those on the replacement included, runs with SIGINT
+    ignored."""
+    from dersim.sweep import dask_results
+
+    marker = str(tmp_path / "killed")
+
+    def run(chunk):
+        import os
+        import signal
+        import time
+
+        if chunk == 0 and not os.path.exists(marker):
+            with open(marker, "w") as fh:
+                fh.write(str(os.getpid()))
+            os.kill(os.getpid(), signal.SIGKILL)
+        time.sleep(0.3)
+        return os.getpid(), signal.getsignal(signal.SIGINT) is signal.SIG_IGN
+
+    got = list(dask_results(list(range(12)), run, "local:2"))
+    assert os.path.exists(marker) and len(got) == 12
+    assert all(ignored for _, ignored in got), got
+    killed = int(open(marker).read())
+    assert len({pid for pid, _ in got} - {killed}) == 2  # the worker that lived and its new neighbour
