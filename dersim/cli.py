@@ -437,10 +437,9 @@ def _bvp_past_its_ramp(scene, ramp, args):
     bvp_stability(seeded, rod.n, device=args.device)
     seeded.reason += (f"; solved from the discrete rod's equilibrium (dr, n = {rod.n}): the load ramp from the "
                       f"unloaded rod did not converge ({ramp.reason})")
-    own = list(seeded.stages)
     seeded.add_stage("bvp ramp (did not converge)", ramp.wall_time_s)
     seeded.add_stage("dr seed", rod.wall_time_s, rod.iterations)
-    seeded.stages = seeded.stages[len(own):] + own  # in the order they ran
+    seeded.stages = seeded.stages[-2:] + seeded.stages[:-2]  # in the order they ran
     return seeded
 
 

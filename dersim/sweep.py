@@ -808,11 +808,8 @@ def _interrupts_ignored_plugin(distributed):
         name = "dersim-ignore-interrupts"
 
         def setup(self, worker):
-            import signal
-            import threading
-
-            if threading.current_thread() is threading.main_thread():
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
+            if threading.current_thread() is threading.main_thread():  # where a handler can be set
+                _ignore_interrupts()
 
     return IgnoreInterrupts()
 

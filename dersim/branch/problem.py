@@ -61,7 +61,7 @@ class BranchProblem:
         self.base = scene
         self.n = int(n)
         self.unit = UNITS[param]
-        check_size("newton", self.n, 1, least=min_edges(scene))  # the corrector's Newton-Krylov and the stability checks
+        check_size("newton", self.n, 1, least=lambda: min_edges(scene))  # the corrector's Newton-Krylov and the stability checks
         self.model = RodModel.build([scene], self.n, device=device)
         self.evaluator = Evaluator(self.model)
         self.p = get_param(scene, param)

@@ -204,9 +204,9 @@ def _mode_displacement(rod, n, psi0_deg, v, device):
     return sign * disp / scale, sign * v / scale
 
 
-def _check_dense_size(n: int, least: int | None = None) -> None:
+def _check_dense_size(n: int, least=None) -> None:
     """``solve.check_fits`` for the assembled ``3N x 3N`` stiffness, its elastic part and the
-    eigenproblem's copies (about four such matrices); ``least``: the fewest edges the rod needs."""
+    eigenproblem's copies (about four such matrices); ``least()``: the fewest edges the rod needs."""
     from dersim.solvers.solve import check_fits
 
     check_fits(n, lambda m: 4 * 8 * (3 * m) ** 2, "for the assembled buckling eigenproblem", least)
@@ -245,7 +245,7 @@ def critical_weight(rod: RodParams, n: int = 100, *, psi0_deg: float = 0.0, devi
     w_max = check_positive("w_max", w_max)
     count = check_int("count", count, 1)
     check_resolution(weight_scene(rod, psi0_deg, 1.0), n)  # before any cached work
-    _check_dense_size(n, min_edges(weight_scene(rod, psi0_deg, 1.0)))
+    _check_dense_size(n, lambda: min_edges(weight_scene(rod, psi0_deg, 1.0)))
     weights, modes, asym = _first_weights(rod, n, psi0_deg, device, count)
     converged = bool(weights.size and weights[0] <= w_max)
     if converged:

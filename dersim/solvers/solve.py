@@ -145,7 +145,7 @@ def solve_batch(scenes, n: int = 50, *, method: str = "dr", tol: float = 1e-6, m
     if method == "bvp":
         return _solve_bvp(scenes, tol, initial, progress, n=n, device=device, check_stability=check_stability,
                           rtol=eigenvalue_rtol)
-    check_size(method, n, len(scenes), check_stability=check_stability, least=max(min_edges(sc) for sc in scenes))
+    check_size(method, n, len(scenes), check_stability=check_stability, least=lambda: max(min_edges(sc) for sc in scenes))
     starts = [_start_state(init, n) for init in initial]
     fallbacks = [_start_state(init.neighbour, n) if isinstance(init, WarmStart) else None for init in initial]
     hints = [_warm_mode(init, n) for init in initial]
@@ -522,11 +522,12 @@ def memory_needed(method: str, n: int, rods: int, *, check_stability: bool = Tru
     return per_rod * rods + once
 
 
-def check_fits(n: int, needed, what: str, least: int | None = None) -> None:
+def check_fits(n: int, needed, what: str, least=None) -> None:
     """``ValueError`` with the largest ``n`` that fits where ``needed(n)`` bytes (growing with ``n``)
-    are more than half of this machine's memory; ``what`` says what needs them. ``least``: the
-    fewest edges the scenes resolve with (``rod.model.min_edges``); where even that does not fit,
-    the error says so rather than send the user to an ``n`` that is refused for its twist."""
+    are more than half of this machine's memory; ``what`` says what needs them. ``least()``: the
+    fewest edges the scenes resolve with (``rod.model.min_edges``), asked only when ``n`` does not
+    fit; where even that does not fit, the error says so rather than send the user to an ``n``
+    that is refused for its twist."""
     total = machine_memory()
     if not total:
         return
@@ -535,8 +536,9 @@ def check_fits(n: int, needed, what: str, least: int | None = None) -> None:
         most = largest_fitting(needed, n)
         head = (f"n = {n} needs about {need / 2**30:.3g} GiB {what}, more than half of this machine's "
                 f"{total / 2**30:.3g} GiB")
-        if least is not None and least > most:
-            raise ValueError(f"{head}; the natural twist or curvature needs n >= {least}, and n <= {most} fits: "
+        fewest = least() if least is not None else None
+        if fewest is not None and fewest > most:
+            raise ValueError(f"{head}; the natural twist or curvature needs n >= {fewest}, and n <= {most} fits: "
                              "lower it")
         raise ValueError(f"{head}; use n <= {most}")
 
@@ -559,7 +561,7 @@ def largest_fitting(needed, n: int) -> int | None:
     return lo
 
 
-def check_size(method: str, n: int, rods: int, *, check_stability: bool = True, least: int | None = None) -> None:
+def check_size(method: str, n: int, rods: int, *, check_stability: bool = True, least=None) -> None:
     """``check_fits`` for a solve of ``rods`` rods of ``n`` edges (``memory_needed``)."""
     check_fits(n, lambda m: memory_needed(method, m, rods, check_stability=check_stability),
                f"for method {method!r} with {rods} rod(s)", least)
